@@ -1,0 +1,6 @@
+//! riccati-pnt
+pub mod observability;
+pub mod observer;
+pub mod session;
+pub mod sim;
+pub mod wire;

@@ -1,0 +1,122 @@
+//! Conditioning of the CRE solution (paper §II.B and appendix "bounds"): the spectrum of `P`,
+//! its condition number, and the exponential-rate lower bound that eq. (dV) gives.
+//!
+//! Eq. (dV) as printed reads `p_m² v_m / p_M`, which is dimensionally inconsistent; from
+//! `V̇ ≤ −x̃ᵀ P⁻¹ V P⁻¹ x̃ ≤ −(v_m / p_M) x̃ᵀ P⁻¹ x̃` the bound is `v_m / p_M` (DESIGN.md §4).
+//! It is loose (2.3e-3 /s against 0.28 /s fitted on the paper's scenario 1) but it is a
+//! guarantee, and it tells a user when `P` has grown so large that nothing is guaranteed.
+
+use crate::observer::linalg::Matrix;
+
+/// Spectrum-based conditioning of `P`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Conditioning {
+    /// Smallest eigenvalue of P.
+    pub p_eigen_min: f64,
+    /// Largest eigenvalue of P.
+    pub p_eigen_max: f64,
+    /// `p_eigen_max / p_eigen_min` (∞ if P is singular to working precision).
+    pub p_condition: f64,
+    /// `v_m / p_M` (1/s), with `v_m` the smallest eigenvalue of `V`.
+    pub rate_bound: f64,
+}
+
+/// Eigenvalues of a symmetric matrix by cyclic Jacobi rotations, ascending.
+///
+/// Jacobi is used rather than a tridiagonal QR because it is accurate to *relative* precision
+/// on the graded matrices `P` becomes at GNSS scale (eigenvalues spanning 20 orders of
+/// magnitude), where a plain solver returns negative round-off for the small ones.
+pub fn symmetric_eigenvalues<const N: usize>(m: &Matrix<N>) -> [f64; N] {
+    let mut a = (m + m.transpose()) * 0.5;
+    for _sweep in 0..60 {
+        let mut off = 0.0;
+        for p in 0..N {
+            for q in (p + 1)..N {
+                off += a[(p, q)] * a[(p, q)];
+            }
+        }
+        if off == 0.0 || !off.is_finite() {
+            break;
+        }
+        for p in 0..N {
+            for q in (p + 1)..N {
+                let apq = a[(p, q)];
+                if apq == 0.0 {
+                    continue;
+                }
+                let (app, aqq) = (a[(p, p)], a[(q, q)]);
+                // Skip rotations below relative precision of both diagonals.
+                if apq.abs() <= 1e-300 || apq.abs() < f64::EPSILON * 1e-2 * (app.abs() * aqq.abs()).sqrt() {
+                    a[(p, q)] = 0.0;
+                    a[(q, p)] = 0.0;
+                    continue;
+                }
+                let theta = (aqq - app) / (2.0 * apq);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let t = if theta == 0.0 { 1.0 } else { t };
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for k in 0..N {
+                    let (akp, akq) = (a[(k, p)], a[(k, q)]);
+                    a[(k, p)] = c * akp - s * akq;
+                    a[(k, q)] = s * akp + c * akq;
+                }
+                for k in 0..N {
+                    let (apk, aqk) = (a[(p, k)], a[(q, k)]);
+                    a[(p, k)] = c * apk - s * aqk;
+                    a[(q, k)] = s * apk + c * aqk;
+                }
+            }
+        }
+    }
+    let mut eig = [0.0; N];
+    for (i, e) in eig.iter_mut().enumerate() {
+        *e = a[(i, i)];
+    }
+    eig.sort_by(|x, y| x.total_cmp(y));
+    eig
+}
+
+/// Conditioning of `p` with process weight `v`.
+pub fn conditioning<const N: usize>(p: &Matrix<N>, v: &Matrix<N>) -> Conditioning {
+    let ep = symmetric_eigenvalues(p);
+    let ev = symmetric_eigenvalues(v);
+    let (p_min, p_max) = (ep[0], ep[N - 1]);
+    Conditioning {
+        p_eigen_min: p_min,
+        p_eigen_max: p_max,
+        p_condition: if p_min > 0.0 { p_max / p_min } else { f64::INFINITY },
+        rate_bound: if p_max > 0.0 { ev[0].max(0.0) / p_max } else { 0.0 },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn jacobi_matches_known_spectra_including_graded_ones() {
+        let m = nalgebra::Matrix3::new(2.0, -1.0, 0.0, -1.0, 2.0, -1.0, 0.0, -1.0, 2.0);
+        let e = symmetric_eigenvalues(&m);
+        let s2 = 2.0_f64.sqrt();
+        assert_relative_eq!(e[0], 2.0 - s2, epsilon = 1e-14);
+        assert_relative_eq!(e[1], 2.0, epsilon = 1e-14);
+        assert_relative_eq!(e[2], 2.0 + s2, epsilon = 1e-14);
+        // Graded: a rotation of diag(1e-16, 1, 1e10) keeps its tiny eigenvalue positive.
+        let r = nalgebra::Rotation3::from_euler_angles(0.3, -0.2, 0.9).into_inner();
+        let d = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(1e-16, 1.0, 1e10));
+        let e = symmetric_eigenvalues(&(r * d * r.transpose()));
+        assert_relative_eq!(e[2], 1e10, max_relative = 1e-12);
+        assert_relative_eq!(e[1], 1.0, max_relative = 1e-6);
+    }
+
+    #[test]
+    fn rate_bound_is_v_min_over_p_max() {
+        let p = nalgebra::Matrix2::new(4.0, 0.0, 0.0, 1.0);
+        let v = nalgebra::Matrix2::new(0.5, 0.0, 0.0, 0.2);
+        let c = conditioning(&p, &v);
+        assert_relative_eq!(c.rate_bound, 0.2 / 4.0);
+        assert_relative_eq!(c.p_condition, 4.0);
+    }
+}

@@ -1,0 +1,295 @@
+//! WGS-84 geodesy: ECEF ⇄ geodetic coordinates, the local east-north-up
+//! frame, and elevation/azimuth of a satellite, for reporting fixes and
+//! HDOP/VDOP in an Earth frame.
+//!
+//! Owns the WGS-84 constants and the conversions. Pure math; non-finite input
+//! gives non-finite output, never a panic.
+
+use nalgebra::{Matrix3, Vector3};
+
+/// WGS-84 semi-major axis, metres.
+pub const WGS84_A_M: f64 = 6_378_137.0;
+/// WGS-84 flattening.
+pub const WGS84_F: f64 = 1.0 / 298.257_223_563;
+
+/// Semi-minor axis `b = a(1 − f)`, metres.
+const WGS84_B_M: f64 = WGS84_A_M * (1.0 - WGS84_F);
+/// First eccentricity squared `e² = f(2 − f)`.
+const E2: f64 = WGS84_F * (2.0 - WGS84_F);
+/// Second eccentricity squared `e'² = e²/(1 − e²)`.
+const EP2: f64 = E2 / (1.0 - E2);
+
+/// Bowring iterations are stopped when the latitude moves by less than this
+/// (radians; 1e-14 rad is 6e-8 m on the surface, 3e-7 m at GNSS altitude).
+const LATITUDE_CONVERGENCE_RAD: f64 = 1e-14;
+/// Hard cap on iterations. Bowring's iteration converges in 2–3 steps from
+/// the surface to beyond GNSS altitudes; the cap only bounds pathological
+/// (deep-interior or non-finite) input.
+const MAX_ITERATIONS: usize = 16;
+
+/// Geodetic coordinates on the WGS-84 ellipsoid.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Geodetic {
+    /// Geodetic latitude, degrees, in [−90, 90].
+    pub latitude_deg: f64,
+    /// Longitude, degrees, in (−180, 180].
+    pub longitude_deg: f64,
+    /// Height above the ellipsoid, metres.
+    pub height_m: f64,
+}
+
+/// ECEF (metres) to geodetic, by Bowring's iteration on the parametric
+/// latitude, iterated to convergence (so it is exact, not Bowring's one-step
+/// approximation): better than 1e-6 m from the surface to GNSS altitudes.
+///
+/// Special points: on the polar axis the longitude is 0 and the latitude
+/// ±90°; at the Earth's centre the result is latitude 0, longitude 0,
+/// height −a. Within ~43 km of the centre along the equatorial plane (inside
+/// the evolute of the meridian ellipse) the geodetic latitude is not unique;
+/// one valid normal is returned.
+pub fn ecef_to_geodetic(ecef: &Vector3<f64>) -> Geodetic {
+    let p = ecef.x.hypot(ecef.y);
+    let z = ecef.z.abs();
+    let longitude = ecef.y.atan2(ecef.x);
+
+    // Parametric latitude β and geodetic latitude φ, on the northern half;
+    // the sign of z is restored at the end so the poles are symmetric.
+    let mut beta = z.atan2((1.0 - WGS84_F) * p);
+    let mut phi = beta;
+    for _ in 0..MAX_ITERATIONS {
+        let (sin_b, cos_b) = beta.sin_cos();
+        // max(0): deep inside the Earth near the axis the denominator turns
+        // negative and atan2 would leave [0, π/2]; 0 picks the polar normal.
+        let next = (z + EP2 * WGS84_B_M * sin_b.powi(3)).atan2((p - E2 * WGS84_A_M * cos_b.powi(3)).max(0.0));
+        let moved = (next - phi).abs();
+        phi = next;
+        beta = ((1.0 - WGS84_F) * phi.sin()).atan2(phi.cos());
+        // NaN input stops here too: it can never converge.
+        if moved <= LATITUDE_CONVERGENCE_RAD || moved.is_nan() {
+            break;
+        }
+    }
+    let (sin_phi, cos_phi) = phi.sin_cos();
+    // h = p cos φ + z sin φ − a √(1 − e² sin² φ): well conditioned at every
+    // latitude, unlike p/cos φ − N near the poles or z/sin φ − N(1−e²) near
+    // the equator.
+    let height_m = p * cos_phi + z * sin_phi - WGS84_A_M * (1.0 - E2 * sin_phi * sin_phi).sqrt();
+    Geodetic { latitude_deg: phi.to_degrees().copysign(ecef.z), longitude_deg: longitude.to_degrees(), height_m }
+}
+
+/// Geodetic to ECEF, metres.
+pub fn geodetic_to_ecef(g: &Geodetic) -> Vector3<f64> {
+    let (sin_phi, cos_phi) = g.latitude_deg.to_radians().sin_cos();
+    let (sin_lambda, cos_lambda) = g.longitude_deg.to_radians().sin_cos();
+    // Prime-vertical radius of curvature N(φ).
+    let n = WGS84_A_M / (1.0 - E2 * sin_phi * sin_phi).sqrt();
+    Vector3::new(
+        (n + g.height_m) * cos_phi * cos_lambda,
+        (n + g.height_m) * cos_phi * sin_lambda,
+        (n * (1.0 - E2) + g.height_m) * sin_phi,
+    )
+}
+
+/// The ECEF → local rotation at `g`: rows east, north, up (up = ellipsoid
+/// normal).
+pub fn enu_rotation(g: &Geodetic) -> Matrix3<f64> {
+    let (sin_phi, cos_phi) = g.latitude_deg.to_radians().sin_cos();
+    let (sin_lambda, cos_lambda) = g.longitude_deg.to_radians().sin_cos();
+    Matrix3::new(
+        -sin_lambda,
+        cos_lambda,
+        0.0,
+        -sin_phi * cos_lambda,
+        -sin_phi * sin_lambda,
+        cos_phi,
+        cos_phi * cos_lambda,
+        cos_phi * sin_lambda,
+        sin_phi,
+    )
+}
+
+/// `point − reference` in the east-north-up frame at `reference`, metres.
+pub fn ecef_to_enu(reference: &Vector3<f64>, point: &Vector3<f64>) -> Vector3<f64> {
+    enu_rotation(&ecef_to_geodetic(reference)) * (point - reference)
+}
+
+/// Elevation (degrees, [−90, 90]) and azimuth (degrees clockwise from north,
+/// [0, 360)) of `satellite` seen from `receiver`, both ECEF metres. A
+/// satellite at the receiver gives (0, 0).
+pub fn elevation_azimuth_deg(receiver: &Vector3<f64>, satellite: &Vector3<f64>) -> (f64, f64) {
+    let enu = ecef_to_enu(receiver, satellite);
+    let elevation = enu.z.atan2(enu.x.hypot(enu.y)).to_degrees();
+    let azimuth = enu.x.atan2(enu.y).to_degrees();
+    // rem_euclid maps −0.0 and tiny negatives into [0, 360); a value that
+    // rounds up to 360 is folded back.
+    let azimuth = azimuth.rem_euclid(360.0);
+    (elevation, if azimuth >= 360.0 { 0.0 } else { azimuth })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Round-trip tolerance, metres (the brief's accuracy target).
+    const ROUND_TRIP_TOL_M: f64 = 1e-6;
+    /// Tolerance against the brief's approximate station coordinates. NYA1:
+    /// half a unit in the last of its 4 decimals. 0759: its longitude is off
+    /// by 1.3e-5° (1.2 m) from `atan2(y, x)` of its own ECEF, and its height
+    /// by 1.6 m from what three independent methods agree on, so the brief's
+    /// values are only trusted to ~2 m there.
+    const NYA1_LAT_LON_TOL_DEG: f64 = 1e-4;
+    const NYA1_HEIGHT_TOL_M: f64 = 0.5;
+    const GEONET_LAT_LON_TOL_DEG: f64 = 2e-5;
+    const GEONET_HEIGHT_TOL_M: f64 = 2.0;
+    /// Tolerance against the golden values in [`STATIONS`].
+    const GOLDEN_DEG_TOL: f64 = 1e-9;
+    const GOLDEN_HEIGHT_TOL_M: f64 = 1e-4;
+    /// Tolerance against the independent closed-form reference below, which
+    /// agrees with this iteration to round-off.
+    const REFERENCE_DEG_TOL: f64 = 1e-10;
+    const REFERENCE_HEIGHT_TOL_M: f64 = 1e-6;
+
+    /// Distance between two geodetic points, metres, via ECEF.
+    fn distance_m(a: &Geodetic, b: &Geodetic) -> f64 {
+        (geodetic_to_ecef(a) - geodetic_to_ecef(b)).norm()
+    }
+
+    #[test]
+    fn round_trips() {
+        for latitude_deg in [-90.0, -89.9999, -60.0, -30.0, -1e-7, 0.0, 1e-7, 0.3, 45.0, 78.93, 89.999_999, 90.0] {
+            for longitude_deg in [-179.9, -90.0, 0.0, 11.8653, 139.6, 180.0] {
+                for height_m in [-5_000.0, -30.0, 0.0, 84.0, 8_848.0, 4.0e5, 2.0e7, 3.6e7] {
+                    let g = Geodetic { latitude_deg, longitude_deg, height_m };
+                    let ecef = geodetic_to_ecef(&g);
+                    let back = ecef_to_geodetic(&ecef);
+                    let case = format!("{g:?} -> {back:?}");
+                    assert!((back.height_m - height_m).abs() < ROUND_TRIP_TOL_M, "{case}");
+                    assert!(distance_m(&g, &back) < ROUND_TRIP_TOL_M, "{case}");
+                    assert!((geodetic_to_ecef(&back) - ecef).norm() < ROUND_TRIP_TOL_M, "{case}");
+                    assert!((back.latitude_deg - latitude_deg).abs() < 1e-9, "{case}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn poles_and_centre_are_finite() {
+        let north = ecef_to_geodetic(&Vector3::new(0.0, 0.0, WGS84_B_M + 100.0));
+        assert_eq!(north.latitude_deg, 90.0);
+        assert!((north.height_m - 100.0).abs() < ROUND_TRIP_TOL_M, "{north:?}");
+        let south = ecef_to_geodetic(&Vector3::new(0.0, 0.0, -WGS84_B_M));
+        assert_eq!(south.latitude_deg, -90.0);
+        assert!(south.height_m.abs() < ROUND_TRIP_TOL_M, "{south:?}");
+        let centre = ecef_to_geodetic(&Vector3::zeros());
+        assert_eq!(centre, Geodetic { latitude_deg: 0.0, longitude_deg: 0.0, height_m: -WGS84_A_M });
+        for point in [Vector3::new(1.0, 0.0, 1.0), Vector3::new(1e4, 0.0, 1e3), Vector3::new(0.0, 0.0, 1.0)] {
+            let g = ecef_to_geodetic(&point);
+            assert!(g.latitude_deg.is_finite() && g.height_m.is_finite(), "{g:?}");
+            assert!((-90.0..=90.0).contains(&g.latitude_deg), "{g:?}");
+        }
+    }
+
+    /// Vermeille's closed form (J. Geodesy 76, 2002), an algorithm independent
+    /// of the iteration above, for the golden values.
+    fn vermeille(ecef: &Vector3<f64>) -> Geodetic {
+        let (x, y, z) = (ecef.x, ecef.y, ecef.z);
+        let a2 = WGS84_A_M * WGS84_A_M;
+        let e4 = E2 * E2;
+        let p = (x * x + y * y) / a2;
+        let q = (1.0 - E2) / a2 * z * z;
+        let r = (p + q - e4) / 6.0;
+        let s = e4 * p * q / (4.0 * r.powi(3));
+        let t = (1.0 + s + (s * (2.0 + s)).sqrt()).cbrt();
+        let u = r * (1.0 + t + 1.0 / t);
+        let v = (u * u + e4 * q).sqrt();
+        let w = E2 * (u + v - q) / (2.0 * v);
+        let k = (u + v + w * w).sqrt() - w;
+        let dd = k * (x * x + y * y).sqrt() / (k + E2);
+        let hyp = (dd * dd + z * z).sqrt();
+        Geodetic {
+            latitude_deg: (2.0 * z.atan2(dd + hyp)).to_degrees(),
+            longitude_deg: y.atan2(x).to_degrees(),
+            height_m: (k + E2 - 1.0) / k * hyp,
+        }
+    }
+
+    /// A station: its ECEF, golden geodetic values, and the brief's.
+    struct Station {
+        name: &'static str,
+        ecef_m: [f64; 3],
+        /// [lat deg, lon deg, h m] from the ECEF by the textbook fixed-point
+        /// iteration `φ ← atan2(z, p(1 − e²N/(N + h)))` (Python float64, 50
+        /// iterations), agreeing with [`vermeille`] and with this module.
+        golden: [f64; 3],
+        /// [lat deg, lon deg, h m] as given in the brief (approximate).
+        brief: [f64; 3],
+        brief_lat_lon_tol_deg: f64,
+        brief_height_tol_m: f64,
+    }
+
+    /// NYA1 (Ny-Ålesund, IGS) and GEONET 0759 (Japan).
+    const STATIONS: [Station; 2] = [
+        Station {
+            name: "NYA1",
+            ecef_m: [1202434.1303, 252632.2212, 6237772.4351],
+            golden: [78.929_552_169_3, 11.865_303_570_4, 84.135_70],
+            brief: [78.9295, 11.8653, 84.0],
+            brief_lat_lon_tol_deg: NYA1_LAT_LON_TOL_DEG,
+            brief_height_tol_m: NYA1_HEIGHT_TOL_M,
+        },
+        Station {
+            name: "0759",
+            ecef_m: [-3976219.1454, 3382371.6073, 3652511.1964],
+            golden: [35.160_866_522_0, 139.613_842_696_8, 68.389_17],
+            brief: [35.16087, 139.61383, 70.0],
+            brief_lat_lon_tol_deg: GEONET_LAT_LON_TOL_DEG,
+            brief_height_tol_m: GEONET_HEIGHT_TOL_M,
+        },
+    ];
+
+    #[test]
+    fn stations() {
+        for station in &STATIONS {
+            let name = station.name;
+            let ecef = Vector3::from(station.ecef_m);
+            let got = ecef_to_geodetic(&ecef);
+            let got_array = [got.latitude_deg, got.longitude_deg, got.height_m];
+            let reference = vermeille(&ecef);
+            let reference_array = [reference.latitude_deg, reference.longitude_deg, reference.height_m];
+            for k in 0..3 {
+                let (deg_tol, m_tol) = (REFERENCE_DEG_TOL, REFERENCE_HEIGHT_TOL_M);
+                let tol = if k < 2 { deg_tol } else { m_tol };
+                assert!((got_array[k] - reference_array[k]).abs() < tol, "{name}: {got:?} vs {reference:?}");
+                let tol = if k < 2 { GOLDEN_DEG_TOL } else { GOLDEN_HEIGHT_TOL_M };
+                assert!((got_array[k] - station.golden[k]).abs() < tol, "{name}: {got:?} (golden)");
+                let tol = if k < 2 { station.brief_lat_lon_tol_deg } else { station.brief_height_tol_m };
+                assert!((got_array[k] - station.brief[k]).abs() <= tol, "{name}: {got:?} (brief)");
+            }
+        }
+    }
+
+    #[test]
+    fn enu_frame_and_angles() {
+        let site = Geodetic { latitude_deg: 35.16087, longitude_deg: 139.61383, height_m: 70.0 };
+        let r = enu_rotation(&site);
+        assert!((r * r.transpose() - Matrix3::identity()).norm() < 1e-15);
+        assert!((r.determinant() - 1.0).abs() < 1e-15);
+        // "Up" is the ellipsoid normal: the direction in which h grows.
+        let x = geodetic_to_ecef(&site);
+        let above = geodetic_to_ecef(&Geodetic { height_m: site.height_m + 1000.0, ..site });
+        let enu = ecef_to_enu(&x, &above);
+        assert!((enu - Vector3::new(0.0, 0.0, 1000.0)).norm() < 1e-9, "{enu:?}");
+        let (el, _) = elevation_azimuth_deg(&x, &above);
+        assert!((el - 90.0).abs() < 1e-9);
+        let north_point = x + r.transpose() * Vector3::new(0.0, 1.0e6, 1.0e6);
+        let (el, az) = elevation_azimuth_deg(&x, &north_point);
+        assert!((el - 45.0).abs() < 1e-9 && az.abs() < 1e-9, "{el} {az}");
+        for (east, north, expected_az) in [(1.0, 0.0, 90.0), (0.0, -1.0, 180.0), (-1.0, 0.0, 270.0), (-1.0, 1.0, 315.0)]
+        {
+            let point = x + r.transpose() * Vector3::new(east * 1e5, north * 1e5, 0.0);
+            let (el, az) = elevation_azimuth_deg(&x, &point);
+            assert!(el.abs() < 1e-9 && (az - expected_az).abs() < 1e-9, "{az} vs {expected_az}");
+        }
+        assert_eq!(elevation_azimuth_deg(&x, &x), (0.0, 0.0));
+    }
+}

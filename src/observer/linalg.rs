@@ -1,0 +1,156 @@
+//! Small fixed-size linear-algebra helpers the engine needs and nalgebra does not offer:
+//! a square-root factor of a symmetric positive *semi*-definite matrix, and symmetrisation.
+//!
+//! Everything here is allocation-free and works on `SMatrix<f64, N, N>`.
+
+use nalgebra::{SMatrix, SVector};
+
+/// Square N×N matrix of `f64`.
+pub type Matrix<const N: usize> = SMatrix<f64, N, N>;
+/// Column N-vector of `f64`.
+pub type Vector<const N: usize> = SVector<f64, N>;
+
+/// `(M + Mᵀ)/2`: removes the round-off asymmetry every product of symmetric factors picks up.
+pub fn symmetrize<const N: usize>(m: &Matrix<N>) -> Matrix<N> {
+    (m + m.transpose()) * 0.5
+}
+
+/// A factor `L` with `M = L Lᵀ` for a symmetric positive semi-definite `M`.
+///
+/// Outer-product Cholesky with diagonal pivoting: each step takes the largest remaining
+/// diagonal, so a rank-deficient `M` (no information in some direction, zero process noise
+/// on some component) yields zero columns instead of a failed factorisation. Diagonals at or
+/// below `N·ε·max diag` are treated as zero, as are negative ones produced by round-off.
+/// `L` is not triangular (the pivoting permutes it); callers only need `M = L Lᵀ`.
+pub fn psd_factor<const N: usize>(m: &Matrix<N>) -> Matrix<N> {
+    let mut work = symmetrize(m);
+    let mut factor = Matrix::<N>::zeros();
+    let max_diag = (0..N).map(|i| work[(i, i)]).fold(0.0_f64, f64::max);
+    if max_diag.is_nan() || max_diag <= 0.0 || !max_diag.is_finite() {
+        return factor;
+    }
+    let threshold = (N as f64) * f64::EPSILON * max_diag;
+    let mut done = [false; N];
+    for column in 0..N {
+        let mut pivot = None;
+        let mut best = threshold;
+        for i in 0..N {
+            if !done[i] && work[(i, i)] > best {
+                best = work[(i, i)];
+                pivot = Some(i);
+            }
+        }
+        let Some(p) = pivot else { break };
+        done[p] = true;
+        let scale = 1.0 / best.sqrt();
+        let mut l = Vector::<N>::zeros();
+        for i in 0..N {
+            if !done[i] || i == p {
+                l[i] = work[(i, p)] * scale;
+            }
+        }
+        l[p] = best.sqrt();
+        // Rank-one downdate of the remaining block; the pivot row/column become exactly zero.
+        for i in 0..N {
+            for j in 0..N {
+                work[(i, j)] -= l[i] * l[j];
+            }
+        }
+        for i in 0..N {
+            work[(i, p)] = 0.0;
+            work[(p, i)] = 0.0;
+        }
+        factor.set_column(column, &l);
+    }
+    factor
+}
+
+/// Solve `S x = b` for a symmetric positive-definite `S ≥ I` (the capacitance matrices of the
+/// engine, `I + Lᵀ Γ L`, are always at least the identity, so Cholesky cannot fail on them
+/// except through non-finite input).
+pub fn spd_inverse<const N: usize>(s: &Matrix<N>) -> Option<Matrix<N>> {
+    nalgebra::Cholesky::new(symmetrize(s)).map(|c| c.inverse())
+}
+
+/// `L (I + Lᵀ M L)⁻¹ Lᵀ` for a PSD `M` and a factor `L` of a PSD matrix `A = L Lᵀ`:
+/// the symmetric, cancellation-free form of `A (I + M A)⁻¹`, the Kalman "posterior
+/// covariance" of a prior `A` combined with information `M`.
+pub fn posterior<const N: usize>(factor: &Matrix<N>, information: &Matrix<N>) -> Option<Matrix<N>> {
+    let capacitance = Matrix::<N>::identity() + factor.transpose() * information * factor;
+    let inverse = spd_inverse(&capacitance)?;
+    Some(symmetrize(&(factor * inverse * factor.transpose())))
+}
+
+/// Inverse of a general square matrix by Gauss–Jordan elimination with partial pivoting
+/// (nalgebra's LU is not available for a generic `Const<N>`). `None` if singular.
+pub fn inverse<const N: usize>(m: &Matrix<N>) -> Option<Matrix<N>> {
+    let mut a = *m;
+    let mut inv = Matrix::<N>::identity();
+    for col in 0..N {
+        let (pivot, value) = (col..N)
+            .map(|r| (r, a[(r, col)].abs()))
+            .fold((col, -1.0), |best, cand| if cand.1 > best.1 { cand } else { best });
+        if value.is_nan() || value <= 0.0 || !value.is_finite() {
+            return None;
+        }
+        a.swap_rows(col, pivot);
+        inv.swap_rows(col, pivot);
+        let d = 1.0 / a[(col, col)];
+        for j in 0..N {
+            a[(col, j)] *= d;
+            inv[(col, j)] *= d;
+        }
+        for r in 0..N {
+            if r != col {
+                let f = a[(r, col)];
+                if f != 0.0 {
+                    for j in 0..N {
+                        a[(r, j)] -= f * a[(col, j)];
+                        inv[(r, j)] -= f * inv[(col, j)];
+                    }
+                }
+            }
+        }
+    }
+    Some(inv)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    const TIGHT: f64 = 1e-12;
+
+    #[test]
+    fn psd_factor_reconstructs_full_rank_and_rank_deficient_matrices() {
+        let a = nalgebra::Matrix3::new(4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0);
+        let l = psd_factor(&a);
+        assert_relative_eq!(l * l.transpose(), a, epsilon = TIGHT);
+
+        let v = nalgebra::Vector3::new(1.0, -2.0, 0.5);
+        let rank_one = v * v.transpose();
+        let l = psd_factor(&rank_one);
+        assert_relative_eq!(l * l.transpose(), rank_one, epsilon = TIGHT);
+
+        let zero = nalgebra::Matrix3::<f64>::zeros();
+        assert_eq!(psd_factor(&zero), zero);
+    }
+
+    #[test]
+    fn posterior_matches_the_textbook_formula() {
+        let a = nalgebra::Matrix3::new(4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0);
+        let m = nalgebra::Matrix3::new(2.0, 0.3, 0.0, 0.3, 1.0, 0.1, 0.0, 0.1, 0.5);
+        let expected = a * (nalgebra::Matrix3::identity() + m * a).try_inverse().unwrap();
+        let got = posterior(&psd_factor(&a), &m).unwrap();
+        assert_relative_eq!(got, expected, epsilon = TIGHT);
+    }
+
+    #[test]
+    fn inverse_matches_nalgebra_and_detects_singularity() {
+        let a = nalgebra::Matrix3::new(0.0, 2.0, 1.0, 1.0, 3.0, 0.2, 4.0, 0.2, 2.0);
+        assert_relative_eq!(inverse(&a).unwrap(), a.try_inverse().unwrap(), epsilon = TIGHT);
+        let singular = nalgebra::Matrix3::new(1.0, 2.0, 3.0, 2.0, 4.0, 6.0, 0.0, 1.0, 1.0);
+        assert!(inverse(&singular).is_none());
+    }
+}

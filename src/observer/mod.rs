@@ -1,0 +1,20 @@
+//! The Riccati observer: one generic engine and the models that feed it.
+//!
+//! * [`clock_bias`] — the biased-range (GNSS pseudorange) model, paper §IV;
+//! * [`engine`] — the continuous-time observer and CRE (paper §II.B), exact over hold intervals;
+//! * [`epoch`] — the measurements of one epoch in core types;
+//! * [`reference`] — an independent adaptive integration of the same ODE, for validation;
+//! * [`tuning`] — the paper's raw tuning and the physical one.
+pub mod clock_bias;
+pub mod engine;
+pub mod epoch;
+pub mod linalg;
+pub mod reference;
+pub mod tuning;
+
+pub use clock_bias::{
+    ClockBias2, ClockBias3, ClockBiasFix, ClockBiasObserver, InitialEstimate, ModelError, Parameterisation,
+};
+pub use engine::{Dynamics, EngineError, Information, IntervalMap, RiccatiEngine};
+pub use epoch::{Epoch, Satellite};
+pub use tuning::{Form, MatrixSpec, PaperTuning, PhysicalTuning, TuningError};
