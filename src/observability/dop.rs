@@ -50,10 +50,11 @@ pub struct Dop {
 /// finite and orthonormal to [`LOCAL_FRAME_TOLERANCE`], they are `None`.
 ///
 /// Returns `None` when there are fewer than `D + 1` satellites, `D > 3`, any
-/// input is non-finite, a satellite coincides with `position` (its line of
-/// sight is undefined), or `GᵀG` is singular or conditioned worse than
-/// [`MAX_CONDITION`] — e.g. every satellite at one elevation, the pseudorange
-/// counterpart of the cone case of [`super::uniqueness`]. Never panics.
+/// input is non-finite (or a satellite's offset from `position` overflows), a
+/// satellite coincides with `position` (its line of sight is undefined), or
+/// `GᵀG` is singular or conditioned worse than [`MAX_CONDITION`] — e.g. every
+/// satellite at one elevation, the pseudorange counterpart of the cone case of
+/// [`super::uniqueness::uniqueness`]. Never panics.
 pub fn dop<const D: usize>(
     position: &SVector<f64, D>,
     satellites: &[SVector<f64, D>],
@@ -68,14 +69,21 @@ pub fn dop<const D: usize>(
     }
     for z in satellites {
         let line_of_sight = z - position;
-        let range_m = line_of_sight.norm();
-        // Also catches non-finite satellites: their range is NaN or infinite.
-        if !(range_m.is_finite() && range_m > 0.0) {
+        // A non-finite satellite, or one whose offset overflows, is unusable.
+        if !line_of_sight.iter().all(|v| v.is_finite()) {
             return None;
         }
+        // Normalise by the largest component first so `norm()` can neither
+        // overflow nor underflow; zero means the satellite is at `position`.
+        let largest = line_of_sight.amax();
+        if largest == 0.0 {
+            return None;
+        }
+        let direction = line_of_sight / largest;
+        let direction = direction / direction.norm();
         let mut row = Vector4::<f64>::zeros();
         for k in 0..D {
-            row[k] = -line_of_sight[k] / range_m;
+            row[k] = -direction[k];
         }
         row[CLOCK] = 1.0;
         normal += row * row.transpose();
@@ -181,6 +189,13 @@ mod tests {
             textbook_enu_directions().iter().map(|e| receiver + rotation.transpose() * (RANGE_M * e)).collect();
         let got = dop(&receiver, &sats, Some(&rotation)).unwrap();
         check_dop("ECEF with ENU frame", &got, &textbook_expected());
+
+        // Extreme but finite scales give the same values: only directions count.
+        for factor in [1e-300, 1e300] {
+            let scaled = textbook_enu_directions().map(|e| factor * e);
+            let got = dop(&Vector3::zeros(), &scaled, Some(&Matrix3::identity())).unwrap();
+            check_dop("extreme scale", &got, &textbook_expected());
+        }
     }
 
     /// Independent formula: GᵀG built row by row in a dynamic matrix and
@@ -256,6 +271,8 @@ mod tests {
         let mut at_receiver = sats.to_vec();
         at_receiver.push(x);
         assert_eq!(dop(&x, &at_receiver, None), None, "satellite at receiver");
+        let overflow = [Vector3::new(1.5e308, 0.0, 0.0); 4];
+        assert_eq!(dop(&Vector3::new(-1.5e308, 0.0, 0.0), &overflow, None), None, "overflow");
 
         let four_d = [nalgebra::Vector4::<f64>::x(); 6];
         assert_eq!(dop(&nalgebra::Vector4::zeros(), &four_d, None), None, "D = 4");

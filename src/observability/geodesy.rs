@@ -44,9 +44,9 @@ pub struct Geodetic {
 ///
 /// Special points: on the polar axis the longitude is 0 and the latitude
 /// ±90°; at the Earth's centre the result is latitude 0, longitude 0,
-/// height −a. Within ~43 km of the centre along the equatorial plane (inside
-/// the evolute of the meridian ellipse) the geodetic latitude is not unique;
-/// one valid normal is returned.
+/// height −a. Within ~43 km of the centre (inside the evolute of the meridian
+/// ellipse, `e²a` across) several normals pass through a point and the
+/// geodetic latitude is not unique; one of them is returned.
 pub fn ecef_to_geodetic(ecef: &Vector3<f64>) -> Geodetic {
     let p = ecef.x.hypot(ecef.y);
     let z = ecef.z.abs();
@@ -58,8 +58,8 @@ pub fn ecef_to_geodetic(ecef: &Vector3<f64>) -> Geodetic {
     let mut phi = beta;
     for _ in 0..MAX_ITERATIONS {
         let (sin_b, cos_b) = beta.sin_cos();
-        // max(0): deep inside the Earth near the axis the denominator turns
-        // negative and atan2 would leave [0, π/2]; 0 picks the polar normal.
+        // max(0): near the centre the denominator turns negative and atan2
+        // would leave [0, π/2]; clamping keeps φ a valid normal's latitude.
         let next = (z + EP2 * WGS84_B_M * sin_b.powi(3)).atan2((p - E2 * WGS84_A_M * cos_b.powi(3)).max(0.0));
         let moved = (next - phi).abs();
         phi = next;

@@ -1,11 +1,13 @@
 //! Observability diagnostics: whether a geometry determines the position at
 //! all, and how well. Pure math, no I/O, no clock, no serde.
 //!
-//! - [`uniqueness`]: the static uniqueness test of paper Lemma "proposition",
+//! - [`uniqueness`](mod@uniqueness): the static uniqueness test of paper Lemma "proposition",
 //!   item 1 (least squares on `G w = Δd` with faer), cross-checked by the
 //!   static observability matrix `M` of the appendix (DESIGN.md §3).
-//! - [`dop`]: the classical GNSS dilutions of precision (DESIGN.md §4).
+//! - [`dop`](mod@dop): the classical GNSS dilutions of precision (DESIGN.md §4).
 //! - [`geodesy`]: WGS-84 ECEF ⇄ geodetic, ENU frames, elevation/azimuth.
+//! - [`conditioning`]: spectrum and condition of the Riccati `P`, and the
+//!   eq. (dV) rate bound (DESIGN.md §4).
 
 pub mod conditioning;
 pub mod dop;

@@ -24,9 +24,9 @@ use std::fmt;
 /// Numerical rank threshold of `G`: `σᵢ` counts iff `σᵢ > RANK_TOLERANCE · σ₁`.
 ///
 /// Round-off puts the singular values of an exactly rank-deficient `G` near
-/// `1e-16 · σ₁`; genuinely non-coplanar layouts, even GNSS ones where the
-/// satellites subtend a few tens of degrees, stay above `1e-3 · σ₁`. `1e-9`
-/// sits far from both.
+/// `1e-16 · σ₁`; the random non-coplanar layouts of this file's tests (rooms
+/// and GNSS, where the satellites subtend a few tens of degrees) stay above
+/// `4e-3 · σ₁`. `1e-9` sits far from both.
 pub const RANK_TOLERANCE: f64 = 1e-9;
 
 /// Threshold on [`UniquenessReport::observability_sigma_min`] under which the
@@ -163,7 +163,8 @@ impl UniquenessReport {
 /// from `satellites` with a common `clock_bias_m`.
 ///
 /// Verdicts, in order: [`Verdict::Insufficient`] if any input (or the
-/// tolerance) is non-finite, `D = 0`, or `l < n + 2`; [`Verdict::Coplanar`] if
+/// tolerance) is non-finite, `zᵢ − x` overflows `f64`, `D = 0`, or
+/// `l < n + 2`; [`Verdict::Coplanar`] if
 /// `rank(G) < n`; [`Verdict::Ambiguous`] if
 /// `margin_m ≤ tolerance.relative · max dᵢ`; otherwise [`Verdict::Unique`].
 /// For `2 ≤ l < n + 2` with finite input the numbers are still computed.
