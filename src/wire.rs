@@ -238,9 +238,9 @@ fn one() -> f64 {
 #[serde(rename_all = "snake_case")]
 pub enum Form {
     /// The paper's continuous-time observer, data held over the interval ending at the epoch.
-    #[default]
     Hold,
-    /// Propagate between epochs, apply each epoch at its own time.
+    /// Propagate between epochs, apply each epoch at its own time (default).
+    #[default]
     ContinuousDiscrete,
 }
 
@@ -263,7 +263,7 @@ pub struct PhysicalTuning {
     /// Initial clock-bias uncertainty (m).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial_clock_sigma_m: Option<f64>,
-    /// Hold (default) or continuous–discrete.
+    /// Continuous–discrete (default) or hold.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub form: Option<Form>,
 }

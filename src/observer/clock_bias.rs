@@ -549,7 +549,7 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         Ok(())
     }
 
-    /// The paper's `l + 1` outputs and `C` (with `c = Σαz`), weighted by its `Q`:
+    /// The paper's `l + 1` outputs and `C` (with `c = Σαz` of this epoch), weighted by its `Q`:
     /// `H = CᵀQC`, `h = CᵀQy`.
     pub fn paper_information(&mut self, epoch: &Epoch<D>, t: &PaperTuning) -> Information<N> {
         let l = epoch.satellites.len();
@@ -561,6 +561,7 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             0.5 * s.range_m * s.range_m - 0.5 * z.norm_squared()
         };
         let y0: f64 = epoch.satellites.iter().enumerate().map(|(i, s)| alpha(i) * half_sq(s)).sum();
+        let c = self.paper_reference(epoch);
         self.rows.clear();
         self.outputs.clear();
         let mut first = Vector::<N>::zeros();
@@ -572,7 +573,7 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             let z = s.position - self.origin;
             let mut row = Vector::<N>::zeros();
             for j in 0..D {
-                row[j] = self.reference[j] - z[j];
+                row[j] = c[j] - z[j];
             }
             row[Self::B] = s.range_m - alpha_ybar;
             self.rows.push(row);
@@ -612,37 +613,4 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
 
 fn same_ids<const D: usize>(ids: &[String], epoch: &Epoch<D>) -> bool {
     ids.len() == epoch.satellites.len() && ids.iter().zip(&epoch.satellites).all(|(a, s)| *a == s.id)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::sim::{ScenarioConfig, generate_3d};
-
-    #[test]
-    fn probe_gps_static_cold_start() {
-        let cfg = ScenarioConfig { range_sigma_m: 0.0, ..ScenarioConfig::default_for("gps-static").unwrap() };
-        let run = generate_3d("gps-static", &cfg).unwrap();
-        let mut obs = ClockBias3::new(
-            InitialEstimate { position: nalgebra::Vector3::zeros(), clock_bias_m: 0.0 },
-            Parameterisation::Physical(PhysicalTuning {
-                position_random_walk_m2_per_s: 0.0,
-                ..PhysicalTuning::DEFAULT
-            }),
-        )
-        .unwrap();
-        for (i, e) in run.iter().enumerate() {
-            let fix = obs.process(&e.epoch).unwrap();
-            let err = (fix.position - e.truth.position).norm();
-            if i < 5 || i % 100 == 0 {
-                eprintln!(
-                    "{i} t={} l={} err={err:.3e} b={:.3} (truth {})",
-                    e.epoch.t_s,
-                    e.epoch.satellites.len(),
-                    fix.clock_bias_m,
-                    e.truth.clock_bias_m
-                );
-            }
-        }
-    }
 }

@@ -146,13 +146,17 @@ impl PhysicalTuning {
     /// Defaults for an unknown receiver: GNSS code ranges (σ 2 m), a receiver that may move
     /// slowly, a clock that may drift fast (a free-running oscillator moves b by hundreds of
     /// m/s: the random walk lets b follow it epoch by epoch), a cold start anywhere on Earth.
+    /// The continuous–discrete form is the default because holding an epoch's ranges over the
+    /// interval before it biases a moving receiver by an error first-order in the spacing
+    /// (8.8 m at 20 m/s and 1 Hz on the `gps-moving` scenario); with the epoch's mean velocity
+    /// the continuous–discrete propagation is exact.
     pub const DEFAULT: Self = Self {
         range_sigma_m: 2.0,
         position_random_walk_m2_per_s: 0.01,
         clock_random_walk_m2_per_s: 1.0e6,
         initial_position_sigma_m: 1.0e7,
         initial_clock_sigma_m: 1.0e6,
-        form: Form::Hold,
+        form: Form::ContinuousDiscrete,
     };
 
     /// Check every field.

@@ -1,1 +1,9 @@
+//! The one integration-test binary (`autotests = false`): end-to-end checks of the observer
+//! on synthetic constellations and real data, the paper parameterisation, the uniqueness
+//! test, and the command line.
 
+mod observer;
+mod paper_form;
+mod real_data;
+mod support;
+mod uniqueness;
