@@ -2,6 +2,7 @@
 //! on synthetic constellations and real data, the paper parameterisation, the uniqueness
 //! test, and the command line.
 
+mod cli;
 mod observer;
 mod paper_form;
 mod real_data;
