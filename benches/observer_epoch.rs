@@ -1,1 +1,192 @@
-fn main() {}
+//! Cost of one epoch through the observer, by number of satellites `l`.
+//!
+//! * `clock_bias/continuous_discrete/l` — the default model and form, GNSS scale;
+//! * `clock_bias/hold/l` — the paper's zero-order-hold propagation (exact, through the
+//!   Hamiltonian), GNSS scale;
+//! * `clock_bias/paper/l` — the paper's parameterisation (l + 1 outputs), a 10 m room;
+//! * `session/l` — a whole session epoch as the service and CLI run it: validation, observer,
+//!   DOPs, the faer uniqueness test, geodetic output, the JSON fix object;
+//! * `uniqueness/l` — the faer least-squares/SVD test alone.
+//!
+//! Epochs come from a ring of pre-generated noisy epochs whose times are advanced in place,
+//! so nothing but the measured call runs inside the timing loop.
+
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use nalgebra::{SVector, Vector3};
+
+use riccati_pnt::observability::{UniquenessTolerance, uniqueness};
+use riccati_pnt::observer::{
+    ClockBias3, Epoch, Form, InitialEstimate, MatrixSpec, PaperTuning, Parameterisation, PhysicalTuning, Satellite,
+};
+use riccati_pnt::session::Session;
+use riccati_pnt::sim::Rng;
+use riccati_pnt::wire;
+
+const SATELLITE_COUNTS: [usize; 4] = [4, 8, 12, 32];
+const RING: usize = 64;
+const EARTH_RADIUS_M: f64 = 6.371e6;
+const ORBIT_RADIUS_M: f64 = 2.6571e7;
+const CLOCK_BIAS_M: f64 = 12_345.0;
+
+/// A receiver on the Earth's surface and `l` satellites in its upper half-space at GPS
+/// orbit radius; ranges with 1 m noise; one epoch per second.
+fn gnss_ring(l: usize, seed: u64) -> (Vector3<f64>, Vec<Epoch<3>>) {
+    let mut rng = Rng::seed_from(seed);
+    let receiver = Vector3::new(0.6, 0.3, 0.74).normalize() * EARTH_RADIUS_M;
+    let up = receiver.normalize();
+    let satellites: Vec<Vector3<f64>> = (0..l)
+        .map(|_| {
+            loop {
+                let direction: Vector3<f64> = rng.unit_vector();
+                let sat = direction * ORBIT_RADIUS_M;
+                if (sat - receiver).normalize().dot(&up) > 0.2 {
+                    break sat;
+                }
+            }
+        })
+        .collect();
+    (receiver, ring_of(&mut rng, &receiver, &satellites, 1.0))
+}
+
+/// `l` anchors in a 10 m room around a body at its centre; 1 cm noise; 10 Hz.
+fn room_ring(l: usize, seed: u64) -> (Vector3<f64>, Vec<Epoch<3>>) {
+    let mut rng = Rng::seed_from(seed);
+    let body = Vector3::new(5.0, 5.0, 1.5);
+    let anchors: Vec<Vector3<f64>> = (0..l)
+        .map(|_| Vector3::new(rng.uniform_in(0.0, 10.0), rng.uniform_in(0.0, 10.0), rng.uniform_in(0.0, 3.0)))
+        .collect();
+    let mut epochs = ring_of(&mut rng, &body, &anchors, 0.01);
+    for (k, e) in epochs.iter_mut().enumerate() {
+        e.t_s = 0.1 * k as f64;
+    }
+    (body, epochs)
+}
+
+fn ring_of(rng: &mut Rng, body: &Vector3<f64>, sources: &[Vector3<f64>], sigma_m: f64) -> Vec<Epoch<3>> {
+    (0..RING)
+        .map(|k| Epoch {
+            t_s: k as f64,
+            velocity: None,
+            satellites: sources
+                .iter()
+                .enumerate()
+                .map(|(i, z)| Satellite {
+                    id: format!("G{i:02}"),
+                    position: *z,
+                    velocity: None,
+                    range_m: (body - z).norm() + CLOCK_BIAS_M + sigma_m * rng.gaussian(),
+                })
+                .collect(),
+        })
+        .collect()
+}
+
+/// Time `iters` epochs of `process`, advancing the ring's times in place.
+fn time_epochs(iters: u64, ring: &mut [Epoch<3>], step_s: f64, mut process: impl FnMut(&Epoch<3>)) -> Duration {
+    let mut t = ring.last().map_or(0.0, |e| e.t_s);
+    let mut elapsed = Duration::ZERO;
+    for k in 0..iters as usize {
+        t += step_s;
+        let epoch = &mut ring[k % RING];
+        epoch.t_s = t;
+        let start = Instant::now();
+        process(epoch);
+        elapsed += start.elapsed();
+    }
+    elapsed
+}
+
+fn clock_bias(c: &mut Criterion) {
+    let mut group = c.benchmark_group("clock_bias");
+    for l in SATELLITE_COUNTS {
+        for (name, form) in [("continuous_discrete", Form::ContinuousDiscrete), ("hold", Form::Hold)] {
+            group.bench_with_input(BenchmarkId::new(name, l), &l, |b, &l| {
+                let (receiver, mut ring) = gnss_ring(l, 7);
+                let tuning = PhysicalTuning { form, ..PhysicalTuning::DEFAULT };
+                let start = InitialEstimate { position: receiver, clock_bias_m: CLOCK_BIAS_M };
+                let mut observer = ClockBias3::new(start, Parameterisation::Physical(tuning)).unwrap();
+                for e in &ring {
+                    observer.process(e).unwrap();
+                }
+                b.iter_custom(|iters| {
+                    time_epochs(iters, &mut ring, 1.0, |e| {
+                        black_box(observer.process(black_box(e)).unwrap());
+                    })
+                });
+            });
+        }
+        group.bench_with_input(BenchmarkId::new("paper", l), &l, |b, &l| {
+            let (body, mut ring) = room_ring(l, 11);
+            let tuning = PaperTuning {
+                k: 1.0,
+                p0: MatrixSpec::Scalar(1.0),
+                q: MatrixSpec::Scalar(1.0),
+                v: MatrixSpec::Scalar(10.0),
+                alpha: None,
+            };
+            let start = InitialEstimate { position: body, clock_bias_m: CLOCK_BIAS_M };
+            let mut observer = ClockBias3::new(start, Parameterisation::Paper(tuning)).unwrap();
+            for e in &ring {
+                observer.process(e).unwrap();
+            }
+            b.iter_custom(|iters| {
+                time_epochs(iters, &mut ring, 0.1, |e| {
+                    black_box(observer.process(black_box(e)).unwrap());
+                })
+            });
+        });
+    }
+    group.finish();
+}
+
+fn session(c: &mut Criterion) {
+    let mut group = c.benchmark_group("session");
+    for l in SATELLITE_COUNTS {
+        group.bench_with_input(BenchmarkId::from_parameter(l), &l, |b, &l| {
+            let (_, ring) = gnss_ring(l, 7);
+            let mut ring: Vec<wire::Epoch> = ring.iter().map(|e| wire::Epoch::from_core(e, None)).collect();
+            let config: wire::SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
+            let mut session = Session::new(config).unwrap();
+            session.process_batch(&ring).unwrap();
+            let mut t = ring.last().unwrap().t;
+            b.iter_custom(|iters| {
+                let mut elapsed = Duration::ZERO;
+                for k in 0..iters as usize {
+                    t += 1.0;
+                    let epoch = &mut ring[k % RING];
+                    epoch.t = t;
+                    let start = Instant::now();
+                    black_box(session.process_batch(std::slice::from_ref(black_box(epoch))).unwrap());
+                    elapsed += start.elapsed();
+                }
+                elapsed
+            });
+        });
+    }
+    group.finish();
+}
+
+fn uniqueness_test(c: &mut Criterion) {
+    let mut group = c.benchmark_group("uniqueness");
+    for l in SATELLITE_COUNTS {
+        let (receiver, ring) = gnss_ring(l, 7);
+        let satellites: Vec<SVector<f64, 3>> = ring[0].satellites.iter().map(|s| s.position).collect();
+        group.bench_with_input(BenchmarkId::from_parameter(l), &l, |b, _| {
+            b.iter(|| {
+                black_box(uniqueness(
+                    black_box(&receiver),
+                    black_box(&satellites),
+                    CLOCK_BIAS_M,
+                    UniquenessTolerance::DEFAULT,
+                ))
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, clock_bias, session, uniqueness_test);
+criterion_main!(benches);
