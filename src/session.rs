@@ -7,7 +7,9 @@
 use nalgebra::{SMatrix, SVector, Vector3};
 
 use crate::observability::{self, UniquenessTolerance, conditioning::conditioning};
-use crate::observer::{ClockBiasObserver, InitialEstimate, ModelError, PaperTuning, Parameterisation, TuningError};
+use crate::observer::refine::{RefineTuning, RefinedFix};
+use crate::observer::supervised::SupervisedClockBias;
+use crate::observer::{InitialEstimate, ModelError, PaperTuning, Parameterisation, TuningError};
 use crate::wire::{self, FieldError, Frame, SessionConfig};
 
 /// Sources farther than this from the origin mark an Earth-fixed GNSS frame (`frame: auto`).
@@ -48,10 +50,13 @@ impl SessionError {
 }
 
 /// The observer of a session, one variant per (model, dimension).
+// The 3-D variant is ~30% larger than the 2-D one; boxing would add an allocation to every
+// batch's copy of the session for nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 enum Observer {
-    ClockBias2(ClockBiasObserver<2, 4>),
-    ClockBias3(ClockBiasObserver<3, 5>),
+    ClockBias2(SupervisedClockBias<2, 4>),
+    ClockBias3(SupervisedClockBias<3, 5>),
 }
 
 /// Counters a session keeps.
@@ -129,8 +134,38 @@ fn parameterisation(config: &SessionConfig) -> Parameterisation {
     }
 }
 
-fn build<const D: usize, const N: usize>(config: &SessionConfig) -> Result<ClockBiasObserver<D, N>, FieldError> {
-    ClockBiasObserver::<D, N>::new(initial::<D>(config)?, parameterisation(config)).map_err(|e| match e {
+/// The second stage's tuning, or `None` for the pure observer.
+fn refinement(config: &SessionConfig, parameterisation: &Parameterisation) -> Result<Option<RefineTuning>, FieldError> {
+    let r = config.refinement.clone().unwrap_or_default();
+    let (sigma, walk) = match parameterisation {
+        Parameterisation::Physical(t) => (t.range_sigma_m, t.position_random_walk_m2_per_s),
+        Parameterisation::Paper(_) => {
+            let d = crate::observer::PhysicalTuning::DEFAULT;
+            (d.range_sigma_m, d.position_random_walk_m2_per_s)
+        }
+    };
+    let enabled = r.enabled.unwrap_or(matches!(parameterisation, Parameterisation::Physical(_)));
+    if !enabled {
+        return Ok(None);
+    }
+    let mut t = RefineTuning::for_ranges(sigma, walk);
+    t.clock_random_walk_m2_per_s = r.clock_random_walk_m2_per_s.unwrap_or(t.clock_random_walk_m2_per_s);
+    t.drift_random_walk_m2_per_s3 = r.drift_random_walk_m2_per_s3.unwrap_or(t.drift_random_walk_m2_per_s3);
+    t.initial_drift_sigma_m_per_s = r.initial_drift_sigma_m_per_s.unwrap_or(t.initial_drift_sigma_m_per_s);
+    t.gate_sigmas = r.gate_sigmas.unwrap_or(t.gate_sigmas);
+    t.disagreement_floor_m = r.disagreement_floor_m.unwrap_or(t.disagreement_floor_m);
+    t.validate().map_err(|field| FieldError::new(format!("refinement.{field}"), "must be a finite positive number"))?;
+    Ok(Some(t))
+}
+
+fn build<const D: usize, const N: usize>(config: &SessionConfig) -> Result<SupervisedClockBias<D, N>, FieldError> {
+    let parameterisation = parameterisation(config);
+    // The first stage's tuning is checked first: the second stage's defaults derive from it.
+    if let Parameterisation::Physical(t) = &parameterisation {
+        t.validate().map_err(tuning_error)?;
+    }
+    let refine = refinement(config, &parameterisation)?;
+    SupervisedClockBias::<D, N>::new(initial::<D>(config)?, parameterisation, refine).map_err(|e| match e {
         ModelError::Tuning(t) => tuning_error(t),
         ModelError::BadEpoch { field, problem } => FieldError::new(field, problem),
         other => FieldError::new("", other.to_string()),
@@ -195,8 +230,8 @@ impl Session {
     /// Time of the last accepted epoch.
     pub fn last_t(&self) -> Option<f64> {
         match &self.observer {
-            Observer::ClockBias2(o) => o.last_t_s(),
-            Observer::ClockBias3(o) => o.last_t_s(),
+            Observer::ClockBias2(o) => o.first_stage().last_t_s(),
+            Observer::ClockBias3(o) => o.first_stage().last_t_s(),
         }
     }
 
@@ -219,17 +254,27 @@ impl Session {
         Ok(fixes)
     }
 
+    fn fix_context(&self, frame: Frame) -> FixContext {
+        FixContext {
+            frame,
+            uniqueness_every: self.uniqueness_every,
+            epoch_count: self.counters.epochs,
+            tolerance: self.tolerance,
+        }
+    }
+
     fn process_one(&mut self, epoch: &wire::Epoch, index: usize) -> Result<wire::Fix, SessionError> {
         let convert = |e: FieldError| SessionError::InvalidEpoch {
             code: if e.message.starts_with("expected") { "wrong_dimension" } else { "invalid_value" },
             error: e.within(&format!("epochs[{index}]")),
         };
+        let mut context = self.fix_context(self.frame);
         let fix = match &mut self.observer {
             Observer::ClockBias2(o) => {
                 let core = epoch.to_core::<2>().map_err(convert)?;
-                let fix = o.process(&core).map_err(|e| model_error(index, e))?;
-                let o = o.clone();
-                self_fix(&o, &core, fix, Frame::Local, self.uniqueness_every, self.counters.epochs, self.tolerance)
+                let (fix, refined) = o.process(&core).map_err(|e| model_error(index, e))?;
+                context.frame = Frame::Local;
+                self_fix(o, &core, fix, refined, context)
             }
             Observer::ClockBias3(o) => {
                 let core = epoch.to_core::<3>().map_err(convert)?;
@@ -237,9 +282,9 @@ impl Session {
                     let far = core.satellites.iter().all(|s| s.position.norm() > AUTO_ECEF_MIN_SOURCE_RADIUS_M);
                     self.frame = if far { Frame::Ecef } else { Frame::Local };
                 }
-                let fix = o.process(&core).map_err(|e| model_error(index, e))?;
-                let o = o.clone();
-                self_fix(&o, &core, fix, self.frame, self.uniqueness_every, self.counters.epochs, self.tolerance)
+                let (fix, refined) = o.process(&core).map_err(|e| model_error(index, e))?;
+                context.frame = self.frame;
+                self_fix(o, &core, fix, refined, context)
             }
         };
         self.counters.epochs += 1;
@@ -247,21 +292,35 @@ impl Session {
     }
 }
 
-/// Assemble the wire fix with its diagnostics.
-fn self_fix<const D: usize, const N: usize>(
-    observer: &ClockBiasObserver<D, N>,
-    epoch: &crate::observer::Epoch<D>,
-    fix: crate::observer::ClockBiasFix<D>,
+/// What the diagnostics of a fix depend on besides the observer and the epoch.
+#[derive(Clone, Copy)]
+struct FixContext {
     frame: Frame,
     uniqueness_every: u32,
     epoch_count: u64,
     tolerance: UniquenessTolerance,
+}
+
+/// Assemble the wire fix with its diagnostics. The output estimate is the second stage's when
+/// it is engaged, the first stage's otherwise; the conditioning diagnostics are always the
+/// Riccati observer's `P` (paper eq. (dV)).
+fn self_fix<const D: usize, const N: usize>(
+    observer: &SupervisedClockBias<D, N>,
+    epoch: &crate::observer::Epoch<D>,
+    fix: crate::observer::ClockBiasFix<D>,
+    refined: Option<RefinedFix<D>>,
+    context: FixContext,
 ) -> wire::Fix {
-    let cond = conditioning(observer.engine().covariance(), observer.last_process_weight());
+    let first = observer.first_stage();
+    let cond = conditioning(first.engine().covariance(), first.last_process_weight());
     let positions: Vec<SVector<f64, D>> = epoch.satellites.iter().map(|s| s.position).collect();
-    let ecef = frame == Frame::Ecef && D == 3;
+    let (position, clock_bias) = match &refined {
+        Some(r) => (r.position, r.clock_bias_m),
+        None => (fix.position, fix.clock_bias_m),
+    };
+    let ecef = context.frame == Frame::Ecef && D == 3;
     let (local, geodetic) = if ecef {
-        let p3 = Vector3::new(fix.position[0], fix.position[1], fix.position[2]);
+        let p3 = Vector3::new(position[0], position[1], position[2]);
         let g = observability::ecef_to_geodetic(&p3);
         let r = observability::enu_rotation(&g);
         let local = SMatrix::<f64, D, D>::from_fn(|i, j| r[(i, j)]);
@@ -272,33 +331,73 @@ fn self_fix<const D: usize, const N: usize>(
     } else {
         (None, None)
     };
-    let dop = observability::dop(&fix.position, &positions, local.as_ref()).map(|d| wire::Dop {
+    let dop = observability::dop(&position, &positions, local.as_ref()).map(|d| wire::Dop {
         gdop: d.gdop,
         pdop: d.pdop,
         tdop: d.tdop,
         hdop: d.hdop,
         vdop: d.vdop,
     });
-    let uniqueness = (uniqueness_every > 0 && epoch_count % u64::from(uniqueness_every) == 0).then(|| {
-        wire::Uniqueness::from_core(&observability::uniqueness(&fix.position, &positions, fix.clock_bias_m, tolerance))
-    });
+    let uniqueness = (context.uniqueness_every > 0 && context.epoch_count % u64::from(context.uniqueness_every) == 0)
+        .then(|| {
+            wire::Uniqueness::from_core(&observability::uniqueness(
+                &position,
+                &positions,
+                clock_bias,
+                context.tolerance,
+            ))
+        });
     let innovation_rms = if fix.satellites.is_empty() {
         0.0
     } else {
         (fix.satellites.iter().map(|s| s.innovation_m * s.innovation_m).sum::<f64>() / fix.satellites.len() as f64)
             .sqrt()
     };
+    let residual = |i: usize, first_stage: f64| refined.as_ref().map_or(first_stage, |r| r.residuals_m[i]);
+    let sigma = match &refined {
+        Some(r) => wire::Sigma {
+            position: (0..D).map(|j| r.position_covariance[(j, j)].max(0.0).sqrt()).collect(),
+            clock_bias: r.clock_bias_sigma_m,
+            clock_drift: Some(r.clock_drift_sigma_m_per_s),
+        },
+        None => wire::Sigma {
+            position: fix.position_sigma_m.as_slice().to_vec(),
+            clock_bias: fix.clock_bias_sigma_m,
+            clock_drift: None,
+        },
+    };
+    let refinement = observer.second_stage().map(|second| wire::RefinementDiagnostics {
+        engaged: refined.is_some(),
+        nis: refined.as_ref().map(|r| r.nis).filter(|v| v.is_finite()),
+        nis_gate: refined.as_ref().map(|r| r.nis_gate).filter(|v| v.is_finite()),
+        applied: refined.as_ref().is_some_and(|r| r.applied),
+        disagreement_m: refined.as_ref().map(|r| r.disagreement_m),
+        resets: second.resets(),
+        clock_reacquisitions: second.clock_reacquisitions(),
+        riccati_position: fix.position.as_slice().to_vec(),
+        riccati_clock_bias: fix.clock_bias_m,
+    });
     wire::Fix {
         t: fix.t_s,
-        position: fix.position.as_slice().to_vec(),
-        clock_bias: fix.clock_bias_m,
+        position: position.as_slice().to_vec(),
+        clock_bias,
+        clock_drift: refined.as_ref().map(|r| r.clock_drift_m_per_s),
+        stage: if refined.is_some() { wire::Stage::Refined } else { wire::Stage::Riccati },
+        covariance: refined
+            .as_ref()
+            .map(|r| (0..D).map(|i| (0..D).map(|j| r.position_covariance[(i, j)]).collect()).collect()),
         satellites_used: fix.satellites.iter().map(|s| s.id.clone()).collect(),
         residuals: fix
             .satellites
             .iter()
-            .map(|s| wire::Residual { id: s.id.clone(), innovation: s.innovation_m, residual: s.residual_m })
+            .enumerate()
+            .map(|(i, s)| wire::Residual {
+                id: s.id.clone(),
+                innovation: s.innovation_m,
+                residual: residual(i, s.residual_m),
+            })
             .collect(),
-        sigma: wire::Sigma { position: fix.position_sigma_m.as_slice().to_vec(), clock_bias: fix.clock_bias_sigma_m },
+        sigma,
         geodetic,
         diagnostics: wire::Diagnostics {
             p_eigen_min: cond.p_eigen_min,
@@ -306,9 +405,10 @@ fn self_fix<const D: usize, const N: usize>(
             p_condition: cond.p_condition,
             rate_bound: cond.rate_bound,
             innovation_rms,
-            scale: observer.scale_m(),
+            scale: first.scale_m(),
             dop,
             uniqueness,
+            refinement,
         },
     }
 }

@@ -325,6 +325,32 @@ pub struct DiagnosticsConfig {
     pub uniqueness_tolerance: Option<f64>,
 }
 
+/// The second stage (`"refinement"` of a session): a locally optimal filter on `(x, b, d)`
+/// supervised by the Riccati observer (`docs/refinement.md`). Every field optional.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Refinement {
+    /// On (default with physical tuning) or off (default with the paper's tuning: the pure
+    /// observer).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub enabled: Option<bool>,
+    /// Clock-bias random walk of the second stage, white frequency noise (m²/s; default 10).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock_random_walk_m2_per_s: Option<f64>,
+    /// Clock-drift random walk (m²/s³; default 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drift_random_walk_m2_per_s3: Option<f64>,
+    /// Prior σ of the drift when the stage engages (m/s; default 1000).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_drift_sigma_m_per_s: Option<f64>,
+    /// Disagreement gate between the stages in combined 1-σ (default 6).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gate_sigmas: Option<f64>,
+    /// Disagreement never counted below this distance (m; default max(100, 50 σ_ρ)).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub disagreement_floor_m: Option<f64>,
+}
+
 /// A session: which observer, on which data, tuned how.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -345,6 +371,9 @@ pub struct SessionConfig {
     /// Diagnostics settings.
     #[serde(default)]
     pub diagnostics: DiagnosticsConfig,
+    /// The second stage (default: on with physical tuning, off with the paper's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refinement: Option<Refinement>,
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -428,6 +457,45 @@ pub struct Diagnostics {
     /// Uniqueness report at the estimate (absent on epochs skipped by the cadence).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub uniqueness: Option<Uniqueness>,
+    /// The second stage (absent when the session has none).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refinement: Option<RefinementDiagnostics>,
+}
+
+/// The second stage's state at a fix.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RefinementDiagnostics {
+    /// Whether the second stage produced this fix.
+    pub engaged: bool,
+    /// Normalised innovation squared of the epoch (χ² with l dof; absent at engagement).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nis: Option<f64>,
+    /// The χ² gate `nis` was tested against.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nis_gate: Option<f64>,
+    /// Whether the epoch was applied by the second stage (false: a strike).
+    pub applied: bool,
+    /// Distance between the two stages' positions (m).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub disagreement_m: Option<f64>,
+    /// Resets by the supervisor so far.
+    pub resets: u64,
+    /// Clock re-acquisitions (common-mode range jumps, e.g. 1 ms clock steps) so far.
+    pub clock_reacquisitions: u64,
+    /// The first stage's (Riccati observer's) position (m).
+    pub riccati_position: Vec<f64>,
+    /// The first stage's clock bias (m).
+    pub riccati_clock_bias: f64,
+}
+
+/// Which stage produced a fix.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    /// The Riccati observer (paper).
+    Riccati,
+    /// The supervised second stage.
+    Refined,
 }
 
 /// Per-satellite innovation and residual.
@@ -448,6 +516,9 @@ pub struct Sigma {
     pub position: Vec<f64>,
     /// Clock bias (m).
     pub clock_bias: f64,
+    /// Clock drift (m/s; second stage only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clock_drift: Option<f64>,
 }
 
 /// Geodetic position (Earth-fixed frame only).
@@ -470,6 +541,14 @@ pub struct Fix {
     pub position: Vec<f64>,
     /// Clock bias (m).
     pub clock_bias: f64,
+    /// Clock drift (m/s), when the second stage produced the fix.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clock_drift: Option<f64>,
+    /// Which stage produced the fix.
+    pub stage: Stage,
+    /// Position covariance (m², rows), when the second stage produced the fix.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub covariance: Option<Vec<Vec<f64>>>,
     /// Ids of the satellites used.
     pub satellites_used: Vec<String>,
     /// Innovations and residuals.

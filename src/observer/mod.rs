@@ -3,6 +3,8 @@
 //! * [`clock_bias`] — the biased-range (GNSS pseudorange) model, paper §IV;
 //! * [`engine`] — the continuous-time observer and CRE (paper §II.B), exact over hold intervals;
 //! * [`epoch`] — the measurements of one epoch in core types;
+//! * [`refine`] — the supervised second stage on the original model (locally optimal);
+//! * [`supervised`] — first and second stage together, the default estimator;
 //! * [`reference`] — an independent adaptive integration of the same ODE, for validation;
 //! * [`tuning`] — the paper's raw tuning and the physical one.
 pub mod clock_bias;
@@ -10,6 +12,8 @@ pub mod engine;
 pub mod epoch;
 pub mod linalg;
 pub mod reference;
+pub mod refine;
+pub mod supervised;
 pub mod tuning;
 
 pub use clock_bias::{

@@ -6,5 +6,6 @@ mod cli;
 mod observer;
 mod paper_form;
 mod real_data;
+mod refinement;
 mod support;
 mod uniqueness;

@@ -1,6 +1,8 @@
 //! The two real GPS stations (fixtures/real, copied from shared/data/real with their README):
-//! the default session, from a cold start at the Earth's centre with zero clock bias,
-//! converges and stays near the snapshot least-squares solution of the same epochs.
+//! the default session (Riccati observer + supervised second stage), from a cold start at the
+//! Earth's centre with zero clock bias, is within 10 m in the first 3 epochs and over the last
+//! half hour no worse than the snapshot least-squares solution of the same epochs, in 3-D and
+//! horizontally; the pure paper observer (refinement off) converges too, less accurately.
 
 use riccati_pnt::session::Session;
 use riccati_pnt::wire::{self, SessionConfig};
@@ -9,24 +11,26 @@ use crate::support::{fixture, quantile, rms};
 
 struct Station {
     dir: &'static str,
-    /// Bound on the 3-D RMS error over the last half hour (m), from the measured values in
-    /// the README with a margin.
-    max_rms_3d_m: f64,
-    /// Bound on the distance to the epoch's snapshot solution after the first epochs (m).
-    max_gap_to_snapshot_m: f64,
+    /// Bound on the pure observer's 3-D RMS error over the last half hour (m), from the
+    /// measured values in the README with a margin.
+    max_riccati_rms_3d_m: f64,
+    /// The receiver clock's drift (m/s), read off the snapshot clock column.
+    drift_m_per_s: f64,
 }
 
 const STATIONS: [Station; 2] = [
-    Station { dir: "nya1_2024124", max_rms_3d_m: 4.0, max_gap_to_snapshot_m: 15.0 },
-    // The 0759 receiver's clock drifts by ~418 m/s; the default clock random walk follows it
-    // epoch by epoch, at the price of noise (README, "Real data").
-    Station { dir: "gsi0759_2005092", max_rms_3d_m: 30.0, max_gap_to_snapshot_m: 60.0 },
+    Station { dir: "nya1_2024124", max_riccati_rms_3d_m: 4.0, drift_m_per_s: 0.0 },
+    // The 0759 receiver's clock drifts by ~420 m/s; the pure observer follows it through its
+    // clock random walk, at the price of a lag that leaks into the vertical (README).
+    Station { dir: "gsi0759_2005092", max_riccati_rms_3d_m: 30.0, drift_m_per_s: 420.0 },
 ];
 
 pub struct Summary {
     pub errors_3d: Vec<f64>,
+    pub errors_horizontal: Vec<f64>,
     pub snapshot_errors_3d: Vec<f64>,
-    pub gaps_to_snapshot: Vec<f64>,
+    pub snapshot_errors_horizontal: Vec<f64>,
+    pub last_drift_m_per_s: Option<f64>,
 }
 
 fn reference_position(dir: &str) -> [f64; 3] {
@@ -55,8 +59,17 @@ fn distance(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt()
 }
 
-pub fn run_default(dir: &str) -> Summary {
-    let config: SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
+/// Horizontal error: the offset minus its component along the local vertical (geocentric
+/// up; the difference from the geodetic normal changes a metre-level error by < 1%).
+fn horizontal(offset: &[f64], reference: &[f64; 3]) -> f64 {
+    let norm = reference.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let up: Vec<f64> = reference.iter().map(|v| v / norm).collect();
+    let vertical: f64 = offset.iter().zip(&up).map(|(a, b)| a * b).sum();
+    (offset.iter().map(|v| v * v).sum::<f64>() - vertical * vertical).max(0.0).sqrt()
+}
+
+pub fn run(dir: &str, session: &str) -> Summary {
+    let config: SessionConfig = wire::decode(session).unwrap();
     let mut session = Session::new(config).unwrap();
     let text = std::fs::read_to_string(fixture(&format!("real/{dir}/epochs.jsonl"))).unwrap();
     let epochs: Vec<wire::Epoch> = text.lines().map(|l| wire::decode(l).unwrap()).collect();
@@ -64,30 +77,52 @@ pub fn run_default(dir: &str) -> Summary {
     let reference = reference_position(dir);
     let snapshots = snapshot_solutions(dir);
     assert_eq!(snapshots.len(), fixes.len());
+    let offset = |p: &[f64]| -> Vec<f64> { p.iter().zip(&reference).map(|(a, b)| a - b).collect() };
     Summary {
         errors_3d: fixes.iter().map(|f| distance(&f.position, &reference)).collect(),
+        errors_horizontal: fixes.iter().map(|f| horizontal(&offset(&f.position), &reference)).collect(),
         snapshot_errors_3d: snapshots.iter().map(|s| distance(s, &reference)).collect(),
-        gaps_to_snapshot: fixes.iter().zip(&snapshots).map(|(f, s)| distance(&f.position, s)).collect(),
+        snapshot_errors_horizontal: snapshots.iter().map(|s| horizontal(&offset(s), &reference)).collect(),
+        last_drift_m_per_s: fixes.last().and_then(|f| f.clock_drift),
+    }
+}
+
+const DEFAULT_SESSION: &str = r#"{"model": "clock_bias", "dimension": 3}"#;
+const PURE_OBSERVER_SESSION: &str = r#"{"model": "clock_bias", "dimension": 3, "refinement": {"enabled": false}}"#;
+
+#[test]
+fn default_session_beats_the_snapshot_solution_on_both_real_stations_from_a_cold_start() {
+    for station in &STATIONS {
+        let s = run(station.dir, DEFAULT_SESSION);
+        let half = s.errors_3d.len() / 2;
+        let (rms_3d, rms_h) = (rms(&s.errors_3d[half..]), rms(&s.errors_horizontal[half..]));
+        let (snap_3d, snap_h) = (rms(&s.snapshot_errors_3d[half..]), rms(&s.snapshot_errors_horizontal[half..]));
+        eprintln!(
+            "{}: 3-D RMS {rms_3d:.2} m (snapshot {snap_3d:.2}), horizontal {rms_h:.2} m (snapshot {snap_h:.2}), p95 {:.2} m, first {:.1} m",
+            station.dir,
+            quantile(&s.errors_3d[half..], 0.95),
+            s.errors_3d[0]
+        );
+        assert!(rms_3d <= snap_3d, "{}: 3-D RMS {rms_3d} m > snapshot {snap_3d} m", station.dir);
+        assert!(rms_h <= snap_h, "{}: horizontal RMS {rms_h} m > snapshot {snap_h} m", station.dir);
+        for (k, e) in s.errors_3d[..3].iter().enumerate() {
+            assert!(*e < 10.0, "{}: fix {k} is {e} m off", station.dir);
+        }
+        let drift = s.last_drift_m_per_s.expect("the second stage reports the drift");
+        assert!((drift - station.drift_m_per_s).abs() < 5.0, "{}: drift {drift} m/s", station.dir);
     }
 }
 
 #[test]
-fn default_session_converges_on_both_real_stations_from_a_cold_start() {
+fn pure_observer_converges_on_both_real_stations_from_a_cold_start() {
     for station in &STATIONS {
-        let s = run_default(station.dir);
+        let s = run(station.dir, PURE_OBSERVER_SESSION);
         let half = s.errors_3d.len() / 2;
         let rms_3d = rms(&s.errors_3d[half..]);
-        eprintln!(
-            "{}: 3-D RMS {rms_3d:.2} m (snapshot {:.2} m), p95 {:.2} m, first {:.1} m",
-            station.dir,
-            rms(&s.snapshot_errors_3d[half..]),
-            quantile(&s.errors_3d[half..], 0.95),
-            s.errors_3d[0]
-        );
-        assert!(rms_3d < station.max_rms_3d_m, "{}: 3-D RMS {rms_3d} m", station.dir);
-        let worst_gap = s.gaps_to_snapshot[3..].iter().cloned().fold(0.0, f64::max);
-        assert!(worst_gap < station.max_gap_to_snapshot_m, "{}: {worst_gap} m from the snapshot", station.dir);
+        eprintln!("{} (pure observer): 3-D RMS {rms_3d:.2} m", station.dir);
+        assert!(rms_3d < station.max_riccati_rms_3d_m, "{}: 3-D RMS {rms_3d} m", station.dir);
         // A cold start 6 400 km away is gone after the first epoch.
         assert!(s.errors_3d[0] < 1000.0, "{}: first fix {} m off", station.dir, s.errors_3d[0]);
+        assert!(s.last_drift_m_per_s.is_none(), "the pure observer has no drift state");
     }
 }

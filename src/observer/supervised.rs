@@ -1,0 +1,53 @@
+//! The default clock-bias estimator: the Riccati observer (first stage, global) with the
+//! locally optimal filter of [`super::refine`] (second stage) supervised by it.
+
+use super::clock_bias::{ClockBiasFix, ClockBiasObserver, InitialEstimate, ModelError, Parameterisation};
+use super::epoch::Epoch;
+use super::refine::{FirstStage, LocalFilter, RefineTuning, RefinedFix};
+
+/// First stage plus optional second stage, `N = D + 2` for both.
+#[derive(Clone, Debug)]
+pub struct SupervisedClockBias<const D: usize, const N: usize> {
+    first: ClockBiasObserver<D, N>,
+    second: Option<LocalFilter<D, N>>,
+}
+
+impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
+    /// The first stage alone (`refine: None`: the pure paper observer) or with a second stage.
+    pub fn new(
+        initial: InitialEstimate<D>,
+        parameterisation: Parameterisation,
+        refine: Option<RefineTuning>,
+    ) -> Result<Self, ModelError> {
+        Ok(Self { first: ClockBiasObserver::new(initial, parameterisation)?, second: refine.map(LocalFilter::new) })
+    }
+
+    /// The first stage.
+    pub fn first_stage(&self) -> &ClockBiasObserver<D, N> {
+        &self.first
+    }
+
+    /// The second stage, if configured.
+    pub fn second_stage(&self) -> Option<&LocalFilter<D, N>> {
+        self.second.as_ref()
+    }
+
+    /// One epoch through both stages. The first stage's fix always; the second's when it is
+    /// engaged (then it is the output).
+    pub fn process(&mut self, epoch: &Epoch<D>) -> Result<(ClockBiasFix<D>, Option<RefinedFix<D>>), ModelError> {
+        let fix = self.first.process(epoch)?;
+        let Some(second) = self.second.as_mut() else { return Ok((fix, None)) };
+        let residuals: Vec<f64> = fix.satellites.iter().map(|s| s.residual_m).collect();
+        let mean = residuals.iter().sum::<f64>() / residuals.len().max(1) as f64;
+        let residual_spread_m =
+            (residuals.iter().map(|r| (r - mean) * (r - mean)).sum::<f64>() / residuals.len().max(1) as f64).sqrt();
+        let first = FirstStage {
+            position: fix.position,
+            clock_bias_m: fix.clock_bias_m,
+            position_sigma_m: fix.position_sigma_m,
+            residual_spread_m,
+        };
+        let refined = second.process(epoch, &first)?;
+        Ok((fix, refined))
+    }
+}
