@@ -163,3 +163,186 @@ fn a_clock_jump_is_absorbed_by_clock_reacquisition() {
     let worst_after = errors[60..].iter().cloned().fold(0.0, f64::max);
     assert!(worst_after < 5.0, "after the jump: {worst_after} m");
 }
+
+/// An independent textbook EKF on `[x, b, d]` (dynamic nalgebra matrices, covariance form,
+/// Joseph update), started at the truth with the true clock: the locally optimal benchmark a
+/// classical solver reaches when it is handed the answer.
+struct ReferenceEkf {
+    x: nalgebra::DVector<f64>,
+    p: nalgebra::DMatrix<f64>,
+    q: [f64; 3],
+    sigma_m: f64,
+    t: f64,
+}
+
+impl ReferenceEkf {
+    fn new(e: &SimEpoch<3>, q: [f64; 3], sigma_m: f64) -> Self {
+        let t = &e.truth;
+        let x = nalgebra::DVector::from_vec(vec![
+            t.position[0],
+            t.position[1],
+            t.position[2],
+            t.clock_bias_m,
+            t.clock_drift_m_per_s,
+        ]);
+        let p = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1.0, 1.0, 1.0, 1.0, 0.01]));
+        Self { x, p, q, sigma_m, t: e.epoch.t_s }
+    }
+
+    fn step(&mut self, e: &SimEpoch<3>) -> Vector3<f64> {
+        use nalgebra::{DMatrix, DVector};
+        let dt = e.epoch.t_s - self.t;
+        self.t = e.epoch.t_s;
+        // x += u dt; b += d dt; discretised white-noise process (exact for this model).
+        let u = e.epoch.velocity.unwrap_or_else(Vector3::zeros);
+        let mut f = DMatrix::<f64>::identity(5, 5);
+        f[(3, 4)] = dt;
+        let mut x = &f * &self.x;
+        for j in 0..3 {
+            x[j] += u[j] * dt;
+        }
+        let [qx, qb, qd] = self.q;
+        let mut qm = DMatrix::<f64>::zeros(5, 5);
+        for j in 0..3 {
+            qm[(j, j)] = qx * dt;
+        }
+        qm[(3, 3)] = qb * dt + qd * dt.powi(3) / 3.0;
+        qm[(3, 4)] = qd * dt * dt / 2.0;
+        qm[(4, 3)] = qd * dt * dt / 2.0;
+        qm[(4, 4)] = qd * dt;
+        let p = &f * &self.p * f.transpose() + qm;
+        let l = e.epoch.satellites.len();
+        let mut h = DMatrix::<f64>::zeros(l, 5);
+        let mut nu = DVector::<f64>::zeros(l);
+        for (i, s) in e.epoch.satellites.iter().enumerate() {
+            let offset = Vector3::new(x[0], x[1], x[2]) - s.position;
+            let d = offset.norm();
+            for j in 0..3 {
+                h[(i, j)] = offset[j] / d;
+            }
+            h[(i, 3)] = 1.0;
+            nu[i] = s.range_m - (d + x[3]);
+        }
+        let r = DMatrix::<f64>::identity(l, l) * (self.sigma_m * self.sigma_m);
+        let s = &h * &p * h.transpose() + &r;
+        let k = &p * h.transpose() * s.try_inverse().unwrap();
+        self.x = x + &k * nu;
+        let i_kh = DMatrix::<f64>::identity(5, 5) - &k * &h;
+        self.p = &i_kh * p * i_kh.transpose() + &k * r * k.transpose();
+        Vector3::new(self.x[0], self.x[1], self.x[2])
+    }
+}
+
+/// Moving GPS receiver (20 m/s, measured velocity), σ_ρ = 1 m, the default moving setting,
+/// 100 runs from a cold start: over the last 200 of 300 epochs the default estimator's
+/// position RMS is within 1.2× of the reference EKF's, started at the truth.
+#[test]
+fn moving_receiver_matches_an_ekf_started_at_the_truth() {
+    let tuning = PhysicalTuning { range_sigma_m: SIGMA_M, ..PhysicalTuning::DEFAULT };
+    let refine = RefineTuning::for_ranges(SIGMA_M, tuning.position_random_walk_m2_per_s);
+    let q =
+        [refine.position_random_walk_m2_per_s, refine.clock_random_walk_m2_per_s, refine.drift_random_walk_m2_per_s3];
+    let (mut ours, mut reference, mut count) = (0.0, 0.0, 0.0);
+    for seed in 0..100 {
+        let cfg = ScenarioConfig {
+            seed: 500 + seed,
+            duration_s: 299.0,
+            ..ScenarioConfig::default_for("gps-moving").unwrap()
+        };
+        let run = generate_3d("gps-moving", &cfg).unwrap();
+        let e = errors(&run, estimator(cold_start(), tuning.clone(), true));
+        let mut ekf = ReferenceEkf::new(&run[0], q, SIGMA_M);
+        for (k, epoch) in run.iter().enumerate().skip(1) {
+            let position = ekf.step(epoch);
+            if k >= 100 {
+                ours += e[k] * e[k];
+                reference += (position - epoch.truth.position).norm_squared();
+                count += 1.0;
+            }
+        }
+    }
+    let (ours, reference) = ((ours / count).sqrt(), (reference / count).sqrt());
+    eprintln!("moving: ours {ours:.3} m, reference EKF {reference:.3} m, ratio {:.3}", ours / reference);
+    assert!(ours / reference < 1.2, "{ours} m against the reference EKF's {reference} m");
+}
+
+/// The second stage's position covariance is honest: the normalised estimation error squared
+/// `eᵀP⁻¹e`, averaged over 200 runs, stays inside the two-sided 99% interval of χ²(3·200)/200
+/// at epochs 10, 50 and 100, static receiver, static setting.
+#[test]
+fn the_reported_covariance_is_consistent_with_the_errors() {
+    let at = [10usize, 50, 100];
+    let runs = 200;
+    let mut nees = [0.0; 3];
+    for seed in 0..runs {
+        let run = static_run(3000 + seed, 100);
+        let mut estimator = estimator(cold_start(), static_tuning(SIGMA_M), true);
+        for (k, e) in run.iter().enumerate() {
+            let (_, refined) = estimator.process(&e.epoch).unwrap();
+            if let Some(slot) = at.iter().position(|&n| n == k + 1) {
+                let r = refined.expect("engaged");
+                let error = r.position - e.truth.position;
+                nees[slot] += error.dot(&(r.position_covariance.try_inverse().unwrap() * error)) / runs as f64;
+            }
+        }
+    }
+    // χ²(600): mean 600, σ √1200; ±2.576σ, divided by the 200 runs.
+    let (low, high) = ((600.0 - 2.576 * 1200f64.sqrt()) / 200.0, (600.0 + 2.576 * 1200f64.sqrt()) / 200.0);
+    for (n, value) in at.iter().zip(nees) {
+        eprintln!("epoch {n}: mean NEES {value:.3} (99% interval {low:.2}..{high:.2})");
+        assert!((low..high).contains(&value), "epoch {n}: mean NEES {value}");
+    }
+}
+
+/// Near-field anchors keep their accuracy: on the room scenarios the default estimator ends at
+/// least as close to the truth as the pure observer.
+#[test]
+fn near_field_layouts_keep_their_accuracy() {
+    for name in ["room-static", "room-moving"] {
+        let cfg = ScenarioConfig { seed: 9, ..ScenarioConfig::default_for(name).unwrap() };
+        let run = generate_3d(name, &cfg).unwrap();
+        let tuning = PhysicalTuning {
+            range_sigma_m: cfg.range_sigma_m,
+            initial_position_sigma_m: 100.0,
+            initial_clock_sigma_m: 10.0,
+            ..PhysicalTuning::DEFAULT
+        };
+        let start = InitialEstimate { position: Vector3::zeros(), clock_bias_m: 0.0 };
+        let half = run.len() / 2;
+        let refined = crate::support::rms(&errors(&run, estimator(start.clone(), tuning.clone(), true))[half..]);
+        let pure = crate::support::rms(&errors(&run, estimator(start, tuning, false))[half..]);
+        eprintln!("{name}: refined RMS {refined:.4} m, pure observer {pure:.4} m");
+        assert!(refined <= pure * 1.05, "{name}: {refined} m against the pure observer's {pure} m");
+    }
+}
+
+/// Four satellites frozen in place: the pseudorange equations have a second (mirror) solution
+/// and the static uniqueness condition cannot hold. Every fix says so instead of presenting
+/// itself as unique.
+#[test]
+fn four_satellites_are_flagged_not_silently_trusted() {
+    use riccati_pnt::session::Session;
+    use riccati_pnt::wire;
+    let run = static_run(5, 30);
+    let frozen: Vec<_> = run[0].epoch.satellites[..4].to_vec();
+    let epochs: Vec<wire::Epoch> = run
+        .iter()
+        .map(|e| {
+            let mut epoch = e.epoch.clone();
+            epoch.satellites = frozen
+                .iter()
+                .map(|s| riccati_pnt::observer::Satellite {
+                    range_m: (e.truth.position - s.position).norm() + e.truth.clock_bias_m,
+                    ..s.clone()
+                })
+                .collect();
+            wire::Epoch::from_core(&epoch, None)
+        })
+        .collect();
+    let config: wire::SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
+    let fixes = Session::new(config).unwrap().process_batch(&epochs).unwrap();
+    for fix in &fixes {
+        let verdict = &fix.diagnostics.uniqueness.as_ref().unwrap().verdict;
+        assert_ne!(verdict, "unique", "t = {}: four satellites reported unique", fix.t);
+    }
+}
