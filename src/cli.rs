@@ -3,10 +3,12 @@
 
 use std::io::{BufRead, BufWriter, Read, Write};
 use std::path::PathBuf;
+use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
+use riccati_pnt::server::{self, auth::Token, limits};
 use riccati_pnt::session::Session;
 use riccati_pnt::sim::{self, ScenarioConfig};
 use riccati_pnt::wire::{self, CheckQuery, SessionConfig};
@@ -23,12 +25,9 @@ pub struct Cli {
 /// Subcommands.
 #[derive(Subcommand, Debug)]
 pub enum Command {
-    /// Run the HTTP + WebSocket service.
-    Serve {
-        /// Address to listen on.
-        #[arg(long, default_value = "127.0.0.1:8080")]
-        addr: String,
-    },
+    /// Run the HTTP + WebSocket service (docs/service.md). The admin token for listing
+    /// sessions, if wanted, comes from the environment variable RICCATI_PNT_ADMIN_TOKEN.
+    Serve(ServeArgs),
     /// Run a session over epochs (JSON lines, file or stdin) and print one fix per epoch.
     Solve {
         /// Session object (JSON).
@@ -72,6 +71,68 @@ pub enum Command {
     },
 }
 
+/// Flags of `serve`: the address and every limit (defaults and reasons: docs/service.md).
+#[derive(clap::Args, Debug)]
+pub struct ServeArgs {
+    /// Address to listen on (port 0 picks a free one).
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    pub addr: String,
+    /// Largest request body or WebSocket message (bytes).
+    #[arg(long, default_value_t = limits::DEFAULT_MAX_BODY_BYTES)]
+    pub max_body_bytes: usize,
+    /// Most epochs in one batch.
+    #[arg(long, default_value_t = limits::DEFAULT_MAX_EPOCHS_PER_BATCH)]
+    pub max_epochs_per_batch: usize,
+    /// Most satellites in one epoch (and in one uniqueness query).
+    #[arg(long, default_value_t = limits::DEFAULT_MAX_SATELLITES_PER_EPOCH)]
+    pub max_satellites_per_epoch: usize,
+    /// Fixes kept per session for GET .../fixes.
+    #[arg(long, default_value_t = limits::DEFAULT_HISTORY_LEN)]
+    pub history_len: usize,
+    /// Fixes queued per session for WebSocket subscribers before a slow one lags.
+    #[arg(long, default_value_t = limits::DEFAULT_STREAM_CAPACITY)]
+    pub stream_capacity: usize,
+    /// Sessions held at once.
+    #[arg(long, default_value_t = limits::DEFAULT_MAX_SESSIONS)]
+    pub max_sessions: usize,
+    /// Most fixes one GET .../fixes returns.
+    #[arg(long, default_value_t = limits::DEFAULT_MAX_FIXES_PER_PAGE)]
+    pub max_fixes_per_page: usize,
+    /// A WebSocket send blocked this long closes the socket (seconds).
+    #[arg(long, default_value_t = limits::DEFAULT_WS_SEND_TIMEOUT.as_secs_f64())]
+    pub ws_send_timeout_s: f64,
+    /// How long shutdown waits for connections and WebSockets to close (seconds).
+    #[arg(long, default_value_t = limits::DEFAULT_SHUTDOWN_GRACE.as_secs_f64())]
+    pub shutdown_grace_s: f64,
+    /// Kernel send buffer per connection (bytes); absent: the kernel's autotuning.
+    #[arg(long)]
+    pub tcp_send_buffer_bytes: Option<usize>,
+}
+
+impl ServeArgs {
+    /// The server configuration these flags (and the environment's admin token) describe.
+    pub fn config(&self) -> Result<server::Config> {
+        let seconds = |name: &str, s: f64| {
+            Duration::try_from_secs_f64(s)
+                .map_err(|_| anyhow::anyhow!("--{name} must be a non-negative number of seconds"))
+        };
+        let limits = server::Limits {
+            max_body_bytes: self.max_body_bytes,
+            max_epochs_per_batch: self.max_epochs_per_batch,
+            max_satellites_per_epoch: self.max_satellites_per_epoch,
+            history_len: self.history_len,
+            stream_capacity: self.stream_capacity,
+            max_sessions: self.max_sessions,
+            max_fixes_per_page: self.max_fixes_per_page,
+            ws_send_timeout: seconds("ws-send-timeout-s", self.ws_send_timeout_s)?,
+            shutdown_grace: seconds("shutdown-grace-s", self.shutdown_grace_s)?,
+            tcp_send_buffer_bytes: self.tcp_send_buffer_bytes,
+        };
+        let admin_token = std::env::var(server::ADMIN_TOKEN_ENV).ok().filter(|t| !t.is_empty()).map(Token::from_secret);
+        Ok(server::Config { addr: self.addr.clone(), limits, admin_token })
+    }
+}
+
 fn open_input(path: Option<&PathBuf>) -> Result<Box<dyn BufRead>> {
     Ok(match path {
         Some(p) => Box::new(std::io::BufReader::new(
@@ -90,7 +151,7 @@ fn read_all(path: Option<&PathBuf>) -> Result<String> {
 /// Run the CLI.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Serve { addr } => crate::serve(&addr),
+        Command::Serve(args) => crate::serve(args),
         Command::Solve { session, epochs } => solve(&session, epochs.as_ref()),
         Command::Simulate { scenario, list, seed, duration_s, rate_hz, sigma_m, clock_bias_m, clock_drift_m_per_s } => {
             if list {

@@ -1,6 +1,7 @@
 //! riccati-pnt
 pub mod observability;
 pub mod observer;
+pub mod server;
 pub mod session;
 pub mod sim;
 pub mod wire;

@@ -21,7 +21,8 @@ fn main() -> std::process::ExitCode {
     }
 }
 
-/// `serve` arrives with the service (issue: HTTP + WebSocket service).
-fn serve(_addr: &str) -> anyhow::Result<()> {
-    anyhow::bail!("the `serve` command is not available yet")
+/// `riccati-pnt serve`: run the service until SIGINT/SIGTERM.
+fn serve(args: cli::ServeArgs) -> anyhow::Result<()> {
+    riccati_pnt::server::serve_until_signal(args.config()?)?;
+    Ok(())
 }

@@ -7,5 +7,6 @@ mod observer;
 mod paper_form;
 mod real_data;
 mod refinement;
+mod server;
 mod support;
 mod uniqueness;

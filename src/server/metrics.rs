@@ -1,0 +1,208 @@
+//! Counters and the epoch-time histogram behind `GET /metrics`, written in the Prometheus text
+//! format by hand (a dozen lines do not need a crate). Everything is an atomic or a short
+//! std-mutex section, so recording never waits on anything slow.
+
+use std::collections::BTreeMap;
+use std::fmt::Write;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
+use std::time::Duration;
+
+/// Upper bounds (s) of the epoch-processing histogram: from the 10 µs of a small local epoch to
+/// the 50 ms no epoch should ever need; anything slower lands in `+Inf`.
+const EPOCH_SECONDS_BUCKETS: [f64; 12] =
+    [1e-5, 2.5e-5, 5e-5, 1e-4, 2.5e-4, 5e-4, 1e-3, 2.5e-3, 5e-3, 1e-2, 2.5e-2, 5e-2];
+
+/// A fixed-bucket histogram.
+#[derive(Debug, Default)]
+struct Histogram {
+    /// Non-cumulative counts; the last one is `+Inf`.
+    counts: [AtomicU64; EPOCH_SECONDS_BUCKETS.len() + 1],
+    sum_ns: AtomicU64,
+    count: AtomicU64,
+}
+
+impl Histogram {
+    /// Record `n` observations of `each`.
+    fn observe_n(&self, each: Duration, n: u64) {
+        let seconds = each.as_secs_f64();
+        let bucket = EPOCH_SECONDS_BUCKETS.iter().position(|b| seconds <= *b).unwrap_or(EPOCH_SECONDS_BUCKETS.len());
+        self.counts[bucket].fetch_add(n, Relaxed);
+        self.sum_ns.fetch_add(u64::try_from(each.as_nanos()).unwrap_or(u64::MAX).saturating_mul(n), Relaxed);
+        self.count.fetch_add(n, Relaxed);
+    }
+}
+
+/// The service's metrics. One per [`super::AppState`], so tests running servers side by side do
+/// not see each other's counts.
+#[derive(Debug, Default)]
+pub struct Metrics {
+    sessions_created: AtomicU64,
+    sessions_deleted: AtomicU64,
+    batches: AtomicU64,
+    epochs: AtomicU64,
+    fixes_streamed: AtomicU64,
+    ws_connections: AtomicU64,
+    ws_open: AtomicU64,
+    ws_lagged: AtomicU64,
+    ws_missed_fixes: AtomicU64,
+    ws_send_timeouts: AtomicU64,
+    // Codes are a closed set of `&'static str`, so the map stays a few entries long.
+    rejected: Mutex<BTreeMap<&'static str, u64>>,
+    epoch_seconds: Histogram,
+}
+
+impl Metrics {
+    /// A session was created.
+    pub fn session_created(&self) {
+        self.sessions_created.fetch_add(1, Relaxed);
+    }
+
+    /// A session was deleted.
+    pub fn session_deleted(&self) {
+        self.sessions_deleted.fetch_add(1, Relaxed);
+    }
+
+    /// A batch of `epochs` epochs was applied in `elapsed`. Timing is per batch, so each epoch is
+    /// recorded with the batch's mean time per epoch.
+    pub fn batch_applied(&self, epochs: usize, elapsed: Duration) {
+        let n = epochs as u64;
+        self.batches.fetch_add(1, Relaxed);
+        self.epochs.fetch_add(n, Relaxed);
+        if n > 0 {
+            self.epoch_seconds.observe_n(elapsed / u32::try_from(n).unwrap_or(u32::MAX), n);
+        }
+    }
+
+    /// A request or WebSocket message was refused with `code`.
+    pub fn rejected(&self, code: &'static str) {
+        let mut map = self.rejected.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        *map.entry(code).or_default() += 1;
+    }
+
+    /// A fix was sent to one subscriber.
+    pub fn fix_streamed(&self, n: u64) {
+        self.fixes_streamed.fetch_add(n, Relaxed);
+    }
+
+    /// A WebSocket opened.
+    pub fn ws_opened(&self) {
+        self.ws_connections.fetch_add(1, Relaxed);
+        self.ws_open.fetch_add(1, Relaxed);
+    }
+
+    /// A WebSocket closed.
+    pub fn ws_closed(&self) {
+        self.ws_open.fetch_sub(1, Relaxed);
+    }
+
+    /// A subscriber lagged and `missed` fixes were dropped for it.
+    pub fn ws_lagged(&self, missed: u64) {
+        self.ws_lagged.fetch_add(1, Relaxed);
+        self.ws_missed_fixes.fetch_add(missed, Relaxed);
+    }
+
+    /// A WebSocket was closed because a send timed out.
+    pub fn ws_send_timeout(&self) {
+        self.ws_send_timeouts.fetch_add(1, Relaxed);
+    }
+
+    /// The Prometheus text exposition (format 0.0.4).
+    pub fn render(&self, sessions: usize) -> String {
+        let mut out = String::with_capacity(4096);
+        let mut metric = |name: &str, kind: &str, help: &str, value: u64| {
+            let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}");
+        };
+        metric("riccati_pnt_sessions", "gauge", "Observer sessions held.", sessions as u64);
+        metric(
+            "riccati_pnt_sessions_created_total",
+            "counter",
+            "Sessions created.",
+            self.sessions_created.load(Relaxed),
+        );
+        metric(
+            "riccati_pnt_sessions_deleted_total",
+            "counter",
+            "Sessions deleted.",
+            self.sessions_deleted.load(Relaxed),
+        );
+        metric(
+            "riccati_pnt_batches_processed_total",
+            "counter",
+            "Measurement batches applied.",
+            self.batches.load(Relaxed),
+        );
+        metric("riccati_pnt_epochs_processed_total", "counter", "Epochs applied.", self.epochs.load(Relaxed));
+        metric(
+            "riccati_pnt_fixes_streamed_total",
+            "counter",
+            "Fixes sent to WebSocket subscribers (one per fix per subscriber).",
+            self.fixes_streamed.load(Relaxed),
+        );
+        metric("riccati_pnt_websockets_open", "gauge", "WebSockets open.", self.ws_open.load(Relaxed));
+        metric("riccati_pnt_websockets_total", "counter", "WebSockets opened.", self.ws_connections.load(Relaxed));
+        metric(
+            "riccati_pnt_websocket_lagged_total",
+            "counter",
+            "Lag notices sent to slow subscribers.",
+            self.ws_lagged.load(Relaxed),
+        );
+        metric(
+            "riccati_pnt_websocket_missed_fixes_total",
+            "counter",
+            "Fixes dropped for slow subscribers.",
+            self.ws_missed_fixes.load(Relaxed),
+        );
+        metric(
+            "riccati_pnt_websocket_send_timeouts_total",
+            "counter",
+            "WebSockets closed because a send timed out.",
+            self.ws_send_timeouts.load(Relaxed),
+        );
+
+        let _ = writeln!(
+            out,
+            "# HELP riccati_pnt_rejected_requests_total Requests and WebSocket messages refused, by reason."
+        );
+        let _ = writeln!(out, "# TYPE riccati_pnt_rejected_requests_total counter");
+        for (code, n) in self.rejected.lock().unwrap_or_else(std::sync::PoisonError::into_inner).iter() {
+            let _ = writeln!(out, "riccati_pnt_rejected_requests_total{{reason=\"{code}\"}} {n}");
+        }
+
+        let name = "riccati_pnt_epoch_processing_seconds";
+        let h = &self.epoch_seconds;
+        let _ = writeln!(out, "# HELP {name} Time to apply one epoch (batch time / epochs of the batch).");
+        let _ = writeln!(out, "# TYPE {name} histogram");
+        let mut cumulative = 0;
+        for (i, count) in h.counts.iter().enumerate() {
+            cumulative += count.load(Relaxed);
+            let le = EPOCH_SECONDS_BUCKETS.get(i).map_or("+Inf".to_string(), |b| format!("{b}"));
+            let _ = writeln!(out, "{name}_bucket{{le=\"{le}\"}} {cumulative}");
+        }
+        let _ = writeln!(out, "{name}_sum {}", h.sum_ns.load(Relaxed) as f64 * 1e-9);
+        let _ = writeln!(out, "{name}_count {}", h.count.load(Relaxed));
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn histogram_is_cumulative_and_counts_rejections() {
+        let m = Metrics::default();
+        m.batch_applied(4, Duration::from_micros(80)); // 20 µs each
+        m.batch_applied(1, Duration::from_secs(1));
+        m.rejected("invalid_json");
+        m.rejected("invalid_json");
+        let text = m.render(3);
+        assert!(text.contains("riccati_pnt_sessions 3\n"));
+        assert!(text.contains("riccati_pnt_epochs_processed_total 5\n"));
+        assert!(text.contains("riccati_pnt_epoch_processing_seconds_bucket{le=\"0.00001\"} 0\n"), "{text}");
+        assert!(text.contains("riccati_pnt_epoch_processing_seconds_bucket{le=\"0.000025\"} 4\n"), "{text}");
+        assert!(text.contains("riccati_pnt_epoch_processing_seconds_bucket{le=\"+Inf\"} 5\n"));
+        assert!(text.contains("riccati_pnt_epoch_processing_seconds_count 5\n"));
+        assert!(text.contains("riccati_pnt_rejected_requests_total{reason=\"invalid_json\"} 2\n"));
+    }
+}

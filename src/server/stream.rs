@@ -1,0 +1,242 @@
+//! `GET /v1/sessions/{id}/stream`: one WebSocket task per subscriber. It forwards every new fix
+//! of the session, applies batches the client sends on the same socket, and closes on session
+//! deletion or server shutdown (axum 0.8's graceful shutdown does not wait for upgraded
+//! connections, so each task hears the cancellation itself and the server waits on a
+//! `TaskTracker`).
+//!
+//! Fan-out is bounded: all subscribers of a session share one `broadcast` ring of
+//! `stream_capacity` fixes. A subscriber that falls further behind gets a `lagged` message with
+//! how many fixes it missed and the `t` to resync from (`GET .../fixes?after=t`), then carries
+//! on — it is never silently dropped, and it never makes the server buffer more (each send
+//! waits for the socket, with a timeout). Messages: `api/websocket.md`.
+
+use std::sync::Arc;
+
+use axum::extract::ws::{
+    CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade, rejection::WebSocketUpgradeRejection,
+};
+use axum::extract::{Path, RawQuery, State};
+use axum::http::{HeaderMap, StatusCode};
+use axum::response::Response;
+use tokio::sync::broadcast::{self, error::RecvError, error::TryRecvError};
+
+use super::AppState;
+use super::auth;
+use super::body;
+use super::error::AppError;
+use super::messages::ServerMessage;
+use super::registry::{SessionEntry, StreamedFix};
+use super::routes::{check_batch, json_list};
+use crate::wire::Batch;
+
+/// Close code for a server going down (RFC 6455 §7.4.1 "going away").
+const CLOSE_GOING_AWAY: u16 = 1001;
+/// Close code after `DELETE` of the session (normal closure: the stream has ended).
+const CLOSE_NORMAL: u16 = 1000;
+/// Close code for a message over `max_body_bytes`.
+const CLOSE_TOO_BIG: u16 = 1009;
+/// How long to wait for the peer's answering Close frame: a well-behaved client answers at
+/// once, and a silent one must not hold up shutdown.
+const CLOSE_HANDSHAKE_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// The upgrade handler: authorise (before upgrading, so a refusal is a plain HTTP `401`),
+/// subscribe (before the `101`, so nothing committed after the handshake is missed), upgrade.
+pub async fn stream(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    RawQuery(query): RawQuery,
+    headers: HeaderMap,
+    upgrade: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
+) -> Result<Response, AppError> {
+    let token = auth::websocket_token(&headers, query.as_deref());
+    let entry = state.registry().authorize(&id, token.as_deref())?;
+    let upgrade = upgrade.map_err(|r| AppError::new(r.status(), "websocket_required", r.body_text()))?;
+    let limits = state.limits();
+    let (receiver, last_t) = entry.subscribe(limits.stream_capacity);
+    let connection = state.next_connection_id();
+    // Held by the socket task until it ends: shutdown waits for every such token.
+    let tracked = state.tracker().token();
+    let upgrade = upgrade
+        .protocols([auth::WS_PROTOCOL])
+        .max_message_size(limits.max_body_bytes)
+        .max_frame_size(limits.max_body_bytes)
+        .on_failed_upgrade(|error| tracing::debug!(%error, "websocket upgrade failed"));
+    Ok(upgrade.on_upgrade(move |socket| async move {
+        let _tracked = tracked;
+        let subscriber = Subscriber { state, entry, connection, last_sent_t: last_t, receiver };
+        subscriber.run(socket, last_t).await;
+    }))
+}
+
+/// Why the socket loop stopped.
+enum Stop {
+    /// The peer closed or the connection broke.
+    Gone,
+    /// Session deleted or server shutting down: send a Close frame.
+    Closing,
+}
+
+struct Subscriber {
+    state: AppState,
+    entry: Arc<SessionEntry>,
+    connection: u64,
+    /// `t` of the last fix this socket delivered: where a lagging client resyncs from.
+    last_sent_t: Option<f64>,
+    receiver: broadcast::Receiver<StreamedFix>,
+}
+
+impl Subscriber {
+    async fn run(mut self, mut socket: WebSocket, last_t: Option<f64>) {
+        let metrics = Arc::clone(self.state.metrics());
+        metrics.ws_opened();
+        tracing::debug!(session = self.entry.id(), connection = self.connection, "subscriber connected");
+        let hello = ServerMessage::Subscribed { session: self.entry.id().to_string(), last_t };
+        let mut outcome = self.send_json(&mut socket, &hello).await;
+        while outcome.is_ok() {
+            outcome = self.step(&mut socket).await;
+        }
+        if let Err(Stop::Closing) = outcome {
+            let (code, reason) = if self.state.shutdown().is_cancelled() {
+                (CLOSE_GOING_AWAY, "server shutting down")
+            } else {
+                (CLOSE_NORMAL, "session deleted")
+            };
+            self.close(&mut socket, code, reason).await;
+        }
+        metrics.ws_closed();
+        tracing::debug!(session = self.entry.id(), connection = self.connection, "subscriber disconnected");
+    }
+
+    /// Wait for the next thing to do and do it.
+    async fn step(&mut self, socket: &mut WebSocket) -> Result<(), Stop> {
+        tokio::select! {
+            // Closing first: a busy stream must not delay shutdown.
+            biased;
+            () = self.entry.closed().cancelled() => Err(Stop::Closing),
+            incoming = socket.recv() => match incoming {
+                None => Err(Stop::Gone),
+                Some(Err(error)) => {
+                    if is_capacity_error(error) {
+                        self.close(socket, CLOSE_TOO_BIG, "message exceeds max_body_bytes").await;
+                    }
+                    Err(Stop::Gone)
+                }
+                Some(Ok(Message::Text(text))) => self.client_batch(socket, text).await,
+                Some(Ok(Message::Binary(_))) => {
+                    let error = AppError::new(StatusCode::BAD_REQUEST, "invalid_json", "send batches as text frames");
+                    self.send_error(socket, error).await
+                }
+                Some(Ok(Message::Close(_))) => Err(Stop::Gone),
+                // tungstenite answers pings itself.
+                Some(Ok(Message::Ping(_) | Message::Pong(_))) => Ok(()),
+            },
+            received = self.receiver.recv() => match received {
+                Ok(fix) => self.forward(socket, fix).await,
+                Err(RecvError::Lagged(missed)) => self.lagged(socket, missed).await,
+                // The sender lives as long as a receiver does; it cannot close under us.
+                Err(RecvError::Closed) => Err(Stop::Gone),
+            },
+        }
+    }
+
+    async fn forward(&mut self, socket: &mut WebSocket, fix: StreamedFix) -> Result<(), Stop> {
+        if fix.origin == Some(self.connection) {
+            // Already delivered in this socket's `fixes` reply.
+            return Ok(());
+        }
+        self.send(socket, Message::Text(fix.message)).await?;
+        self.last_sent_t = Some(fix.t);
+        self.state.metrics().fix_streamed(1);
+        Ok(())
+    }
+
+    async fn lagged(&mut self, socket: &mut WebSocket, missed: u64) -> Result<(), Stop> {
+        self.state.metrics().ws_lagged(missed);
+        tracing::debug!(session = self.entry.id(), connection = self.connection, missed, "subscriber lagged");
+        let message = ServerMessage::Lagged { missed, resync_from_t: self.last_sent_t };
+        self.send_json(socket, &message).await
+    }
+
+    /// A batch sent on the socket: same checks and path as `POST .../measurements`; the reply
+    /// is one `fixes` message (or an `error`), placed after every fix committed before it.
+    async fn client_batch(&mut self, socket: &mut WebSocket, text: Utf8Bytes) -> Result<(), Stop> {
+        let state = self.state.clone();
+        let decoded = body::decode::<Batch>(text.into()).await;
+        let batch = match decoded.and_then(|b| check_batch(&b.epochs, state.limits()).map(|()| b)) {
+            Ok(batch) => batch,
+            Err(error) => return self.send_error(socket, error).await,
+        };
+        let applied = self.entry.apply(batch.epochs, Some(self.connection), state.limits(), state.metrics()).await;
+        let fixes = match applied {
+            Ok(fixes) => fixes,
+            Err(error) => return self.send_error(socket, error).await,
+        };
+        // Keep the stream in commit order: forward what others committed before this batch,
+        // stopping at this batch's first fix (at most one ring's worth).
+        for _ in 0..state.limits().stream_capacity {
+            match self.receiver.try_recv() {
+                Ok(fix) if fix.origin == Some(self.connection) => break,
+                Ok(fix) => self.forward(socket, fix).await?,
+                Err(TryRecvError::Lagged(missed)) => self.lagged(socket, missed).await?,
+                Err(TryRecvError::Empty | TryRecvError::Closed) => break,
+            }
+        }
+        let reply = json_list("{\"type\":\"fixes\",\"fixes\":[", fixes.iter().map(|f| &f.fix), "]}");
+        let text = Utf8Bytes::try_from(reply).map_err(|_| Stop::Gone)?;
+        self.send(socket, Message::Text(text)).await?;
+        if let Some(last) = fixes.last() {
+            self.last_sent_t = Some(last.t);
+        }
+        Ok(())
+    }
+
+    async fn send_error(&mut self, socket: &mut WebSocket, error: AppError) -> Result<(), Stop> {
+        self.state.metrics().rejected(error.code);
+        tracing::debug!(code = error.code, message = %error.message, "websocket batch refused");
+        self.send_json(socket, &ServerMessage::Error { error: error.detail() }).await
+    }
+
+    async fn send_json(&mut self, socket: &mut WebSocket, message: &ServerMessage) -> Result<(), Stop> {
+        let text = serde_json::to_string(message).map_err(|_| Stop::Gone)?;
+        self.send(socket, Message::Text(text.into())).await
+    }
+
+    /// Send one message; waits for the socket (that is the back-pressure), up to the timeout,
+    /// and gives up at once when the session closes.
+    async fn send(&mut self, socket: &mut WebSocket, message: Message) -> Result<(), Stop> {
+        let timeout = self.state.limits().ws_send_timeout;
+        tokio::select! {
+            biased;
+            () = self.entry.closed().cancelled() => Err(Stop::Closing),
+            sent = tokio::time::timeout(timeout, socket.send(message)) => match sent {
+                Ok(Ok(())) => Ok(()),
+                Ok(Err(_)) => Err(Stop::Gone),
+                Err(_) => {
+                    self.state.metrics().ws_send_timeout();
+                    tracing::info!(session = self.entry.id(), connection = self.connection, "websocket send timed out; closing");
+                    Err(Stop::Gone)
+                }
+            },
+        }
+    }
+
+    /// Best effort: send a Close frame and wait (bounded) for the peer's, as RFC 6455 asks.
+    async fn close(&self, socket: &mut WebSocket, code: u16, reason: &'static str) {
+        let frame = Message::Close(Some(CloseFrame { code, reason: Utf8Bytes::from_static(reason) }));
+        let handshake = async {
+            socket.send(frame).await.ok()?;
+            while let Some(Ok(message)) = socket.recv().await {
+                if matches!(message, Message::Close(_)) {
+                    break;
+                }
+            }
+            Some(())
+        };
+        let _ = tokio::time::timeout(CLOSE_HANDSHAKE_TIMEOUT, handshake).await;
+    }
+}
+
+fn is_capacity_error(error: axum::Error) -> bool {
+    use tokio_tungstenite::tungstenite::Error;
+    matches!(error.into_inner().downcast_ref::<Error>(), Some(Error::Capacity(_)))
+}

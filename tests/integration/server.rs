@@ -1,0 +1,944 @@
+//! The service over real sockets: an in-process server on 127.0.0.1 port 0, reqwest for HTTP
+//! and tokio-tungstenite for WebSockets. Sessions on synthetic constellations converge over HTTP
+//! and over a socket, subscribers see the same fixes, every bad-input class gets its status, code
+//! and path, tokens are checked without revealing sessions, slow subscribers are told where to
+//! resync, and shutdown closes open sockets.
+//!
+//! Every await has a timeout, so a hang fails the test instead of blocking the run; loops are
+//! bounded; nothing asserts on wall-clock speed.
+
+use std::time::Duration;
+
+use futures_util::{SinkExt, StreamExt};
+use reqwest::StatusCode;
+use riccati_pnt::server::{self, Config, Limits, Running, auth::Token};
+use riccati_pnt::sim::{ScenarioConfig, generate_3d};
+use riccati_pnt::wire::{self, Epoch, ErrorBody, Fix};
+use serde_json::{Value, json};
+use tokio::net::TcpStream;
+use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
+use tokio_tungstenite::tungstenite::{self, Message};
+use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
+
+use crate::support::fixture;
+
+/// Bound on any single await.
+const STEP: Duration = Duration::from_secs(20);
+const ADMIN: &str = "admin-token-for-tests-0123456789";
+
+type Ws = WebSocketStream<MaybeTlsStream<TcpStream>>;
+
+async fn within<F: std::future::Future>(what: &str, future: F) -> F::Output {
+    match tokio::time::timeout(STEP, future).await {
+        Ok(v) => v,
+        Err(_) => panic!("timed out: {what}"),
+    }
+}
+
+struct Server {
+    running: Running,
+    base: String,
+    http: reqwest::Client,
+}
+
+impl Server {
+    async fn start(limits: Limits) -> Self {
+        let config =
+            Config { addr: "127.0.0.1:0".into(), limits, admin_token: Some(Token::from_secret(ADMIN.to_string())) };
+        let running = within("spawn", server::spawn(config)).await.expect("server starts");
+        let base = format!("http://{}", running.local_addr());
+        Self { running, base, http: reqwest::Client::new() }
+    }
+
+    async fn default() -> Self {
+        Self::start(Limits::DEFAULT).await
+    }
+
+    fn url(&self, path: &str) -> String {
+        format!("{}{path}", self.base)
+    }
+
+    fn ws_url(&self, path: &str) -> String {
+        format!("ws://{}{path}", self.running.local_addr())
+    }
+
+    /// Send and read the reply as (status, JSON or `null`).
+    async fn send(&self, request: reqwest::RequestBuilder) -> (StatusCode, Value) {
+        let response = within("request", request.send()).await.expect("request sent");
+        let status = response.status();
+        let text = within("body", response.text()).await.expect("body read");
+        (status, serde_json::from_str(&text).unwrap_or(Value::Null))
+    }
+
+    async fn post_json(&self, path: &str, token: Option<&str>, body: &str) -> (StatusCode, Value) {
+        let mut request =
+            self.http.post(self.url(path)).header("content-type", "application/json").body(body.to_string());
+        if let Some(token) = token {
+            request = request.bearer_auth(token);
+        }
+        self.send(request).await
+    }
+
+    async fn get(&self, path: &str, token: Option<&str>) -> (StatusCode, Value) {
+        let mut request = self.http.get(self.url(path));
+        if let Some(token) = token {
+            request = request.bearer_auth(token);
+        }
+        self.send(request).await
+    }
+
+    /// Create a session; returns (id, token).
+    async fn create(&self, session: &Value) -> (String, String) {
+        let (status, body) = self.post_json("/v1/sessions", None, &session.to_string()).await;
+        assert_eq!(status, StatusCode::CREATED, "{body}");
+        (body["id"].as_str().unwrap().to_string(), body["token"].as_str().unwrap().to_string())
+    }
+
+    /// Post epochs; the fixes on success.
+    async fn post_epochs(&self, id: &str, token: &str, epochs: &[Epoch]) -> Vec<Fix> {
+        let body = serde_json::to_string(&wire::Batch { epochs: epochs.to_vec() }).unwrap();
+        let (status, reply) = self.post_json(&format!("/v1/sessions/{id}/measurements"), Some(token), &body).await;
+        assert_eq!(status, StatusCode::OK, "{reply}");
+        serde_json::from_value::<Vec<Fix>>(reply["fixes"].clone()).unwrap()
+    }
+
+    async fn metrics(&self) -> String {
+        let response = within("metrics", self.http.get(self.url("/metrics")).send()).await.unwrap();
+        within("metrics body", response.text()).await.unwrap()
+    }
+
+    async fn stop(self) {
+        self.running.shutdown();
+        within("shutdown", self.running.join()).await.expect("clean shutdown");
+    }
+}
+
+/// The static GPS receiver, noise-free: converges below a centimetre from the Earth's centre.
+fn gps_static() -> (Vec<Epoch>, Vec<Vec<f64>>) {
+    let cfg =
+        ScenarioConfig { range_sigma_m: 0.0, duration_s: 120.0, ..ScenarioConfig::default_for("gps-static").unwrap() };
+    let run = generate_3d("gps-static", &cfg).unwrap();
+    let epochs = run.iter().map(|e| Epoch::from_core(&e.epoch, None)).collect();
+    let truth = run.iter().map(|e| e.truth.position.as_slice().to_vec()).collect();
+    (epochs, truth)
+}
+
+fn static_session() -> Value {
+    json!({"model": "clock_bias", "dimension": 3, "frame": "ecef",
+           "tuning": {"range_sigma_m": 1.0, "position_random_walk_m2_per_s": 0.0},
+           "diagnostics": {"uniqueness_every": 10}})
+}
+
+fn distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt()
+}
+
+async fn ws_connect(request: tungstenite::handshake::client::Request) -> Result<Ws, tungstenite::Error> {
+    within("ws connect", tokio_tungstenite::connect_async(request)).await.map(|(ws, _)| ws)
+}
+
+fn ws_request(url: &str, header: Option<(&str, String)>) -> tungstenite::handshake::client::Request {
+    let mut request = url.into_client_request().unwrap();
+    if let Some((name, value)) = header {
+        request
+            .headers_mut()
+            .insert(tungstenite::http::HeaderName::from_bytes(name.as_bytes()).unwrap(), value.parse().unwrap());
+    }
+    request
+}
+
+async fn subscribe(server: &Server, id: &str, token: &str) -> Ws {
+    let url = server.ws_url(&format!("/v1/sessions/{id}/stream"));
+    let mut ws = ws_connect(ws_request(&url, Some(("authorization", format!("Bearer {token}"))))).await.unwrap();
+    let hello = next_json(&mut ws).await;
+    assert_eq!(hello["type"], "subscribed", "{hello}");
+    ws
+}
+
+/// The next text message as JSON (pings and pongs skipped).
+async fn next_json(ws: &mut Ws) -> Value {
+    for _ in 0..100 {
+        match within("ws message", ws.next()).await {
+            Some(Ok(Message::Text(text))) => return serde_json::from_str(&text).unwrap(),
+            Some(Ok(Message::Ping(_) | Message::Pong(_))) => continue,
+            other => panic!("expected a text message, got {other:?}"),
+        }
+    }
+    panic!("no text message");
+}
+
+/// Read `fix` messages until `n` fixes arrived; returns them.
+async fn read_fixes(ws: &mut Ws, n: usize) -> Vec<Fix> {
+    let mut fixes = Vec::new();
+    while fixes.len() < n {
+        let message = next_json(ws).await;
+        match message["type"].as_str() {
+            Some("fix") => fixes.push(serde_json::from_value(message["fix"].clone()).unwrap()),
+            Some("fixes") => fixes.extend(serde_json::from_value::<Vec<Fix>>(message["fixes"].clone()).unwrap()),
+            _ => panic!("unexpected message {message}"),
+        }
+    }
+    fixes
+}
+
+// ---------------------------------------------------------------------------------------------
+
+#[tokio::test(flavor = "multi_thread")]
+async fn http_session_converges_and_keeps_a_bounded_history() {
+    let limits = Limits { history_len: 50, stream_capacity: 50, ..Limits::DEFAULT };
+    let server = Server::start(limits).await;
+    let (epochs, truth) = gps_static();
+    let (id, token) = server.create(&static_session()).await;
+
+    let mut fixes = Vec::new();
+    for chunk in epochs.chunks(20) {
+        fixes.extend(server.post_epochs(&id, &token, chunk).await);
+    }
+    assert_eq!(fixes.len(), epochs.len());
+    for (fix, epoch) in fixes.iter().zip(&epochs) {
+        assert_eq!(fix.t, epoch.t, "one fix per epoch, in order");
+    }
+    let last = fixes.last().unwrap();
+    let error = distance(&last.position, truth.last().unwrap());
+    assert!(error < 0.01, "final error {error} m");
+
+    let (status, info) = server.get(&format!("/v1/sessions/{id}"), Some(&token)).await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(info["counters"]["epochs"], epochs.len());
+    assert_eq!(info["counters"]["batches"], epochs.len().div_ceil(20));
+    assert_eq!(info["last_t"], json!(last.t));
+    assert_eq!(info["last_fix"]["t"], json!(last.t));
+    assert_eq!(info["config"]["frame"], "ecef");
+    assert_eq!(info["history_len"], 50);
+
+    // History: the last 50 fixes, paged by `after`.
+    let oldest = fixes[fixes.len() - 50].t;
+    let (status, page) = server.get(&format!("/v1/sessions/{id}/fixes?limit=30"), Some(&token)).await;
+    assert_eq!(status, StatusCode::OK, "{page}");
+    assert_eq!(page["fixes"].as_array().unwrap().len(), 30);
+    assert_eq!(page["more"], true);
+    assert_eq!(page["oldest_t"], json!(oldest));
+    assert_eq!(page["fixes"][0]["t"], json!(oldest));
+    let after = page["fixes"][29]["t"].as_f64().unwrap();
+    let (_, rest) = server.get(&format!("/v1/sessions/{id}/fixes?after={after}&limit=30"), Some(&token)).await;
+    let rest: Vec<Fix> = serde_json::from_value(rest["fixes"].clone()).unwrap();
+    assert_eq!(rest.len(), 20);
+    assert_eq!(rest, fixes[fixes.len() - 20..].to_vec(), "history holds exactly the fixes posted");
+
+    // The list needs the admin token.
+    let (status, list) = server.get("/v1/sessions", Some(ADMIN)).await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(list["sessions"][0]["id"], json!(id));
+    assert_eq!(list["sessions"][0]["epochs"], epochs.len());
+    for token in [None, Some(token.as_str())] {
+        let (status, body) = server.get("/v1/sessions", token).await;
+        assert_eq!((status, body["error"]["code"].as_str()), (StatusCode::UNAUTHORIZED, Some("unauthorized")));
+    }
+
+    // Delete; then the session is gone.
+    let request = server.http.delete(server.url(&format!("/v1/sessions/{id}"))).bearer_auth(&token);
+    let (status, _) = server.send(request).await;
+    assert_eq!(status, StatusCode::NO_CONTENT);
+    let (status, _) = server.get(&format!("/v1/sessions/{id}"), Some(&token)).await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
+
+    let metrics = server.metrics().await;
+    assert!(metrics.contains(&format!("riccati_pnt_epochs_processed_total {}\n", epochs.len())), "{metrics}");
+    assert!(metrics.contains("riccati_pnt_sessions 0\n"));
+    assert!(metrics.contains("riccati_pnt_rejected_requests_total{reason=\"unauthorized\"} 2\n"), "{metrics}");
+    assert!(metrics.contains(&format!("riccati_pnt_epoch_processing_seconds_count {}\n", epochs.len())));
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn websocket_subscribers_see_every_fix_and_can_post_batches() {
+    let server = Server::default().await;
+    let (epochs, truth) = gps_static();
+    let (id, token) = server.create(&static_session()).await;
+
+    // Three subscribers, one per way of carrying the token.
+    let url = server.ws_url(&format!("/v1/sessions/{id}/stream"));
+    let mut by_header = subscribe(&server, &id, &token).await;
+    let mut by_query = ws_connect(ws_request(&format!("{url}?token={token}"), None)).await.unwrap();
+    let protocols = format!("riccati-pnt.v1, bearer.{token}");
+    let mut by_protocol = ws_connect(ws_request(&url, Some(("sec-websocket-protocol", protocols)))).await.unwrap();
+    for ws in [&mut by_query, &mut by_protocol] {
+        assert_eq!(next_json(ws).await["type"], "subscribed");
+    }
+
+    // Half the epochs over HTTP, half as messages on `by_header`'s socket.
+    let (http_part, ws_part) = epochs.split_at(epochs.len() / 2);
+    let mut posted = Vec::new();
+    for chunk in http_part.chunks(15) {
+        posted.extend(server.post_epochs(&id, &token, chunk).await);
+    }
+    let mut own_replies = Vec::new();
+    for chunk in ws_part.chunks(15) {
+        let message = serde_json::to_string(&wire::Batch { epochs: chunk.to_vec() }).unwrap();
+        within("ws send", by_header.send(Message::text(message))).await.unwrap();
+        // First the fixes others committed before, then this batch's reply.
+        loop {
+            let reply = next_json(&mut by_header).await;
+            match reply["type"].as_str() {
+                Some("fix") => own_replies.push(serde_json::from_value::<Fix>(reply["fix"].clone()).unwrap()),
+                Some("fixes") => {
+                    let fixes: Vec<Fix> = serde_json::from_value(reply["fixes"].clone()).unwrap();
+                    assert_eq!(fixes.len(), chunk.len());
+                    own_replies.extend(fixes.iter().cloned());
+                    posted.extend(fixes);
+                    break;
+                }
+                _ => panic!("unexpected {reply}"),
+            }
+        }
+    }
+    assert_eq!(posted.len(), epochs.len());
+    assert_eq!(own_replies, posted, "the posting socket saw every fix once, in order");
+    let a = read_fixes(&mut by_query, epochs.len()).await;
+    let b = read_fixes(&mut by_protocol, epochs.len()).await;
+    assert_eq!(a, posted, "subscriber sees every fix, whoever posted it");
+    assert_eq!(b, posted, "second subscriber sees the same fixes");
+    let error = distance(&b.last().unwrap().position, truth.last().unwrap());
+    assert!(error < 0.01, "final error {error} m");
+
+    // A refused batch on the socket: an error message, and the session is unchanged.
+    let stale = serde_json::to_string(&wire::Batch { epochs: vec![epochs[0].clone()] }).unwrap();
+    within("ws send", by_header.send(Message::text(stale))).await.unwrap();
+    let reply = next_json(&mut by_header).await;
+    assert_eq!(reply["type"], "error");
+    assert_eq!(reply["error"]["code"], "non_monotonic_time");
+    assert_eq!(reply["error"]["details"]["path"], "epochs[0].t");
+    within("ws send", by_header.send(Message::text("{\"epochs\": [}"))).await.unwrap();
+    assert_eq!(next_json(&mut by_header).await["error"]["code"], "invalid_json");
+
+    let metrics = server.metrics().await;
+    assert!(metrics.contains("riccati_pnt_websockets_open 3\n"), "{metrics}");
+    assert!(metrics.contains("riccati_pnt_rejected_requests_total{reason=\"non_monotonic_time\"} 1\n"), "{metrics}");
+
+    // Deleting the session closes its sockets normally.
+    let request = server.http.delete(server.url(&format!("/v1/sessions/{id}"))).bearer_auth(&token);
+    assert_eq!(server.send(request).await.0, StatusCode::NO_CONTENT);
+    for ws in [&mut by_header, &mut by_query, &mut by_protocol] {
+        match within("close", ws.next()).await {
+            Some(Ok(Message::Close(Some(frame)))) => assert_eq!(frame.code, CloseCode::Normal),
+            other => panic!("expected a close frame, got {other:?}"),
+        }
+    }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn real_station_posted_as_ndjson_like_curl() {
+    let server = Server::default().await;
+    let session = std::fs::read_to_string(fixture("sessions/gnss-static.json")).unwrap();
+    let (status, created) = server.post_json("/v1/sessions", None, &session).await;
+    assert_eq!(status, StatusCode::CREATED, "{created}");
+    let (id, token) = (created["id"].as_str().unwrap(), created["token"].as_str().unwrap());
+    let mut ws = subscribe(&server, id, token).await;
+
+    let file = std::fs::read(fixture("real/nya1_2024124/epochs.jsonl")).unwrap();
+    let request = server
+        .http
+        .post(server.url(&format!("/v1/sessions/{id}/measurements")))
+        .bearer_auth(token)
+        .header("content-type", "application/x-ndjson")
+        .body(file);
+    let (status, reply) = server.send(request).await;
+    assert_eq!(status, StatusCode::OK, "{reply}");
+    let fixes: Vec<Fix> = serde_json::from_value(reply["fixes"].clone()).unwrap();
+    assert_eq!(fixes.len(), 120);
+    let reference: Value =
+        serde_json::from_str(&std::fs::read_to_string(fixture("real/nya1_2024124/reference.json")).unwrap()).unwrap();
+    let truth: Vec<f64> = serde_json::from_value(reference["reference_position_ecef_m"].clone()).unwrap();
+    let error = distance(&fixes.last().unwrap().position, &truth);
+    assert!(error < 10.0, "NYA1 final fix {error} m from the reference");
+    assert_eq!(read_fixes(&mut ws, 120).await, fixes, "the stream carries the same fixes");
+
+    // A bad line is named by its epoch index and line number.
+    let mut lines: Vec<String> = std::fs::read_to_string(fixture("real/nya1_2024124/epochs.jsonl"))
+        .unwrap()
+        .lines()
+        .take(3)
+        .map(str::to_string)
+        .collect();
+    lines[1] = lines[1].replacen("\"range\": ", "\"range\": \"oops\", \"x\": ", 1);
+    let request = server
+        .http
+        .post(server.url(&format!("/v1/sessions/{id}/measurements")))
+        .bearer_auth(token)
+        .header("content-type", "application/x-ndjson")
+        .body(lines.join("\n"));
+    let (status, reply) = server.send(request).await;
+    assert_eq!(status, StatusCode::BAD_REQUEST, "{reply}");
+    assert_eq!(reply["error"]["details"]["path"], "epochs[1].satellites[0].range");
+    assert_eq!(reply["error"]["details"]["line"], 2);
+    server.stop().await;
+}
+
+/// One valid epoch of the static GPS scenario, as JSON, at index `i`.
+fn epoch_json(epochs: &[Epoch], i: usize) -> Value {
+    serde_json::to_value(&epochs[i]).unwrap()
+}
+
+fn batch(epochs: Vec<Value>) -> String {
+    json!({ "epochs": epochs }).to_string()
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn every_bad_input_class_gets_its_status_code_and_path_and_changes_nothing() {
+    let server = Server::default().await;
+    let (epochs, _) = gps_static();
+    let (id, token) = server.create(&static_session()).await;
+    let (control_id, control_token) = server.create(&static_session()).await;
+    let measurements = format!("/v1/sessions/{id}/measurements");
+    let first = server.post_epochs(&id, &token, &epochs[..1]).await;
+    let (_, before) = server.get(&format!("/v1/sessions/{id}"), Some(&token)).await;
+
+    let e1 = epoch_json(&epochs, 1);
+    let with = |f: &dyn Fn(&mut Value)| {
+        let mut e = e1.clone();
+        f(&mut e);
+        e
+    };
+    let mut long: Vec<Value> = (1..=18).map(|i| epoch_json(&epochs, i)).collect();
+    long[17]["satellites"][3]["range"] = json!(-1e10);
+    let cases: Vec<(&str, String, u16, &str, Option<&str>)> = vec![
+        ("malformed JSON", "{\"epochs\": [".into(), 400, "invalid_json", Some("epochs")),
+        (
+            "NaN literal",
+            "{\"epochs\": [{\"t\": NaN, \"satellites\": []}]}".into(),
+            400,
+            "invalid_json",
+            Some("epochs[0].t"),
+        ),
+        ("wrong type", batch(vec![with(&|e| e["t"] = json!("soon"))]), 400, "invalid_field", Some("epochs[0].t")),
+        (
+            "missing field",
+            batch(vec![with(&|e| e["satellites"][2].as_object_mut().unwrap().clear())]),
+            400,
+            "invalid_field",
+            Some("epochs[0].satellites[2]"),
+        ),
+        (
+            "unknown field",
+            batch(vec![with(&|e| e["colour"] = json!("red"))]),
+            400,
+            "invalid_field",
+            Some("epochs[0].colour"),
+        ),
+        ("not a batch", "[1, 2]".into(), 400, "invalid_field", Some("[0]")),
+        (
+            "infinite number",
+            batch(vec![e1.clone()]).replacen("\"range\":", "\"range\":1e999,\"_\":", 1),
+            422,
+            "invalid_value",
+            Some("epochs[0].satellites[0].range"),
+        ),
+        (
+            "absurd range",
+            batch(vec![with(&|e| e["satellites"][0]["range"] = json!(1e12))]),
+            422,
+            "invalid_value",
+            Some("epochs[0].satellites[0].range"),
+        ),
+        (
+            "absurd velocity",
+            batch(vec![with(&|e| e["velocity"] = json!([1e9, 0.0, 0.0]))]),
+            422,
+            "invalid_value",
+            Some("epochs[0].velocity"),
+        ),
+        (
+            "wrong dimension",
+            batch(vec![with(&|e| e["satellites"][1]["position"] = json!([1.0, 2.0]))]),
+            422,
+            "wrong_dimension",
+            Some("epochs[0].satellites[1].position"),
+        ),
+        (
+            "duplicate satellite",
+            batch(vec![with(&|e| {
+                let s = e["satellites"][0]["id"].clone();
+                e["satellites"][1]["id"] = s;
+            })]),
+            422,
+            "duplicate_satellite",
+            Some("epochs[0].satellites[1].id"),
+        ),
+        (
+            "time not after the session's",
+            batch(vec![epoch_json(&epochs, 0)]),
+            422,
+            "non_monotonic_time",
+            Some("epochs[0].t"),
+        ),
+        (
+            "time not increasing in the batch",
+            batch(vec![e1.clone(), e1.clone()]),
+            422,
+            "non_monotonic_time",
+            Some("epochs[1].t"),
+        ),
+        (
+            "no satellites",
+            batch(vec![with(&|e| e["satellites"] = json!([]))]),
+            422,
+            "too_few_satellites",
+            Some("epochs[0].satellites"),
+        ),
+        ("bad value deep in a batch", batch(long), 422, "invalid_value", Some("epochs[17].satellites[3].range")),
+    ];
+    for (name, body, status, code, path) in &cases {
+        let (got, reply) = server.post_json(&measurements, Some(&token), body).await;
+        let error: ErrorBody = serde_json::from_value(reply.clone()).unwrap_or_else(|e| panic!("{name}: {e}: {reply}"));
+        assert_eq!((got.as_u16(), error.error.code.as_str()), (*status, *code), "{name}: {reply}");
+        assert_eq!(error.error.details.get("path").and_then(Value::as_str), *path, "{name}: {reply}");
+        assert!(!error.error.message.is_empty());
+    }
+    let request = server
+        .http
+        .post(server.url(&measurements))
+        .bearer_auth(&token)
+        .header("content-type", "text/plain")
+        .body(batch(vec![e1.clone()]));
+    let (status, reply) = server.send(request).await;
+    assert_eq!((status.as_u16(), reply["error"]["code"].as_str()), (415, Some("unsupported_media_type")));
+
+    // Nothing changed: same counters (but the refusals), same last fix; the next good batch
+    // gives exactly the fix a session that never saw the bad ones gives.
+    let (_, after) = server.get(&format!("/v1/sessions/{id}"), Some(&token)).await;
+    assert_eq!(after["last_t"], before["last_t"]);
+    assert_eq!(after["last_fix"], before["last_fix"]);
+    assert_eq!(after["counters"]["epochs"], 1);
+    assert_eq!(after["history_len"], 1);
+    assert_eq!(after["counters"]["rejected_batches"], 8, "batches refused by the session itself");
+    assert_eq!(server.post_epochs(&control_id, &control_token, &epochs[..1]).await, first);
+    let next = server.post_epochs(&id, &token, &epochs[1..5]).await;
+    assert_eq!(next, server.post_epochs(&control_id, &control_token, &epochs[1..5]).await, "batches are atomic");
+
+    // Session objects.
+    let sessions: Vec<(&str, Value, u16, &str, &str)> = vec![
+        ("unknown model", json!({"model": "kalman", "dimension": 3}), 422, "unknown_model", "model"),
+        ("dimension", json!({"model": "clock_bias", "dimension": 4}), 422, "wrong_dimension", "dimension"),
+        ("wrong type", json!({"model": "clock_bias", "dimension": "3"}), 400, "invalid_field", "dimension"),
+        (
+            "initial position",
+            json!({"model": "clock_bias", "dimension": 3, "initial": {"position": [1, 2]}}),
+            422,
+            "wrong_dimension",
+            "initial.position",
+        ),
+        (
+            "k below 0.5",
+            json!({"model": "clock_bias", "dimension": 3, "tuning": {"paper": {"k": 0.3, "p0": 1, "q": 1, "v": 0.01}}}),
+            422,
+            "invalid_tuning",
+            "tuning",
+        ),
+        (
+            "indefinite P(0)",
+            json!({"model": "clock_bias", "dimension": 3, "tuning": {"paper": {"p0": [1, 1, -1, 1, 1], "q": 1, "v": 0.01}}}),
+            422,
+            "invalid_tuning",
+            "tuning",
+        ),
+        (
+            "asymmetric V",
+            json!({"model": "clock_bias", "dimension": 2, "tuning": {"paper": {"p0": 1, "q": 1, "v": [[1, 2, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}}}),
+            422,
+            "invalid_tuning",
+            "tuning",
+        ),
+    ];
+    for (name, body, status, code, path) in &sessions {
+        let (got, reply) = server.post_json("/v1/sessions", None, &body.to_string()).await;
+        assert_eq!((got.as_u16(), reply["error"]["code"].as_str()), (*status, Some(*code)), "{name}: {reply}");
+        let at = reply["error"]["details"]["path"].as_str().unwrap_or("");
+        assert!(at.starts_with(path), "{name}: path {at}, {reply}");
+    }
+    let (status, reply) = server.post_json("/v1/sessions", None, "{\"model\": ").await;
+    assert_eq!((status.as_u16(), reply["error"]["code"].as_str()), (400, Some("invalid_json")));
+
+    // The stateless uniqueness check.
+    let query = std::fs::read_to_string(fixture("sessions/check-unique.json")).unwrap();
+    let (status, report) = server.post_json("/v1/uniqueness", None, &query).await;
+    assert_eq!(status, StatusCode::OK, "{report}");
+    let report: wire::Uniqueness = serde_json::from_value(report).unwrap();
+    assert_eq!(report.verdict, "unique");
+    let (status, reply) =
+        server.post_json("/v1/uniqueness", None, "{\"position\": [1, 2, 3, 4], \"satellites\": []}").await;
+    assert_eq!((status.as_u16(), reply["error"]["code"].as_str()), (422, Some("wrong_dimension")), "{reply}");
+    let (status, reply) = server.post_json("/v1/uniqueness", None, "{\"position\": [1, 2, 3]}").await;
+    assert_eq!((status.as_u16(), reply["error"]["code"].as_str()), (400, Some("invalid_field")), "{reply}");
+
+    // Odd requests: no panic, a JSON error each.
+    let deep = format!("{}{}", "[".repeat(10_000), "]".repeat(10_000));
+    let (status, reply) = server.post_json(&measurements, Some(&token), &deep).await;
+    assert_eq!(status.as_u16(), 400, "{reply}");
+    for query in ["after=abc", "after=NaN", "limit=0", "limit=99999999999999999999999", "limit=-1"] {
+        let (status, reply) = server.get(&format!("/v1/sessions/{id}/fixes?{query}"), Some(&token)).await;
+        assert_eq!(
+            (status.as_u16(), reply["error"]["code"].as_str()),
+            (400, Some("invalid_query")),
+            "{query}: {reply}"
+        );
+    }
+    let (status, reply) = server.get(&format!("/v1/sessions/{id}/stream"), Some(&token)).await;
+    assert_eq!((status.as_u16(), reply["error"]["code"].as_str()), (400, Some("websocket_required")), "{reply}");
+    let (status, reply) = server.get("/v2/anything", None).await;
+    assert_eq!((status.as_u16(), reply["error"]["code"].as_str()), (404, Some("not_found")));
+    let (status, reply) = server.send(server.http.put(server.url("/v1/sessions"))).await;
+    assert_eq!((status.as_u16(), reply["error"]["code"].as_str()), (405, Some("method_not_allowed")));
+    let (status, health) = server.get("/healthz", None).await;
+    assert_eq!((status, health["status"].as_str()), (StatusCode::OK, Some("ok")));
+
+    let metrics = server.metrics().await;
+    for (code, n) in [("non_monotonic_time", 2), ("invalid_tuning", 3), ("invalid_query", 5), ("not_found", 1)] {
+        let line = format!("riccati_pnt_rejected_requests_total{{reason=\"{code}\"}} {n}\n");
+        assert!(metrics.contains(&line), "{line}{metrics}");
+    }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn tokens_are_required_and_never_reveal_whether_a_session_exists() {
+    let server = Server::default().await;
+    let (id, token) = server.create(&static_session()).await;
+    let (other_id, other_token) = server.create(&static_session()).await;
+    assert_eq!(token.len(), 64, "256-bit hex tokens");
+    assert!(token.bytes().all(|b| b.is_ascii_hexdigit()));
+    assert_ne!(token, other_token);
+    let unknown = "00000000deadbeef";
+
+    let (epochs, _) = gps_static();
+    let body = serde_json::to_string(&wire::Batch { epochs: epochs[..2].to_vec() }).unwrap();
+    let mut replies = Vec::new();
+    for (sid, presented) in [
+        (id.as_str(), None),
+        (id.as_str(), Some("wrong")),
+        (id.as_str(), Some(other_token.as_str())),
+        (id.as_str(), Some(&token[..63])),
+        (unknown, Some(token.as_str())),
+        (unknown, None),
+    ] {
+        let requests = [
+            server.http.get(server.url(&format!("/v1/sessions/{sid}"))),
+            server.http.delete(server.url(&format!("/v1/sessions/{sid}"))),
+            server.http.get(server.url(&format!("/v1/sessions/{sid}/fixes"))),
+            server.http.get(server.url(&format!("/v1/sessions/{sid}/fixes?token={token}"))),
+            server.http.post(server.url(&format!("/v1/sessions/{sid}/measurements"))).body(body.clone()),
+        ];
+        for request in requests {
+            let request = match presented {
+                Some(t) => request.bearer_auth(t),
+                None => request,
+            };
+            let response = within("request", request.send()).await.unwrap();
+            let status = response.status();
+            let headers: Vec<String> = response.headers().keys().map(|k| k.to_string()).collect();
+            replies.push((status, headers, within("body", response.text()).await.unwrap()));
+        }
+        // WebSocket: refused before the upgrade with the same answer.
+        let url = server.ws_url(&format!("/v1/sessions/{sid}/stream"));
+        let url = match presented {
+            Some(t) => format!("{url}?token={t}"),
+            None => url,
+        };
+        match ws_connect(ws_request(&url, None)).await {
+            Err(tungstenite::Error::Http(response)) => {
+                assert_eq!(response.status().as_u16(), 404);
+                let body = response.body().as_deref().map(String::from_utf8_lossy).unwrap_or_default();
+                assert!(body.contains("session_not_found"), "{body}");
+            }
+            other => panic!("expected a refused upgrade, got {:?}", other.map(|_| ())),
+        }
+    }
+    let (status, headers, text) = &replies[0];
+    assert_eq!(*status, StatusCode::NOT_FOUND);
+    assert!(text.contains("\"session_not_found\""), "{text}");
+    for reply in &replies {
+        assert_eq!((&reply.0, &reply.2), (status, text), "every refusal is the same");
+        let mut names = reply.1.clone();
+        names.retain(|h| h != "date");
+        let mut expected = headers.clone();
+        expected.retain(|h| h != "date");
+        assert_eq!(names, expected);
+    }
+    // The sessions are untouched, and the right token works, in any case of "Bearer".
+    for (sid, t) in [(&id, &token), (&other_id, &other_token)] {
+        let request =
+            server.http.get(server.url(&format!("/v1/sessions/{sid}"))).header("authorization", format!("bEaReR {t}"));
+        let (status, info) = server.send(request).await;
+        assert_eq!(status, StatusCode::OK);
+        assert_eq!(info["counters"]["epochs"], 0);
+    }
+    // A subprotocol token without the service's protocol is refused by a strict client.
+    let url = server.ws_url(&format!("/v1/sessions/{id}/stream"));
+    let only_token = ws_request(&url, Some(("sec-websocket-protocol", format!("bearer.{token}"))));
+    assert!(ws_connect(only_token).await.is_err(), "the server never echoes the token entry");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn limits_refuse_oversized_bodies_batches_epochs_and_messages() {
+    let limits =
+        Limits { max_body_bytes: 64 * 1024, max_epochs_per_batch: 10, max_satellites_per_epoch: 8, ..Limits::DEFAULT };
+    let server = Server::start(limits).await;
+    let (epochs, _) = gps_static();
+    let (id, token) = server.create(&static_session()).await;
+    let measurements = format!("/v1/sessions/{id}/measurements");
+
+    let huge = format!("{{\"epochs\": [], \"pad\": \"{}\"}}", "x".repeat(100 * 1024));
+    let (status, reply) = server.post_json(&measurements, Some(&token), &huge).await;
+    assert_eq!((status.as_u16(), reply["error"]["code"].as_str()), (413, Some("body_too_large")), "{reply}");
+    assert_eq!(reply["error"]["details"]["limit"], 64 * 1024);
+
+    let eleven: Vec<Value> = (0..11).map(|i| epoch_json(&epochs, i)).collect();
+    let (status, reply) = server.post_json(&measurements, Some(&token), &batch(eleven.clone())).await;
+    assert_eq!((status.as_u16(), reply["error"]["code"].as_str()), (413, Some("batch_too_large")), "{reply}");
+    assert_eq!(reply["error"]["details"]["path"], "epochs");
+    let ndjson: Vec<String> = eleven.iter().map(Value::to_string).collect();
+    let request = server
+        .http
+        .post(server.url(&measurements))
+        .bearer_auth(&token)
+        .header("content-type", "application/x-ndjson")
+        .body(ndjson.join("\n"));
+    let (status, reply) = server.send(request).await;
+    assert_eq!((status.as_u16(), reply["error"]["code"].as_str()), (413, Some("batch_too_large")), "{reply}");
+
+    let mut crowded = epoch_json(&epochs, 0);
+    let sats = crowded["satellites"].as_array().unwrap().clone();
+    let mut many = sats.clone();
+    for (i, s) in sats.iter().cycle().take(9 - sats.len().min(9)).enumerate() {
+        let mut s = s.clone();
+        s["id"] = json!(format!("X{i}"));
+        many.push(s);
+    }
+    crowded["satellites"] = json!(many);
+    let (status, reply) = server.post_json(&measurements, Some(&token), &batch(vec![crowded])).await;
+    assert_eq!((status.as_u16(), reply["error"]["code"].as_str()), (413, Some("batch_too_large")), "{reply}");
+    assert_eq!(reply["error"]["details"]["path"], "epochs[0].satellites");
+
+    // A WebSocket message over the limit closes the socket with 1009.
+    let mut ws = subscribe(&server, &id, &token).await;
+    within("ws send", ws.send(Message::text(huge))).await.unwrap();
+    let mut closed = None;
+    for _ in 0..10 {
+        match within("ws close", ws.next()).await {
+            Some(Ok(Message::Close(frame))) => {
+                closed = frame;
+                break;
+            }
+            Some(Ok(_)) => continue,
+            _ => break,
+        }
+    }
+    assert_eq!(closed.map(|f| f.code), Some(CloseCode::Size));
+
+    // Nothing was applied.
+    let (_, info) = server.get(&format!("/v1/sessions/{id}"), Some(&token)).await;
+    assert_eq!(info["counters"]["epochs"], 0);
+    let metrics = server.metrics().await;
+    assert!(metrics.contains("riccati_pnt_rejected_requests_total{reason=\"batch_too_large\"} 3\n"), "{metrics}");
+    assert!(metrics.contains("riccati_pnt_rejected_requests_total{reason=\"body_too_large\"} 1\n"), "{metrics}");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_lagging_subscriber_is_told_what_it_missed_and_can_resync() {
+    // Small kernel buffers on both ends, so the slow reader's socket fills after a few fixes.
+    let limits =
+        Limits { stream_capacity: 64, history_len: 4096, tcp_send_buffer_bytes: Some(16 * 1024), ..Limits::DEFAULT };
+    let server = Server::start(limits).await;
+    let cfg = ScenarioConfig { duration_s: 1999.0, ..ScenarioConfig::default_for("gps-static").unwrap() };
+    let epochs: Vec<Epoch> =
+        generate_3d("gps-static", &cfg).unwrap().iter().map(|e| Epoch::from_core(&e.epoch, None)).collect();
+    let mut session = static_session();
+    session["diagnostics"]["uniqueness_every"] = json!(0);
+    let (id, token) = server.create(&session).await;
+
+    // A subscriber with a tiny receive window that reads nothing while 2000 fixes are made.
+    let socket = tokio::net::TcpSocket::new_v4().unwrap();
+    socket.set_recv_buffer_size(4096).unwrap();
+    let stream = within("tcp", socket.connect(server.running.local_addr())).await.unwrap();
+    let url = server.ws_url(&format!("/v1/sessions/{id}/stream"));
+    let request = ws_request(&url, Some(("authorization", format!("Bearer {token}"))));
+    let (mut slow, _) =
+        within("ws", tokio_tungstenite::client_async(request, MaybeTlsStream::Plain(stream))).await.unwrap();
+    assert_eq!(next_json(&mut slow).await["type"], "subscribed");
+    // A subscriber alongside that reads each batch before the next is posted sees everything:
+    // the slow one holds back nobody.
+    let mut fast = subscribe(&server, &id, &token).await;
+    let mut posted = Vec::new();
+    for chunk in epochs.chunks(50) {
+        let fixes = server.post_epochs(&id, &token, chunk).await;
+        assert_eq!(read_fixes(&mut fast, fixes.len()).await, fixes);
+        posted.extend(fixes);
+    }
+    assert_eq!(posted.len(), 2000);
+
+    // Now read the slow socket: some fixes, a `lagged` notice, and the stream again.
+    let last_t = posted.last().unwrap().t;
+    let mut seen: Vec<f64> = Vec::new();
+    let mut notices = Vec::new();
+    for _ in 0..5000 {
+        let message = next_json(&mut slow).await;
+        match message["type"].as_str() {
+            Some("fix") => seen.push(message["fix"]["t"].as_f64().unwrap()),
+            Some("lagged") => notices.push(message),
+            _ => panic!("unexpected {message}"),
+        }
+        if seen.last() == Some(&last_t) {
+            break;
+        }
+    }
+    assert_eq!(seen.last(), Some(&last_t), "the stream carries on after the lag");
+    assert!(!notices.is_empty(), "no lag notice; saw {} fixes", seen.len());
+    assert!(seen.windows(2).all(|w| w[0] < w[1]), "fixes stay in order");
+    let missed: u64 = notices.iter().map(|n| n["missed"].as_u64().unwrap()).sum();
+    assert!(missed > 0);
+    assert_eq!(seen.len() as u64 + missed, 2000, "every fix was either delivered or counted as missed");
+
+    // Resync from the first notice: the history fills every gap.
+    let mut recovered = seen.clone();
+    let mut after = notices[0]["resync_from_t"].as_f64().unwrap_or(f64::MIN);
+    for _ in 0..10 {
+        let (status, page) = server.get(&format!("/v1/sessions/{id}/fixes?after={after}"), Some(&token)).await;
+        assert_eq!(status, StatusCode::OK);
+        let ts: Vec<f64> = page["fixes"].as_array().unwrap().iter().map(|f| f["t"].as_f64().unwrap()).collect();
+        recovered.extend(&ts);
+        if page["more"] != true {
+            break;
+        }
+        after = *ts.last().unwrap();
+    }
+    recovered.sort_by(f64::total_cmp);
+    recovered.dedup();
+    let all: Vec<f64> = posted.iter().map(|f| f.t).collect();
+    assert_eq!(recovered, all, "stream plus history give every fix");
+    let metrics = server.metrics().await;
+    assert!(metrics.contains(&format!("riccati_pnt_websocket_missed_fixes_total {missed}\n")), "{metrics}");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn shutdown_closes_open_websockets_and_stops() {
+    let server = Server::default().await;
+    let (id, token) = server.create(&static_session()).await;
+    let mut a = subscribe(&server, &id, &token).await;
+    let mut b = subscribe(&server, &id, &token).await;
+    let addr = server.running.local_addr();
+    server.running.shutdown();
+    for ws in [&mut a, &mut b] {
+        match within("close frame", ws.next()).await {
+            Some(Ok(Message::Close(Some(frame)))) => assert_eq!(frame.code, CloseCode::Away),
+            other => panic!("expected a close frame, got {other:?}"),
+        }
+    }
+    within("join", server.running.join()).await.expect("clean shutdown");
+    assert!(TcpStream::connect(addr).await.is_err(), "nothing listens any more");
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn sessions_run_in_parallel_and_posts_to_one_session_serialise() {
+    let limits = Limits { max_epochs_per_batch: 4000, stream_capacity: 4096, history_len: 4096, ..Limits::DEFAULT };
+    let server = std::sync::Arc::new(Server::start(limits).await);
+    let (epochs, _) = gps_static();
+    // The reply bodies of an in-process session fed the same batches, byte for byte.
+    let reference: Vec<String> = {
+        let config: wire::SessionConfig = serde_json::from_value(static_session()).unwrap();
+        let mut session = riccati_pnt::session::Session::new(config).unwrap();
+        let mut fixes = |chunk: &[Epoch]| session.process_batch(chunk).unwrap();
+        let mut bodies = Vec::new();
+        // The server reads the epochs from JSON text: so does the reference (serde_json's
+        // parser may round the last bit of a float differently from the original).
+        let parsed: Vec<Epoch> =
+            epochs.iter().map(|e| serde_json::from_str(&serde_json::to_string(e).unwrap()).unwrap()).collect();
+        for chunk in parsed.chunks(10) {
+            let texts: Vec<String> = fixes(chunk).iter().map(|f| serde_json::to_string(f).unwrap()).collect();
+            bodies.push(format!("{{\"fixes\":[{}]}}", texts.join(",")));
+        }
+        bodies
+    };
+
+    // Four sessions fed at once give exactly the fixes of an in-process session.
+    let mut tasks = Vec::new();
+    for _ in 0..4 {
+        let server = server.clone();
+        let epochs = epochs.clone();
+        tasks.push(tokio::spawn(async move {
+            let (id, token) = server.create(&static_session()).await;
+            let mut bodies = Vec::new();
+            for chunk in epochs.chunks(10) {
+                let body = serde_json::to_string(&wire::Batch { epochs: chunk.to_vec() }).unwrap();
+                let request = server
+                    .http
+                    .post(server.url(&format!("/v1/sessions/{id}/measurements")))
+                    .bearer_auth(&token)
+                    .header("content-type", "application/json")
+                    .body(body);
+                let response = within("post", request.send()).await.unwrap();
+                assert_eq!(response.status(), StatusCode::OK);
+                bodies.push(within("body", response.text()).await.unwrap());
+            }
+            bodies
+        }));
+    }
+    for task in tasks {
+        let bodies = within("session task", task).await.unwrap();
+        assert_eq!(bodies.len(), reference.len());
+        for (i, (got, want)) in bodies.iter().zip(&reference).enumerate() {
+            assert!(got == want, "batch {i}: the server's reply differs from the in-process session's");
+        }
+    }
+
+    // Eight posts of one epoch each to one session, all at once: whatever the arrival order,
+    // the ones accepted were applied one after another with t increasing; the rest were refused
+    // as non-monotonic, and nothing else happened.
+    let (id, token) = server.create(&static_session()).await;
+    let mut tasks = Vec::new();
+    for epoch in epochs[..8].iter().cloned() {
+        let (server, id, token) = (server.clone(), id.clone(), token.clone());
+        tasks.push(tokio::spawn(async move {
+            let body = serde_json::to_string(&wire::Batch { epochs: vec![epoch] }).unwrap();
+            server.post_json(&format!("/v1/sessions/{id}/measurements"), Some(&token), &body).await
+        }));
+    }
+    let mut accepted = 0;
+    for task in tasks {
+        let (status, reply) = within("post", task).await.unwrap();
+        match status.as_u16() {
+            200 => accepted += 1,
+            422 => assert_eq!(reply["error"]["code"], "non_monotonic_time"),
+            other => panic!("{other}: {reply}"),
+        }
+    }
+    let (_, info) = server.get(&format!("/v1/sessions/{id}"), Some(&token)).await;
+    assert_eq!(info["counters"]["epochs"], accepted);
+    assert_eq!(info["counters"]["rejected_batches"], 8 - accepted);
+    let (_, page) = server.get(&format!("/v1/sessions/{id}/fixes"), Some(&token)).await;
+    let ts: Vec<f64> = page["fixes"].as_array().unwrap().iter().map(|f| f["t"].as_f64().unwrap()).collect();
+    assert_eq!(ts.len(), accepted as usize);
+    assert!(ts.windows(2).all(|w| w[0] < w[1]));
+
+    // A large batch on one session does not hold up another session's small one.
+    let cfg = ScenarioConfig { duration_s: 3999.0, ..ScenarioConfig::default_for("gps-static").unwrap() };
+    let big: Vec<Epoch> =
+        generate_3d("gps-static", &cfg).unwrap().iter().map(|e| Epoch::from_core(&e.epoch, None)).collect();
+    let mut heavy_session = static_session();
+    heavy_session["diagnostics"]["uniqueness_every"] = json!(1);
+    let (heavy_id, heavy_token) = server.create(&heavy_session).await;
+    let (light_id, light_token) = server.create(&static_session()).await;
+    let heavy = {
+        let server = server.clone();
+        tokio::spawn(async move { server.post_epochs(&heavy_id, &heavy_token, &big).await.len() })
+    };
+    tokio::time::sleep(Duration::from_millis(20)).await;
+    assert_eq!(server.post_epochs(&light_id, &light_token, &epochs[..1]).await.len(), 1);
+    let (status, _) = server.get("/healthz", None).await;
+    assert_eq!(status, StatusCode::OK);
+    assert!(!heavy.is_finished(), "the small request finished while the large batch was still running");
+    assert_eq!(within("heavy", heavy).await.unwrap(), 4000);
+}
