@@ -266,6 +266,9 @@ pub struct PhysicalTuning {
     /// Continuous–discrete (default) or hold.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub form: Option<Form>,
+    /// Errors-in-variables bias compensation of the first stage (default false).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bias_compensation: Option<bool>,
 }
 
 impl PhysicalTuning {
@@ -284,6 +287,7 @@ impl PhysicalTuning {
                 Form::Hold => observer::Form::Hold,
                 Form::ContinuousDiscrete => observer::Form::ContinuousDiscrete,
             },
+            bias_compensation: self.bias_compensation.unwrap_or(d.bias_compensation),
         }
     }
 }

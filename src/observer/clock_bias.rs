@@ -117,6 +117,13 @@ pub enum ModelError {
 }
 
 /// Ranges beyond this are rejected as absurd (ten times the distance to the Moon).
+/// Floor added to every diagonal entry of the physical `V`, relative to its largest diagonal,
+/// so that `V` is positive definite (`v_m > 0`, the paper's condition for the eq. (dV) rate
+/// bound). It must stay negligible: the largest diagonal is usually the clock random walk, and
+/// a floor of 1e-6 of it acted as a position random walk of ~1 m²/s, which kept a static
+/// receiver from averaging (near field: 24 cm against a 1.1 cm Cramér–Rao bound).
+pub const V_FLOOR_RELATIVE: f64 = 1e-12;
+
 pub const MAX_RANGE_M: f64 = 4.0e9;
 /// Coordinates beyond this are rejected as absurd.
 pub const MAX_COORDINATE_M: f64 = 4.0e9;
@@ -172,8 +179,8 @@ struct PaperBookkeeping {
 ///   applied as a measurement (the `Δt → 0` limit).
 /// * **V.** Random walks `q_x` (per axis) and `q_b` act on `x` and `b`; since
 ///   `ds = (x − c)ᵀdx − b db`, they enter the state as `V = J diag(q_x I, q_b) Jᵀ` with
-///   `J = [[I, 0], [(x̂ − c)ᵀ, −b̂], [0, 1]]` at the current estimate, plus a floor of 1e-6
-///   of the largest diagonal on every component so that `V` is positive definite (`v_m > 0`,
+///   `J = [[I, 0], [(x̂ − c)ᵀ, −b̂], [0, 1]]` at the current estimate, plus a floor of
+///   [`V_FLOOR_RELATIVE`] of the largest diagonal on every component so that `V` is positive definite (`v_m > 0`,
 ///   the paper's condition for the rate bound).
 /// * **P(0).** The same `J` applied to `diag(σ_x² I, σ_b²)`, plus the spread of `s` itself
 ///   under that uncertainty, `σ_s = ½(√D σ_x² + σ_b²)`, so that `P(0)` is positive definite
@@ -502,11 +509,26 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             // weight explode.
             let d = (sat.range_m - bias).max(0.5 * sat.range_m.abs()).max(t.range_sigma_m);
             let sigma = d * t.range_sigma_m / (l * l);
-            info.add_row(&self.rows[i], self.outputs[i], 1.0 / (sigma * sigma));
+            let weight = 1.0 / (sigma * sigma);
+            info.add_row(&self.rows[i], self.outputs[i], weight);
+            // Errors in variables: ȳᵢ is noisy and sits in the row (b column) as well as in the
+            // output, so E[row · (mᵢ − row·X)] = r⁰ σ²/(2L²) + e_B dᵢσ²/L³ ≠ 0 and plain least
+            // squares is biased by O(σ²) — amplified by the embedding's dilution (15 cm at
+            // σ = 5 cm in a room). Subtracting the expectation from h removes the bias
+            // (bias-compensated least squares) when σ is the true noise level.
+            if t.bias_compensation {
+                let variance = t.range_sigma_m * t.range_sigma_m;
+                info.vector.axpy(-weight * variance / (2.0 * l * l), &self.rows[i], 1.0);
+                info.vector[Self::B] -= weight * d * variance / (l * l * l);
+            }
         }
         let x = *self.engine.state();
-        let v =
-            Self::spread(&x, t.position_random_walk_m2_per_s / (l * l), t.clock_random_walk_m2_per_s / (l * l), 1e-6);
+        let v = Self::spread(
+            &x,
+            t.position_random_walk_m2_per_s / (l * l),
+            t.clock_random_walk_m2_per_s / (l * l),
+            V_FLOOR_RELATIVE,
+        );
         self.last_v = v;
         let dynamics = self.dynamics(epoch, v);
         if first || dt_s == 0.0 {

@@ -140,6 +140,13 @@ pub struct PhysicalTuning {
     pub initial_clock_sigma_m: f64,
     /// Hold or continuous–discrete.
     pub form: Form,
+    /// Remove the O(σ²) errors-in-variables bias of the exact linearisation (the noisy range
+    /// sits in the row as well as in the output) by subtracting its expectation from `h`.
+    /// Right when `range_sigma_m` is the data's actual white-noise level: it takes a static
+    /// near-field receiver at σ = 5 cm from a 15 cm bias to its noise; wrong when σ is a
+    /// catch-all for model error (a drifting clock): off by default. Only the first stage
+    /// (the Riccati observer) has this bias; the second stage does not.
+    pub bias_compensation: bool,
 }
 
 impl PhysicalTuning {
@@ -157,6 +164,7 @@ impl PhysicalTuning {
         initial_position_sigma_m: 1.0e7,
         initial_clock_sigma_m: 1.0e6,
         form: Form::ContinuousDiscrete,
+        bias_compensation: false,
     };
 
     /// Check every field.

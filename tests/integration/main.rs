@@ -8,5 +8,6 @@ mod paper_form;
 mod real_data;
 mod refinement;
 mod server;
+mod statistics;
 mod support;
 mod uniqueness;

@@ -241,3 +241,26 @@ fn fixes_are_exactly_translation_invariant() {
         }
     }
 }
+
+/// The exact linearisation's errors-in-variables bias: a static room receiver at σ = 5 cm,
+/// pure observer, no position process noise, 600 epochs. Without compensation the estimate
+/// settles ~15 cm off (a bias: it scales with σ², not σ/√N); with it, within its noise.
+#[test]
+fn bias_compensation_removes_the_errors_in_variables_bias() {
+    let cfg = ScenarioConfig { seed: 4, range_sigma_m: 0.05, ..ScenarioConfig::default_for("room-static").unwrap() };
+    let run = generate_3d("room-static", &cfg).unwrap();
+    let tuning = |bias_compensation| PhysicalTuning {
+        range_sigma_m: 0.05,
+        position_random_walk_m2_per_s: 0.0,
+        initial_position_sigma_m: 100.0,
+        initial_clock_sigma_m: 10.0,
+        bias_compensation,
+        ..PhysicalTuning::DEFAULT
+    };
+    let tail = |errors: Vec<f64>| rms(&errors[errors.len() - 100..]);
+    let plain = tail(position_errors::<3, 5>(&run, cold_start(), tuning(false)));
+    let compensated = tail(position_errors::<3, 5>(&run, cold_start(), tuning(true)));
+    eprintln!("room-static σ = 5 cm: plain {plain:.4} m, compensated {compensated:.4} m");
+    assert!(plain > 0.08, "the bias is expected without compensation: {plain} m");
+    assert!(compensated < 0.05 && compensated < plain / 3.0, "compensated: {compensated} m");
+}

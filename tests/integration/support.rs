@@ -4,10 +4,7 @@ use nalgebra::SVector;
 use riccati_pnt::observer::{ClockBiasObserver, InitialEstimate, Parameterisation, PhysicalTuning};
 use riccati_pnt::sim::SimEpoch;
 
-/// Physical tuning for a receiver known to be static (no position random walk).
-pub fn static_tuning(range_sigma_m: f64) -> PhysicalTuning {
-    PhysicalTuning { range_sigma_m, position_random_walk_m2_per_s: 0.0, ..PhysicalTuning::DEFAULT }
-}
+pub use crate::statistics::static_tuning;
 
 /// Run a physical-tuned observer from `start` over `run`; position errors per epoch (m).
 pub fn position_errors<const D: usize, const N: usize>(
