@@ -4,6 +4,8 @@
 //! * `clock_bias/hold/l` — the paper's zero-order-hold propagation (exact, through the
 //!   Hamiltonian), GNSS scale;
 //! * `clock_bias/paper/l` — the paper's parameterisation (l + 1 outputs), a 10 m room;
+//! * `clock_bias/supervised/l` — the default estimator: the observer (continuous–discrete) and
+//!   the supervised second stage (IEKF on position, clock, drift), GNSS scale;
 //! * `session/l` — a whole session epoch as the service and CLI run it: validation, observer,
 //!   DOPs, the faer uniqueness test, geodetic output, the JSON fix object;
 //! * `uniqueness/l` — the faer least-squares/SVD test alone.
@@ -18,6 +20,8 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{SVector, Vector3};
 
 use riccati_pnt::observability::{UniquenessTolerance, uniqueness};
+use riccati_pnt::observer::refine::RefineTuning;
+use riccati_pnt::observer::supervised::SupervisedClockBias;
 use riccati_pnt::observer::{
     ClockBias3, Epoch, Form, InitialEstimate, MatrixSpec, PaperTuning, Parameterisation, PhysicalTuning, Satellite,
 };
@@ -118,6 +122,22 @@ fn clock_bias(c: &mut Criterion) {
                 });
             });
         }
+        group.bench_with_input(BenchmarkId::new("supervised", l), &l, |b, &l| {
+            let (receiver, mut ring) = gnss_ring(l, 7);
+            let tuning = PhysicalTuning::DEFAULT;
+            let refine = RefineTuning::for_ranges(tuning.range_sigma_m, tuning.position_random_walk_m2_per_s);
+            let start = InitialEstimate { position: receiver, clock_bias_m: CLOCK_BIAS_M };
+            let mut estimator =
+                SupervisedClockBias::<3, 5>::new(start, Parameterisation::Physical(tuning), Some(refine)).unwrap();
+            for e in &ring {
+                estimator.process(e).unwrap();
+            }
+            b.iter_custom(|iters| {
+                time_epochs(iters, &mut ring, 1.0, |e| {
+                    black_box(estimator.process(black_box(e)).unwrap());
+                })
+            });
+        });
         group.bench_with_input(BenchmarkId::new("paper", l), &l, |b, &l| {
             let (body, mut ring) = room_ring(l, 11);
             let tuning = PaperTuning {

@@ -1,4 +1,5 @@
 //! riccati-pnt
+pub mod gnss;
 pub mod observability;
 pub mod observer;
 pub mod server;

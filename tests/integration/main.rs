@@ -7,6 +7,7 @@ mod observer;
 mod paper_form;
 mod real_data;
 mod refinement;
+mod rinex;
 mod server;
 mod statistics;
 mod support;

@@ -68,7 +68,8 @@ pub fn monte_carlo(name: &str, sigma_m: f64, runs: u64, at: &[usize], refine: bo
     let mut bounds = vec![0.0; at.len()];
     for seed in 0..runs {
         let run = scenario_run(name, 1000 + seed, epochs, sigma_m);
-        let mut tuning = static_tuning(sigma_m);
+        // The simulated noise is exactly σ: the first stage's bias compensation is right here.
+        let mut tuning = PhysicalTuning { bias_compensation: true, ..static_tuning(sigma_m) };
         if !run[0].epoch.satellites.iter().all(|s| s.position.norm() > 1e7) {
             // Near field: priors on the scale of a room.
             tuning.initial_position_sigma_m = 100.0;

@@ -1,0 +1,98 @@
+//! Real GNSS files in: RINEX observation and navigation files reduced to the epochs the
+//! observer consumes (`observer::Epoch<3>` / `wire::Epoch`), and fixes out as NMEA 0183,
+//! CSV or GeoJSON.
+//!
+//! ```text
+//! obs text ──► Observations::parse ─┐
+//!                                   ├─► reduce() ──► ReducedEpoch { epoch: observer::Epoch<3> }
+//! nav text ──► Navigation::parse ───┘                 └─► to_wire(): wire::Epoch (epochs.jsonl)
+//! wire::Fix ──► output::{nmea, csv_row, geojson}
+//! ```
+//!
+//! - [`obs`]: RINEX 2.10/2.11/3.0x/4.00 observation files (first-frequency code of GPS,
+//!   Galileo, BeiDou; epoch flags; RINEX 2 multi-line satellite lists).
+//! - [`nav`]: RINEX 2/3/4 navigation files (GPS LNAV, Galileo I/NAV and F/NAV, BeiDou D1/D2;
+//!   Klobuchar coefficients).
+//! - [`ephemeris`]: IS-GPS-200 Table 20-IV orbits and §20.3.3.3.3.1 clocks.
+//! - [`atmosphere`]: Klobuchar (IS-GPS-200 §20.3.3.5.2.5) and Saastamoinen delays.
+//! - [`reduce`](mod@reduce): the reduction itself (transmit time, Sagnac rotation, clock, group
+//!   delay, delays, elevation mask; snapshot least squares for the correction position).
+//! - [`output`]: NMEA GGA/RMC/GSA, CSV and GeoJSON from `wire::Fix`.
+//! - [`time`]: GPS time as whole + fractional seconds, weeks, leap seconds.
+//!
+//! Parsing is from `&str`; only the `from_path` helpers open files. Malformed input is an
+//! error naming the line and the field ([`ParseError`]), never a panic.
+//!
+//! **Why a parser of our own, not the `rinex` crate.** The maintained RINEX crate is
+//! `rinex` 0.24 (nav-solutions, formerly rtk-rs/georust). It does build offline from
+//! crates.io with rustc 1.95, but: it is MPL-2.0, a file-level copyleft licence, not
+//! MIT/Apache-2.0 like this crate; with the `obs,nav` features it pulls in the ANISE
+//! astrodynamics toolkit, hifitime, geo, ICU and dhall (221 crates; a cold
+//! `cargo build --release -j1` took 10 min 40 s on this 2-core machine, versus a few
+//! seconds for this module); and its ephemeris evaluation does not expose the exact
+//! transmit-time, Sagnac and clock choices that the fixtures were reduced with. What we
+//! need (C1/C1C-class pseudoranges, epoch flags and broadcast ephemerides with `D`
+//! exponents) comes to about 700 lines of fixed-column parsing, written here against the
+//! RINEX 2.11, 3.05 and 4.00 specifications and checked on both fixture files.
+
+pub mod atmosphere;
+pub mod ephemeris;
+pub mod fields;
+pub mod nav;
+pub mod obs;
+pub mod output;
+pub mod reduce;
+pub mod system;
+pub mod time;
+
+pub use fields::ParseError;
+pub use nav::{Ephemeris, Klobuchar, Navigation};
+pub use obs::{ObsEpoch, Observations, Pseudorange};
+pub use reduce::{
+    CorrectionPosition, DEFAULT_ELEVATION_MASK_DEG, DroppedEpoch, Exclusion, PositionSource, ReducedEpoch, Reducer,
+    Reduction, ReductionOptions, Snapshot, reduce,
+};
+pub use system::{SatId, System, parse_systems};
+pub use time::GpsTime;
+
+use std::path::Path;
+
+/// A RINEX file could not be read or parsed.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum GnssError {
+    /// Malformed content: file, line and field.
+    #[error("{0}")]
+    Parse(#[from] ParseError),
+    /// The file could not be read.
+    #[error("cannot read {path}: {message}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The operating system's message.
+        message: String,
+    },
+}
+
+fn read(path: &Path) -> Result<String, GnssError> {
+    let bytes =
+        std::fs::read(path).map_err(|e| GnssError::Io { path: path.display().to_string(), message: e.to_string() })?;
+    // RINEX is ASCII; a stray non-UTF-8 byte in a comment should not make the file unreadable.
+    Ok(String::from_utf8_lossy(&bytes).into_owned())
+}
+
+impl Observations {
+    /// Read and parse an observation file; errors name the file.
+    pub fn from_path(path: impl AsRef<Path>) -> Result<Self, GnssError> {
+        let path = path.as_ref();
+        Self::parse(&read(path)?).map_err(|e| GnssError::Parse(e.in_file(path.display().to_string())))
+    }
+}
+
+impl Navigation {
+    /// Read and parse a navigation file; errors name the file.
+    pub fn from_path(path: impl AsRef<Path>) -> Result<Self, GnssError> {
+        let path = path.as_ref();
+        Self::parse(&read(path)?).map_err(|e| GnssError::Parse(e.in_file(path.display().to_string())))
+    }
+}

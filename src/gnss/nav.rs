@@ -1,0 +1,478 @@
+//! RINEX navigation files: broadcast ephemerides of GPS, Galileo and BeiDou, and the
+//! Klobuchar coefficients of the header.
+//!
+//! Versions: RINEX 2.10/2.11 GPS navigation (`N`; §A4 "GPS navigation message file", the
+//! `ION ALPHA`/`ION BETA` header lines), RINEX 3.0x (§A6–A13: `IONOSPHERIC CORR` `GPSA`/`GPSB`,
+//! records `A1,I2.2,1X,I4,5(1X,I2.2),3D19.12` then `4X,4D19.12` "broadcast orbit" lines) and
+//! RINEX 4.00 (§A "navigation data": `> EPH G01 LNAV` record headers before the RINEX 3 body,
+//! `> ION G.. LNAV` Klobuchar records). Records of other systems (GLONASS, SBAS, QZSS,
+//! NavIC) and other message types (CNAV, CNV2, ...) are skipped. Fortran `D` exponents are
+//! read as `E`.
+
+use super::fields::{self, Line, ParseError};
+use super::system::{SatId, System};
+use super::time::{BDT_MINUS_GPS_S, BDT_WEEK_OFFSET, GpsTime};
+
+/// The Klobuchar single-frequency ionosphere coefficients (IS-GPS-200 §20.3.3.5.1.7:
+/// αₙ in s, s/semicircle, …; βₙ in s, s/semicircle, …).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Klobuchar {
+    /// α₀…α₃.
+    pub alpha: [f64; 4],
+    /// β₀…β₃.
+    pub beta: [f64; 4],
+}
+
+/// Which clock pair a Galileo record's af0–af2 refer to (RINEX 3.05 §A8 "data sources"
+/// bits 8 and 9; Galileo OS SIS ICD §5.1.5).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GalileoClock {
+    /// I/NAV: clock for the (E1, E5b) pair; an E1-only user applies BGD(E1, E5b).
+    E1E5b,
+    /// F/NAV: clock for the (E1, E5a) pair; an E1-only user applies BGD(E1, E5a).
+    E1E5a,
+}
+
+/// One broadcast ephemeris: the Keplerian elements and clock polynomial of
+/// IS-GPS-200 Table 20-III / 20-I (the same quantities for Galileo and BeiDou, in their
+/// own time scales). Every time here is converted to GPS time except `toe_s`, which is
+/// the raw time of week in the system's own week (needed by the Ω term of Table 20-IV).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ephemeris {
+    /// Satellite.
+    pub sat: SatId,
+    /// Clock reference time t_oc, GPS time.
+    pub toc: GpsTime,
+    /// Ephemeris reference time t_oe, GPS time.
+    pub toe: GpsTime,
+    /// t_oe as seconds of the system's week (BDT for BeiDou).
+    pub toe_s: f64,
+    /// Clock bias a_f0 (s).
+    pub af0: f64,
+    /// Clock drift a_f1 (s/s).
+    pub af1: f64,
+    /// Clock drift rate a_f2 (s/s²).
+    pub af2: f64,
+    /// Issue of data (IODE, Galileo IODnav, BeiDou AODE).
+    pub iode: f64,
+    /// C_rs (m).
+    pub crs: f64,
+    /// Δn (rad/s).
+    pub delta_n: f64,
+    /// M₀ (rad).
+    pub m0: f64,
+    /// C_uc (rad).
+    pub cuc: f64,
+    /// Eccentricity e.
+    pub e: f64,
+    /// C_us (rad).
+    pub cus: f64,
+    /// √A (√m).
+    pub sqrt_a: f64,
+    /// C_ic (rad).
+    pub cic: f64,
+    /// Ω₀ (rad).
+    pub omega0: f64,
+    /// C_is (rad).
+    pub cis: f64,
+    /// i₀ (rad).
+    pub i0: f64,
+    /// C_rc (m).
+    pub crc: f64,
+    /// ω (rad).
+    pub omega: f64,
+    /// Ω̇ (rad/s).
+    pub omega_dot: f64,
+    /// IDOT (rad/s).
+    pub idot: f64,
+    /// Signal accuracy (GPS URA, Galileo SISA, BeiDou URA), metres.
+    pub accuracy_m: f64,
+    /// Health word as broadcast (GPS: 6-bit health, 0 = healthy; Galileo: E1-B/E5a/E5b
+    /// DVS and HS bits; BeiDou SatH1).
+    pub health: u32,
+    /// The group delay a single-frequency user of the first-frequency code subtracts (s):
+    /// GPS T_GD (IS-GPS-200 §20.3.3.3.3.2), Galileo BGD(E1, E5b) or BGD(E1, E5a) matching
+    /// `galileo_clock`, BeiDou T_GD1 (B1I).
+    pub group_delay_s: f64,
+    /// Galileo only: the clock pair of af0–af2.
+    pub galileo_clock: Option<GalileoClock>,
+    /// First line of the record in its file.
+    pub line: usize,
+}
+
+impl Ephemeris {
+    /// Whether the satellite is flagged healthy for a user of the first-frequency code:
+    /// GPS all health bits zero (IS-GPS-200 §20.3.3.3.1.4); Galileo the DVS/HS bits of the
+    /// signal the clock refers to zero (OS SIS ICD §5.1.9.3: E1-B bits 0–2 for I/NAV, E5a
+    /// bits 3–5 for F/NAV); BeiDou SatH1 = 0 (B1I ICD §5.2.4.6).
+    pub fn healthy(&self) -> bool {
+        match (self.sat.system, self.galileo_clock) {
+            (System::Galileo, Some(GalileoClock::E1E5a)) => self.health & 0b111_000 == 0,
+            (System::Galileo, _) => self.health & 0b111 == 0,
+            _ => self.health == 0,
+        }
+    }
+}
+
+/// A parsed navigation file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Navigation {
+    /// RINEX version (2.10, 3.05, 4.00, …).
+    pub version: f64,
+    /// GPS Klobuchar coefficients from the header (RINEX 2 `ION ALPHA/BETA`, RINEX 3
+    /// `IONOSPHERIC CORR GPSA/GPSB`) or, in RINEX 4, the first `> ION G.. LNAV` record.
+    pub klobuchar: Option<Klobuchar>,
+    /// `LEAP SECONDS` of the header, if given.
+    pub leap_seconds: Option<i32>,
+    /// Ephemerides of the supported systems, sorted by satellite then t_oe.
+    pub ephemerides: Vec<Ephemeris>,
+}
+
+impl Navigation {
+    /// Parse a RINEX 2.10/2.11, 3.0x or 4.00 navigation file.
+    pub fn parse(text: &str) -> Result<Self, ParseError> {
+        let mut lines = fields::lines(text).peekable();
+        let first = lines.next().ok_or_else(|| ParseError::new(0, "RINEX VERSION / TYPE", "empty file"))?;
+        if first.label() != "RINEX VERSION / TYPE" {
+            return Err(
+                first.error("RINEX VERSION / TYPE", "the first line must be the RINEX VERSION / TYPE header line")
+            );
+        }
+        let version = first.float_required(0, 9, "RINEX version")?;
+        let kind = first.columns(20, 21, "file type")?;
+        if kind != "N" {
+            return Err(first.error("file type", format!("{kind:?} is not a navigation file (\"N\")")));
+        }
+        // RINEX 2 GPS navigation files are type "N" (GLONASS ones are "G").
+        if !(2.0..5.0).contains(&version) {
+            return Err(first.error("RINEX version", format!("version {version} is not supported (2.10-4.xx)")));
+        }
+        let mut nav = Navigation { version, klobuchar: None, leap_seconds: None, ephemerides: Vec::new() };
+        let (mut alpha, mut beta) = (None, None);
+        loop {
+            let line = lines.next().ok_or_else(|| ParseError::new(0, "END OF HEADER", "the header never ends"))?;
+            match line.label() {
+                "END OF HEADER" => break,
+                "ION ALPHA" => alpha = Some(four(&line, 2, 12, "ION ALPHA")?),
+                "ION BETA" => beta = Some(four(&line, 2, 12, "ION BETA")?),
+                "IONOSPHERIC CORR" => match line.columns(0, 4, "correction type")? {
+                    "GPSA" => alpha = Some(four(&line, 5, 12, "IONOSPHERIC CORR GPSA")?),
+                    "GPSB" => beta = Some(four(&line, 5, 12, "IONOSPHERIC CORR GPSB")?),
+                    _ => {}
+                },
+                "LEAP SECONDS" => {
+                    nav.leap_seconds = line.int(0, 6, "LEAP SECONDS")?.map(|v| v as i32);
+                }
+                _ => {}
+            }
+        }
+        if let (Some(alpha), Some(beta)) = (alpha, beta) {
+            nav.klobuchar = Some(Klobuchar { alpha, beta });
+        }
+        if version < 3.0 {
+            parse_v2_records(&mut lines, &mut nav)?;
+        } else if version < 4.0 {
+            parse_v3_records(&mut lines, &mut nav)?;
+        } else {
+            parse_v4_records(&mut lines, &mut nav)?;
+        }
+        nav.ephemerides.sort_by(|a, b| a.sat.cmp(&b.sat).then(a.toe.seconds_since(b.toe).total_cmp(&0.0)));
+        Ok(nav)
+    }
+
+    /// The ephemerides of one satellite (sorted by t_oe).
+    pub fn of(&self, sat: SatId) -> &[Ephemeris] {
+        let start = self.ephemerides.partition_point(|e| e.sat < sat);
+        let end = self.ephemerides.partition_point(|e| e.sat <= sat);
+        &self.ephemerides[start..end]
+    }
+}
+
+/// Four `D12.4` values starting at column `start` (header lines).
+fn four(line: &Line<'_>, start: usize, width: usize, field: &str) -> Result<[f64; 4], ParseError> {
+    let mut v = [0.0; 4];
+    for (k, slot) in v.iter_mut().enumerate() {
+        let name = format!("{field}[{k}]");
+        *slot = line.float_required(start + k * width, start + (k + 1) * width, &name)?;
+    }
+    Ok(v)
+}
+
+/// The 31 numbers of a GPS/Galileo/BeiDou record: af0–af2 then 7 × 4 orbit values.
+type Values = [f64; 31];
+
+/// Names of the 31 values, for error messages (IS-GPS-200 / RINEX 3.05 table A6 order).
+const VALUE_NAMES: [&str; 31] = [
+    "af0",
+    "af1",
+    "af2",
+    "IODE",
+    "Crs",
+    "Delta n",
+    "M0",
+    "Cuc",
+    "e",
+    "Cus",
+    "sqrt(A)",
+    "Toe",
+    "Cic",
+    "OMEGA0",
+    "Cis",
+    "i0",
+    "Crc",
+    "omega",
+    "OMEGA DOT",
+    "IDOT",
+    "codes/data sources",
+    "week",
+    "L2P flag/spare",
+    "SV accuracy",
+    "SV health",
+    "TGD/BGD E5a/TGD1",
+    "IODC/BGD E5b/TGD2",
+    "transmission time",
+    "fit interval",
+    "spare",
+    "spare",
+];
+
+/// Read the 7 broadcast-orbit lines of a record into `values[3..]`; `indent` is 3 (RINEX 2)
+/// or 4 (RINEX 3/4). Blank fields are 0 (spare fields may be blank; the last line may be short).
+fn orbit_lines<'a>(
+    lines: &mut impl Iterator<Item = Line<'a>>,
+    values: &mut Values,
+    indent: usize,
+    header: &Line<'_>,
+) -> Result<(), ParseError> {
+    for row in 0..7 {
+        let line = lines.next().ok_or_else(|| {
+            header.error("broadcast orbit", format!("the record ends after {row} of its 7 broadcast-orbit lines"))
+        })?;
+        for k in 0..4 {
+            let index = 3 + row * 4 + k;
+            let start = indent + 19 * k;
+            values[index] = line.float(start, start + 19, VALUE_NAMES[index])?.unwrap_or(0.0);
+        }
+    }
+    Ok(())
+}
+
+fn parse_v2_records<'a>(lines: &mut impl Iterator<Item = Line<'a>>, nav: &mut Navigation) -> Result<(), ParseError> {
+    while let Some(line) = lines.next() {
+        if line.text.trim().is_empty() {
+            continue;
+        }
+        // I2 PRN, 1X,I2.2 yy, 4(1X,I2) mm dd hh mi, F5.1 sec, 3D19.12 (RINEX 2.11 table A4).
+        let prn = line.int_required(0, 2, "PRN")?;
+        let sat = SatId::parse(&format!("G{prn:02}"))
+            .map_err(|e| line.error("PRN", e))?
+            .ok_or_else(|| line.error("PRN", "not a GPS satellite"))?;
+        let yy = line.int_required(2, 5, "epoch year")?;
+        let year = if yy < 80 {
+            2000 + yy
+        } else if yy < 100 {
+            1900 + yy
+        } else {
+            yy
+        };
+        let toc = calendar(&line, year, [(5, 8), (8, 11), (11, 14), (14, 17)], (17, 22))?;
+        let mut values: Values = [0.0; 31];
+        for k in 0..3 {
+            values[k] = line.float_required(22 + 19 * k, 41 + 19 * k, VALUE_NAMES[k])?;
+        }
+        orbit_lines(lines, &mut values, 3, &line)?;
+        nav.ephemerides.push(ephemeris(sat, toc, &values, &line)?);
+    }
+    Ok(())
+}
+
+/// `A1,I2.2,1X,I4,5(1X,I2.2)` then af0–af2 as `3D19.12` (RINEX 3.05 table A6).
+fn v3_record<'a>(
+    line: Line<'a>,
+    lines: &mut impl Iterator<Item = Line<'a>>,
+    nav: &mut Navigation,
+) -> Result<(), ParseError> {
+    let sat = SatId::parse(line.columns(0, 3, "satellite")?).map_err(|e| line.error("satellite", e))?;
+    let Some(sat) = sat else {
+        // Another system: skip its continuation lines (they start with blanks; see caller).
+        return Ok(());
+    };
+    let year = line.int_required(3, 8, "epoch year")?;
+    let toc = calendar(&line, year, [(8, 11), (11, 14), (14, 17), (17, 20)], (20, 23))?;
+    let mut values: Values = [0.0; 31];
+    for k in 0..3 {
+        values[k] = line.float_required(23 + 19 * k, 42 + 19 * k, VALUE_NAMES[k])?;
+    }
+    orbit_lines(lines, &mut values, 4, &line)?;
+    nav.ephemerides.push(ephemeris(sat, toc, &values, &line)?);
+    Ok(())
+}
+
+fn parse_v3_records<'a>(
+    lines: &mut std::iter::Peekable<impl Iterator<Item = Line<'a>>>,
+    nav: &mut Navigation,
+) -> Result<(), ParseError> {
+    while let Some(line) = lines.next() {
+        if line.text.trim().is_empty() {
+            continue;
+        }
+        let letter = line.text.chars().next().unwrap_or(' ');
+        if letter == ' ' {
+            return Err(line.error("satellite", "a record must start with a system letter in column 1"));
+        }
+        if System::from_letter(letter).is_some() {
+            v3_record(line, lines, nav)?;
+        } else {
+            // GLONASS, SBAS, QZSS, NavIC...: skip the record's continuation lines.
+            while lines.peek().is_some_and(|l| l.text.starts_with(' ')) {
+                lines.next();
+            }
+        }
+    }
+    Ok(())
+}
+
+fn parse_v4_records<'a>(
+    lines: &mut std::iter::Peekable<impl Iterator<Item = Line<'a>>>,
+    nav: &mut Navigation,
+) -> Result<(), ParseError> {
+    while let Some(line) = lines.next() {
+        if line.text.trim().is_empty() {
+            continue;
+        }
+        if !line.text.starts_with('>') {
+            return Err(line.error("record type", "a RINEX 4 record must start with \"> EPH\", \"> ION\", ..."));
+        }
+        // "> EPH G01 LNAV" (RINEX 4.00 §A "navigation data record"): type, satellite, message.
+        let kind = line.columns(2, 5, "record type")?;
+        let sat_field = line.columns(6, 9, "satellite")?;
+        let message = line.columns(10, 14, "message type")?.trim();
+        let wanted = match (kind, sat_field.chars().next()) {
+            ("EPH", Some('G')) => message == "LNAV",
+            ("EPH", Some('E')) => message == "INAV" || message == "FNAV",
+            ("EPH", Some('C')) => message == "D1" || message == "D2",
+            ("ION", Some('G')) => message == "LNAV",
+            _ => false,
+        };
+        if !wanted {
+            while lines.peek().is_some_and(|l| !l.text.starts_with('>')) {
+                lines.next();
+            }
+            continue;
+        }
+        let body = lines.next().ok_or_else(|| line.error("record", "a record header without a body"))?;
+        if kind == "ION" {
+            // 4X,I4,5(1X,I2.2) time, then α₀ α₁ α₂ / α₃ β₀ β₁ β₂ / β₃ region (D19.12).
+            let mut v = [0.0; 8];
+            for (k, slot) in v.iter_mut().enumerate().take(3) {
+                *slot = body.float_required(23 + 19 * k, 42 + 19 * k, "Klobuchar alpha")?;
+            }
+            for row in 0..2 {
+                let l = lines.next().ok_or_else(|| body.error("ION record", "the Klobuchar record is cut short"))?;
+                for k in 0..4 {
+                    let index = 3 + row * 4 + k;
+                    if index < 8 {
+                        v[index] = l.float_required(4 + 19 * k, 23 + 19 * k, "Klobuchar coefficient")?;
+                    }
+                }
+            }
+            if nav.klobuchar.is_none() {
+                nav.klobuchar = Some(Klobuchar { alpha: [v[0], v[1], v[2], v[3]], beta: [v[4], v[5], v[6], v[7]] });
+            }
+            continue;
+        }
+        v3_record(body, lines, nav)?;
+    }
+    Ok(())
+}
+
+/// The time of a record's first line: `year` plus month, day, hour, minute (column ranges)
+/// and the seconds field.
+fn calendar(
+    line: &Line<'_>,
+    year: i64,
+    parts: [(usize, usize); 4],
+    second: (usize, usize),
+) -> Result<GpsTime, ParseError> {
+    let [month, day, hour, minute] = parts.map(|(a, b)| line.int_required(a, b, "epoch"));
+    let sec = line.float_required(second.0, second.1, "epoch second")?;
+    let (m, d, h, mi) = fields::check_calendar(line, month?, day?, hour?, minute?, sec)?;
+    if !(1980..=2200).contains(&year) {
+        return Err(line.error("epoch year", format!("{year} is not a plausible year")));
+    }
+    Ok(GpsTime::from_calendar(year as i32, m, d, h, mi, sec))
+}
+
+/// Build an ephemeris from a record's values, converting times to GPS time, and check the
+/// orbit is physical (a bad value is reported with its field).
+fn ephemeris(sat: SatId, toc_system: GpsTime, v: &Values, line: &Line<'_>) -> Result<Ephemeris, ParseError> {
+    let bad = |index: usize, why: &str| line.error(VALUE_NAMES[index], format!("{} {why}", v[index]));
+    if !(v[10] > 1000.0 && v[10] < 10_000.0) {
+        return Err(bad(10, "is not the square root of a GNSS orbit's semi-major axis (1e3..1e4 √m)"));
+    }
+    if !(0.0..0.5).contains(&v[8]) {
+        return Err(bad(8, "is not a GNSS orbit's eccentricity (0 <= e < 0.5)"));
+    }
+    if !(0.0..=604_800.0).contains(&v[11]) {
+        return Err(bad(11, "is not a time of week (0..604800 s)"));
+    }
+    if !(v[21] >= 0.0 && v[21] < 10_000.0 && v[21].fract() == 0.0) {
+        return Err(bad(21, "is not a week number"));
+    }
+    if !(v[24] >= 0.0 && v[24] < 4.3e9) {
+        return Err(bad(24, "is not a health word"));
+    }
+    let (toc, toe, galileo_clock, group_delay_s) = match sat.system {
+        System::Gps => (toc_system, GpsTime::from_week_tow(v[21] as i64, v[11]), None, v[25]),
+        System::Galileo => {
+            // Data sources bit 9: af0-af2 for (E1, E5b) (I/NAV); bit 8: (E1, E5a) (F/NAV).
+            let sources = v[20] as u32;
+            let clock = if sources & (1 << 9) != 0 || (sources & 0b101 != 0 && sources & (1 << 8) == 0) {
+                GalileoClock::E1E5b
+            } else {
+                GalileoClock::E1E5a
+            };
+            let bgd = if clock == GalileoClock::E1E5b { v[26] } else { v[25] };
+            // GST is aligned to GPS time; the RINEX Galileo week is aligned to the GPS week.
+            (toc_system, GpsTime::from_week_tow(v[21] as i64, v[11]), Some(clock), bgd)
+        }
+        System::BeiDou => {
+            // BDT = GPS − 14 s, BDT week 0 = GPS week 1356.
+            let toe = GpsTime::from_week_tow(v[21] as i64 + BDT_WEEK_OFFSET, v[11]).plus_seconds(-BDT_MINUS_GPS_S);
+            (toc_system.plus_seconds(-BDT_MINUS_GPS_S), toe, None, v[25])
+        }
+    };
+    // The week field goes with t_oe; put t_oe in the week nearest t_oc (RTKLIB adjweek),
+    // which also repairs 1024-week roll-overs in old files.
+    let toe = toc.nearest_tow(toe.tow());
+    Ok(Ephemeris {
+        sat,
+        toc,
+        toe,
+        toe_s: v[11],
+        af0: v[0],
+        af1: v[1],
+        af2: v[2],
+        iode: v[3],
+        crs: v[4],
+        delta_n: v[5],
+        m0: v[6],
+        cuc: v[7],
+        e: v[8],
+        cus: v[9],
+        sqrt_a: v[10],
+        cic: v[12],
+        omega0: v[13],
+        cis: v[14],
+        i0: v[15],
+        crc: v[16],
+        omega: v[17],
+        omega_dot: v[18],
+        idot: v[19],
+        accuracy_m: v[23],
+        health: v[24] as u32,
+        group_delay_s,
+        galileo_clock,
+        line: line.number,
+    })
+}

@@ -1,0 +1,393 @@
+//! RINEX observation files: the first-frequency code pseudoranges of GPS, Galileo and BeiDou
+//! per epoch, and the header's approximate position.
+//!
+//! Versions: RINEX 2.10/2.11 (§A1–A2: `# / TYPES OF OBSERV` with continuation lines, epoch
+//! records `1X,I2.2,4(1X,I2),F11.7,2X,I1,I3,12(A1,I2)` with the satellite list continued
+//! on further lines for more than 12 satellites, observations `5(F14.3,I1,I1)` per line;
+//! header records inside the data after event flags 3/4, which may change the observation
+//! types) and RINEX 3.0x/4.00 (§A2–A3: `SYS / # / OBS TYPES`, epoch records
+//! `> yyyy mm dd hh mm ss.sssssss f nnn`, one line per satellite `A1,I2.2,m(F14.3,I1,I1)`).
+//! Event flags 2–5 (special records follow) and 6 (cycle-slip records) carry no
+//! observations and are skipped; flag 1 (power failure before the epoch) is kept.
+//! Compact RINEX (Hatanaka) must be decompressed first (`crx2rnx`).
+
+use super::fields::{self, Line, ParseError};
+use super::system::{SatId, System};
+use super::time::{BDT_MINUS_GPS_S, GpsTime};
+
+/// The pseudorange codes read per system, in order of preference.
+///
+/// GPS: C/A on L1 (`C1C`; RINEX 2 `C1`), then P(Y) (`C1W`/`C1P`; RINEX 2 `P1`) — T_GD is
+/// defined for both (IS-GPS-200 §20.3.3.3.3.2). Galileo: E1 (`C1C`, `C1X`, `C1B`).
+/// BeiDou B1I: `C2I`/`C2X`/`C2Q` from RINEX 3.02 on, `C1I`/`C1X`/`C1Q` in RINEX 3.00/3.01
+/// (RINEX 3.05 §5.12: B1 was "1" before 3.02). RINEX 2.11 names codes by band only
+/// (`C1`; `C2` for BeiDou B1 in the 2.12 draft).
+pub fn code_preference(system: System, version: f64) -> &'static [&'static str] {
+    match system {
+        System::Gps if version < 3.0 => &["C1", "P1"],
+        System::Galileo if version < 3.0 => &["C1"],
+        System::BeiDou if version < 3.0 => &["C2"],
+        System::Gps => &["C1C", "C1W", "C1P"],
+        System::Galileo => &["C1C", "C1X", "C1B"],
+        System::BeiDou if version < 3.02 => &["C1I", "C1X", "C1Q"],
+        System::BeiDou => &["C2I", "C2X", "C2Q"],
+    }
+}
+
+/// One pseudorange.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pseudorange {
+    /// Satellite.
+    pub sat: SatId,
+    /// Pseudorange (m).
+    pub range_m: f64,
+}
+
+/// One observation epoch (event flag 0 or 1).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObsEpoch {
+    /// Receive time as tagged by the receiver clock, in GPS time.
+    pub time: GpsTime,
+    /// The epoch record's line.
+    pub line: usize,
+    /// Event flag (0 OK, 1 power failure between the previous epoch and this one).
+    pub flag: u8,
+    /// First-frequency pseudoranges of the supported systems, sorted by satellite.
+    pub pseudoranges: Vec<Pseudorange>,
+}
+
+/// A parsed observation file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Observations {
+    /// RINEX version.
+    pub version: f64,
+    /// `MARKER NAME`, if given.
+    pub marker: Option<String>,
+    /// `APPROX POSITION XYZ` (ECEF m), if given and not all zero.
+    pub approx_position_m: Option<[f64; 3]>,
+    /// The epochs, in file order.
+    pub epochs: Vec<ObsEpoch>,
+}
+
+/// For each supported system, the column (index into the observation types) of the
+/// preferred code present, if any.
+#[derive(Clone, Copy, Debug, Default)]
+struct Columns([Option<usize>; 3]);
+
+impl Columns {
+    fn of(system: System) -> usize {
+        match system {
+            System::Gps => 0,
+            System::Galileo => 1,
+            System::BeiDou => 2,
+        }
+    }
+
+    fn set(&mut self, system: System, types: &[String], version: f64) {
+        self.0[Self::of(system)] =
+            code_preference(system, version).iter().find_map(|code| types.iter().position(|t| t == code));
+    }
+
+    fn get(&self, system: System) -> Option<usize> {
+        self.0[Self::of(system)]
+    }
+}
+
+/// The parser's running state: header data that the data section may change (RINEX 2).
+struct State {
+    version: f64,
+    /// RINEX 2: the one list of types; RINEX 3: per system.
+    types: [Vec<String>; 3],
+    columns: Columns,
+    /// RINEX 2 only: number of types (all systems share them).
+    v2_count: usize,
+    /// Time system of the epochs (RINEX 3 `TIME OF FIRST OBS`): add this to get GPS time.
+    to_gps_s: f64,
+}
+
+impl Observations {
+    /// Parse a RINEX 2.10/2.11, 3.0x or 4.00 observation file.
+    pub fn parse(text: &str) -> Result<Self, ParseError> {
+        let mut lines = fields::lines(text).peekable();
+        let first = lines.next().ok_or_else(|| ParseError::new(0, "RINEX VERSION / TYPE", "empty file"))?;
+        if first.label() == "CRINEX VERS   / TYPE" {
+            return Err(
+                first.error("CRINEX VERS / TYPE", "Compact RINEX (Hatanaka) is not supported: decompress with crx2rnx")
+            );
+        }
+        if first.label() != "RINEX VERSION / TYPE" {
+            return Err(
+                first.error("RINEX VERSION / TYPE", "the first line must be the RINEX VERSION / TYPE header line")
+            );
+        }
+        let version = first.float_required(0, 9, "RINEX version")?;
+        if !(2.0..5.0).contains(&version) {
+            return Err(first.error("RINEX version", format!("version {version} is not supported (2.10-4.xx)")));
+        }
+        let kind = first.columns(20, 21, "file type")?;
+        if kind != "O" {
+            return Err(first.error("file type", format!("{kind:?} is not an observation file (\"O\")")));
+        }
+        let mut state =
+            State { version, types: Default::default(), columns: Columns::default(), v2_count: 0, to_gps_s: 0.0 };
+        let mut obs = Observations { version, marker: None, approx_position_m: None, epochs: Vec::new() };
+        loop {
+            let line = lines.next().ok_or_else(|| ParseError::new(0, "END OF HEADER", "the header never ends"))?;
+            if line.label() == "END OF HEADER" {
+                break;
+            }
+            header_line(&line, &mut lines, &mut state, &mut obs)?;
+        }
+        if version < 3.0 {
+            if state.v2_count == 0 {
+                return Err(ParseError::new(0, "# / TYPES OF OBSERV", "the header lists no observation types"));
+            }
+            parse_v2_data(&mut lines, &mut state, &mut obs)?;
+        } else {
+            parse_v3_data(&mut lines, &mut state, &mut obs)?;
+        }
+        Ok(obs)
+    }
+}
+
+/// Interpret one header line (also used for header records inside RINEX 2 data).
+fn header_line<'a>(
+    line: &Line<'a>,
+    lines: &mut std::iter::Peekable<impl Iterator<Item = Line<'a>>>,
+    state: &mut State,
+    obs: &mut Observations,
+) -> Result<(), ParseError> {
+    match line.label() {
+        "MARKER NAME" => {
+            let name = line.columns(0, 60, "MARKER NAME")?.trim();
+            obs.marker = (!name.is_empty()).then(|| name.to_string());
+        }
+        "APPROX POSITION XYZ" => {
+            let mut p = [0.0; 3];
+            for (k, slot) in p.iter_mut().enumerate() {
+                *slot = line.float(14 * k, 14 * (k + 1), "APPROX POSITION XYZ")?.unwrap_or(0.0);
+            }
+            obs.approx_position_m = (p.iter().any(|v| *v != 0.0)).then_some(p);
+        }
+        "# / TYPES OF OBSERV" => {
+            // I6 count, then 9(4X,A2) per line, continued on further lines (RINEX 2.11 table A1).
+            let count = line.int_required(0, 6, "# / TYPES OF OBSERV")?;
+            if !(1..=99).contains(&count) {
+                return Err(line.error("# / TYPES OF OBSERV", format!("{count} observation types")));
+            }
+            let count = count as usize;
+            let mut types: Vec<String> = Vec::with_capacity(count);
+            let mut current = *line;
+            loop {
+                for k in 0..9 {
+                    if types.len() < count {
+                        types.push(current.columns(6 + 6 * k, 12 + 6 * k, "observation type")?.trim().to_string());
+                    }
+                }
+                if types.len() >= count {
+                    break;
+                }
+                current = lines.next().filter(|l| l.label() == "# / TYPES OF OBSERV").ok_or_else(|| {
+                    line.error("# / TYPES OF OBSERV", format!("{count} types announced, continuation line missing"))
+                })?;
+            }
+            state.v2_count = count;
+            for system in System::ALL {
+                state.columns.set(system, &types, state.version);
+                state.types[Columns::of(system)] = types.clone();
+            }
+        }
+        "SYS / # / OBS TYPES" => {
+            // A1,2X,I3,13(1X,A3), continued with 6X,13(1X,A3) (RINEX 3.05 table A2).
+            let letter = line.columns(0, 1, "SYS / # / OBS TYPES system")?.chars().next().unwrap_or(' ');
+            let count = line.int_required(3, 6, "SYS / # / OBS TYPES count")?;
+            if !(1..=99).contains(&count) {
+                return Err(line.error("SYS / # / OBS TYPES count", format!("{count} observation types")));
+            }
+            let count = count as usize;
+            let mut types: Vec<String> = Vec::with_capacity(count);
+            let mut current = *line;
+            loop {
+                for k in 0..13 {
+                    if types.len() < count {
+                        types.push(current.columns(7 + 4 * k, 10 + 4 * k, "observation type")?.trim().to_string());
+                    }
+                }
+                if types.len() >= count {
+                    break;
+                }
+                current = lines.next().filter(|l| l.label() == "SYS / # / OBS TYPES").ok_or_else(|| {
+                    line.error("SYS / # / OBS TYPES", format!("{count} types announced, continuation line missing"))
+                })?;
+            }
+            if let Some(system) = System::from_letter(letter).filter(|_| letter != ' ') {
+                state.columns.set(system, &types, state.version);
+                state.types[Columns::of(system)] = types;
+            }
+        }
+        "TIME OF FIRST OBS" => {
+            // The time system (A3 at column 49): GPS (default), GAL (= GPS), BDT (= GPS − 14 s).
+            match line.columns(48, 51, "TIME OF FIRST OBS time system")?.trim() {
+                "" | "GPS" | "GAL" => state.to_gps_s = 0.0,
+                "BDT" => state.to_gps_s = -BDT_MINUS_GPS_S,
+                other => {
+                    return Err(line.error(
+                        "TIME OF FIRST OBS time system",
+                        format!("{other:?} epochs are not supported (GPS, GAL or BDT)"),
+                    ));
+                }
+            }
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+/// A 14-column observation value (`F14.3`; the LLI and signal-strength digits follow).
+fn value(line: &Line<'_>, start: usize, sat: SatId, code: &str) -> Result<Option<f64>, ParseError> {
+    let v = line.float(start, start + 14, &format!("{code} of {sat}"))?;
+    Ok(v.filter(|r| *r != 0.0))
+}
+
+fn epoch_time(
+    line: &Line<'_>,
+    year: i64,
+    parts: [(usize, usize); 4],
+    sec: (usize, usize),
+    to_gps_s: f64,
+) -> Result<GpsTime, ParseError> {
+    let [month, day, hour, minute] = parts.map(|(a, b)| line.int_required(a, b, "epoch"));
+    let second = line.float_required(sec.0, sec.1, "epoch second")?;
+    let (m, d, h, mi) = fields::check_calendar(line, month?, day?, hour?, minute?, second)?;
+    Ok(GpsTime::from_calendar(year as i32, m, d, h, mi, second).plus_seconds(to_gps_s))
+}
+
+fn parse_v2_data<'a>(
+    lines: &mut std::iter::Peekable<impl Iterator<Item = Line<'a>>>,
+    state: &mut State,
+    obs: &mut Observations,
+) -> Result<(), ParseError> {
+    while let Some(line) = lines.next() {
+        if line.text.trim().is_empty() {
+            continue;
+        }
+        let flag = line.int(26, 29, "epoch flag")?.unwrap_or(0);
+        let count = line.int(29, 32, "number of satellites")?.unwrap_or(0);
+        if !(0..=6).contains(&flag) || !(0..=999).contains(&count) {
+            return Err(line.error("epoch flag", format!("flag {flag} with {count} records is not an epoch record")));
+        }
+        let count = count as usize;
+        if (2..=5).contains(&flag) {
+            // Special records follow; header lines among them may change the types.
+            for _ in 0..count {
+                let record = lines.next().ok_or_else(|| line.error("special records", "the file ends inside them"))?;
+                header_line(&record, lines, state, obs)?;
+            }
+            continue;
+        }
+        // The satellite list: 12 per line from column 33, continued on lines indented 32.
+        let mut sats: Vec<Option<SatId>> = Vec::with_capacity(count);
+        let mut current = line;
+        loop {
+            for k in 0..12 {
+                if sats.len() < count {
+                    let field = current.columns(32 + 3 * k, 35 + 3 * k, "satellite")?;
+                    sats.push(SatId::parse(field).map_err(|e| current.error("satellite", e))?);
+                }
+            }
+            if sats.len() >= count {
+                break;
+            }
+            current = lines
+                .next()
+                .ok_or_else(|| line.error("satellite list", "the list continues past the end of the file"))?;
+        }
+        let per_sat_lines = state.v2_count.div_ceil(5);
+        if flag == 6 {
+            // Cycle-slip records: same layout as observations.
+            for _ in 0..count * per_sat_lines {
+                lines.next().ok_or_else(|| line.error("cycle-slip records", "the file ends inside them"))?;
+            }
+            continue;
+        }
+        let yy = line.int_required(0, 3, "epoch year")?;
+        let year = if yy < 80 {
+            2000 + yy
+        } else if yy < 100 {
+            1900 + yy
+        } else {
+            yy
+        };
+        let time = epoch_time(&line, year, [(3, 6), (6, 9), (9, 12), (12, 15)], (15, 26), state.to_gps_s)?;
+        let mut pseudoranges = Vec::with_capacity(count);
+        for sat in sats {
+            let mut wanted = None;
+            for row in 0..per_sat_lines {
+                let data = lines.next().ok_or_else(|| line.error("observations", "the file ends inside an epoch"))?;
+                let (Some(sat), Some(column)) = (sat, sat.and_then(|s| state.columns.get(s.system))) else {
+                    continue;
+                };
+                if column / 5 == row {
+                    let code = &state.types[Columns::of(sat.system)][column];
+                    wanted = value(&data, 16 * (column % 5), sat, code)?.map(|range_m| Pseudorange { sat, range_m });
+                }
+            }
+            pseudoranges.extend(wanted);
+        }
+        pseudoranges.sort_by_key(|p| p.sat);
+        pseudoranges.dedup_by_key(|p| p.sat);
+        obs.epochs.push(ObsEpoch { time, line: line.number, flag: flag as u8, pseudoranges });
+    }
+    Ok(())
+}
+
+fn parse_v3_data<'a>(
+    lines: &mut std::iter::Peekable<impl Iterator<Item = Line<'a>>>,
+    state: &mut State,
+    obs: &mut Observations,
+) -> Result<(), ParseError> {
+    while let Some(line) = lines.next() {
+        if line.text.trim().is_empty() {
+            continue;
+        }
+        if !line.text.starts_with('>') {
+            return Err(line.error("epoch record", "expected an epoch record starting with '>'"));
+        }
+        let flag = line.int(29, 32, "epoch flag")?.unwrap_or(0);
+        let count = line.int(32, 35, "number of satellites")?.unwrap_or(0);
+        if !(0..=6).contains(&flag) || !(0..=999).contains(&count) {
+            return Err(line.error("epoch flag", format!("flag {flag} with {count} records is not an epoch record")));
+        }
+        let count = count as usize;
+        if flag >= 2 {
+            // Special records (2-5) or cycle-slip records (6): skip them.
+            for _ in 0..count {
+                let record = lines.next().ok_or_else(|| line.error("special records", "the file ends inside them"))?;
+                if (2..=5).contains(&flag) {
+                    header_line(&record, lines, state, obs)?;
+                }
+            }
+            continue;
+        }
+        let year = line.int_required(2, 6, "epoch year")?;
+        let time = epoch_time(&line, year, [(6, 9), (9, 12), (12, 15), (15, 18)], (18, 29), state.to_gps_s)?;
+        let mut pseudoranges = Vec::with_capacity(count);
+        for _ in 0..count {
+            let data = lines.next().ok_or_else(|| line.error("observations", "the file ends inside an epoch"))?;
+            let field = data.columns(0, 3, "satellite")?;
+            let Some(sat) = SatId::parse(field).map_err(|e| data.error("satellite", e))? else {
+                continue;
+            };
+            if let Some(column) = state.columns.get(sat.system) {
+                let code = &state.types[Columns::of(sat.system)][column];
+                if let Some(range_m) = value(&data, 3 + 16 * column, sat, code)? {
+                    pseudoranges.push(Pseudorange { sat, range_m });
+                }
+            }
+        }
+        pseudoranges.sort_by_key(|p| p.sat);
+        pseudoranges.dedup_by_key(|p| p.sat);
+        obs.epochs.push(ObsEpoch { time, line: line.number, flag: flag as u8, pseudoranges });
+    }
+    Ok(())
+}

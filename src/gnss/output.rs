@@ -1,0 +1,345 @@
+//! Fixes out as text: NMEA 0183 (GGA, RMC, GSA), CSV and GeoJSON. Pure functions from
+//! [`wire::Fix`] to strings; the CLI writes them.
+//!
+//! - NMEA 0183 v4.10 (§"GGA", "RMC", "GSA"): sentences `$<talker><type>,…*hh\r\n`, the
+//!   checksum the XOR of every byte between `$` and `*`. The talker is `GP` when only GPS
+//!   satellites were used, `GN` otherwise (then one GSA per system, with the 4.10 system
+//!   id). Time is UTC: the fix's `t` is GPS seconds since 1980-01-06, less GPS − UTC
+//!   ([`gps_minus_utc_s`]). HDOP/PDOP/VDOP are the fix's own DOPs. There is no geoid model
+//!   here: GGA's altitude field carries the ellipsoidal height and the geoid separation is 0,
+//!   so altitude + separation is the ellipsoidal height, as GGA defines it.
+//! - CSV: one header line ([`CSV_HEADER`]) then one row per fix.
+//! - GeoJSON (RFC 7946): a FeatureCollection with the track as one LineString and a Point
+//!   per fix, coordinates `[longitude, latitude, height]` (WGS-84).
+
+use std::fmt::Write as _;
+
+use super::time::{GpsTime, gps_minus_utc_s};
+use crate::wire;
+
+/// Metres per second in a knot (NMEA speeds are in knots).
+const METRES_PER_SECOND_PER_KNOT: f64 = 1852.0 / 3600.0;
+
+/// The NMEA checksum: XOR of the bytes of `body` (what lies between `$` and `*`).
+pub fn nmea_checksum(body: &str) -> u8 {
+    body.bytes().fold(0, |acc, b| acc ^ b)
+}
+
+/// `$body*hh\r\n`.
+fn sentence(body: &str) -> String {
+    format!("${body}*{:02X}\r\n", nmea_checksum(body))
+}
+
+/// `ddmm.mmmmm,N` / `dddmm.mmmmm,E` (minutes rounded first, so 59.999999' carries into degrees).
+fn angle(value_deg: f64, degree_digits: usize, positive: char, negative: char) -> String {
+    let hemisphere = if value_deg < 0.0 { negative } else { positive };
+    let total_minutes = (value_deg.abs() * 60.0 * 1e5).round() / 1e5;
+    let degrees = (total_minutes / 60.0).floor();
+    let minutes = total_minutes - degrees * 60.0;
+    format!("{:0dw$}{:08.5},{hemisphere}", degrees as u32, minutes, dw = degree_digits)
+}
+
+/// UTC `hhmmss.ss` and `ddmmyy` of a GPS-seconds time.
+fn utc_fields(t_gps_s: f64) -> (String, String) {
+    let (y, mo, d, h, mi, s) = GpsTime::from_seconds(t_gps_s).to_utc_calendar();
+    // Round to the centisecond before splitting, so 59.999 s does not print as "60.00".
+    let centis = (s * 100.0).round() as u32;
+    let (h, mi, centis) = if centis >= 6000 { (h, mi, 5999) } else { (h, mi, centis) };
+    (format!("{h:02}{mi:02}{:02}.{:02}", centis / 100, centis % 100), format!("{d:02}{mo:02}{:02}", y.rem_euclid(100)))
+}
+
+fn dop_field(value: Option<f64>) -> String {
+    value.map(|v| format!("{v:.2}")).unwrap_or_default()
+}
+
+/// The NMEA system id (NMEA 4.10 GSA field 18) and PRN of a satellite id (`G05` → (1, 5)).
+fn system_and_prn(id: &str) -> Option<(u8, u32)> {
+    let mut chars = id.chars();
+    let system = match chars.next()? {
+        'G' => 1,
+        'R' => 2,
+        'E' => 3,
+        'C' => 4,
+        _ => return None,
+    };
+    Some((system, chars.as_str().parse().ok()?))
+}
+
+/// The talker of a fix: `GP` if every satellite used is GPS, `GN` otherwise.
+fn talker(fix: &wire::Fix) -> &'static str {
+    if fix.satellites_used.iter().all(|id| id.starts_with('G')) { "GP" } else { "GN" }
+}
+
+/// GGA: time, position, fix quality 1 (autonomous GNSS), satellites used, HDOP, altitude.
+/// `None` when the fix has no geodetic position (a local frame).
+pub fn gga(fix: &wire::Fix) -> Option<String> {
+    let g = fix.geodetic.as_ref()?;
+    let (time, _) = utc_fields(fix.t);
+    let hdop = dop_field(fix.diagnostics.dop.as_ref().and_then(|d| d.hdop));
+    let body = format!(
+        "{}GGA,{time},{},{},1,{:02},{hdop},{:.3},M,0.000,M,,",
+        talker(fix),
+        angle(g.latitude_deg, 2, 'N', 'S'),
+        angle(g.longitude_deg, 3, 'E', 'W'),
+        fix.satellites_used.len().min(99),
+        g.height_m,
+    );
+    Some(sentence(&body))
+}
+
+/// Speed over ground (knots) and course (degrees true) from the previous fix to this one,
+/// both geodetic; `None` without a previous fix or with a non-positive interval.
+fn speed_and_course(previous: Option<&wire::Fix>, fix: &wire::Fix) -> Option<(f64, f64)> {
+    let previous = previous?;
+    let dt = fix.t - previous.t;
+    let g = fix.geodetic.as_ref()?;
+    if dt.is_nan() || dt <= 0.0 || previous.position.len() != 3 || fix.position.len() != 3 {
+        return None;
+    }
+    let here = nalgebra::Vector3::new(fix.position[0], fix.position[1], fix.position[2]);
+    let there = nalgebra::Vector3::new(previous.position[0], previous.position[1], previous.position[2]);
+    let geodetic = crate::observability::Geodetic {
+        latitude_deg: g.latitude_deg,
+        longitude_deg: g.longitude_deg,
+        height_m: g.height_m,
+    };
+    let enu = crate::observability::enu_rotation(&geodetic) * (here - there);
+    let speed_knots = enu.x.hypot(enu.y) / dt / METRES_PER_SECOND_PER_KNOT;
+    let course = enu.x.atan2(enu.y).to_degrees().rem_euclid(360.0);
+    Some((speed_knots, if course >= 359.95 { 0.0 } else { course }))
+}
+
+/// RMC: time, status A, position, speed and course over ground (from `previous`, blank
+/// without it), UTC date, no magnetic variation, mode A (autonomous).
+pub fn rmc(fix: &wire::Fix, previous: Option<&wire::Fix>) -> Option<String> {
+    let g = fix.geodetic.as_ref()?;
+    let (time, date) = utc_fields(fix.t);
+    let (speed, course) = match speed_and_course(previous, fix) {
+        Some((s, c)) => (format!("{s:.3}"), format!("{c:.1}")),
+        None => (String::new(), String::new()),
+    };
+    let body = format!(
+        "{}RMC,{time},A,{},{},{speed},{course},{date},,,A",
+        talker(fix),
+        angle(g.latitude_deg, 2, 'N', 'S'),
+        angle(g.longitude_deg, 3, 'E', 'W'),
+    );
+    Some(sentence(&body))
+}
+
+/// GSA: mode A (automatic), 3-D fix, up to 12 PRNs used, PDOP, HDOP, VDOP. With the `GN`
+/// talker one sentence per system, each ending with the NMEA 4.10 system id.
+pub fn gsa(fix: &wire::Fix) -> Vec<String> {
+    let dop = fix.diagnostics.dop.as_ref();
+    let dops = format!(
+        "{},{},{}",
+        dop_field(dop.map(|d| d.pdop)),
+        dop_field(dop.and_then(|d| d.hdop)),
+        dop_field(dop.and_then(|d| d.vdop))
+    );
+    let ids: Vec<(u8, u32)> = fix.satellites_used.iter().filter_map(|id| system_and_prn(id)).collect();
+    let talker = talker(fix);
+    let mut systems: Vec<u8> = ids.iter().map(|(s, _)| *s).collect();
+    systems.sort_unstable();
+    systems.dedup();
+    if systems.is_empty() {
+        systems.push(1);
+    }
+    systems
+        .iter()
+        .map(|system| {
+            let mut body = format!("{talker}GSA,A,3");
+            let prns: Vec<u32> = ids.iter().filter(|(s, _)| s == system).map(|(_, p)| *p).take(12).collect();
+            for k in 0..12 {
+                body.push(',');
+                if let Some(p) = prns.get(k) {
+                    let _ = write!(body, "{p:02}");
+                }
+            }
+            let _ = write!(body, ",{dops}");
+            if talker == "GN" {
+                let _ = write!(body, ",{system}");
+            }
+            sentence(&body)
+        })
+        .collect()
+}
+
+/// GGA, RMC and GSA of one fix, in that order (empty for a fix without a geodetic position).
+pub fn nmea(fix: &wire::Fix, previous: Option<&wire::Fix>) -> String {
+    let (Some(gga), Some(rmc)) = (gga(fix), rmc(fix, previous)) else {
+        return String::new();
+    };
+    let mut out = gga + &rmc;
+    for s in gsa(fix) {
+        out.push_str(&s);
+    }
+    out
+}
+
+/// The CSV header: time (GPS s), ECEF position (m), geodetic (deg, deg, m), clock bias (m)
+/// and drift (m/s), 1-σ of x, y, z, clock bias and drift, satellites used, PDOP, HDOP.
+pub const CSV_HEADER: &str = "t,x,y,z,lat,lon,h,clock_bias,clock_drift,sigma_x,sigma_y,sigma_z,sigma_clock_bias,sigma_clock_drift,satellites_used,pdop,hdop";
+
+/// One CSV row (no line terminator); absent values are empty fields.
+pub fn csv_row(fix: &wire::Fix) -> String {
+    let opt = |v: Option<f64>, digits: usize| v.map(|v| format!("{v:.digits$}")).unwrap_or_default();
+    let p = |i: usize| opt(fix.position.get(i).copied(), 4);
+    let s = |i: usize| opt(fix.sigma.position.get(i).copied(), 4);
+    let g = fix.geodetic.as_ref();
+    let dop = fix.diagnostics.dop.as_ref();
+    format!(
+        "{:.3},{},{},{},{},{},{},{:.4},{},{},{},{},{:.4},{},{},{},{}",
+        fix.t,
+        p(0),
+        p(1),
+        p(2),
+        opt(g.map(|g| g.latitude_deg), 9),
+        opt(g.map(|g| g.longitude_deg), 9),
+        opt(g.map(|g| g.height_m), 4),
+        fix.clock_bias,
+        opt(fix.clock_drift, 4),
+        s(0),
+        s(1),
+        s(2),
+        fix.sigma.clock_bias,
+        opt(fix.sigma.clock_drift, 4),
+        fix.satellites_used.len(),
+        opt(dop.map(|d| d.pdop), 3),
+        opt(dop.and_then(|d| d.hdop), 3),
+    )
+}
+
+/// The fixes as a GeoJSON FeatureCollection: the track (a LineString, when two or more fixes
+/// have a geodetic position) and one Point per fix with its time (GPS s and UTC ISO 8601),
+/// clock, σ, satellites used, DOPs and stage. Fixes without a geodetic position are left out.
+pub fn geojson(fixes: &[wire::Fix]) -> String {
+    use serde_json::{Value, json};
+    let located: Vec<(&wire::Fix, &wire::Geodetic)> =
+        fixes.iter().filter_map(|f| f.geodetic.as_ref().map(|g| (f, g))).collect();
+    let coordinates = |g: &wire::Geodetic| json!([g.longitude_deg, g.latitude_deg, g.height_m]);
+    let mut features: Vec<Value> = Vec::with_capacity(located.len() + 1);
+    if located.len() >= 2 {
+        features.push(json!({
+            "type": "Feature",
+            "geometry": {"type": "LineString", "coordinates": located.iter().map(|(_, g)| coordinates(g)).collect::<Vec<_>>()},
+            "properties": {"name": "track", "fixes": located.len()},
+        }));
+    }
+    for (fix, g) in &located {
+        let (y, mo, d, h, mi, s) = GpsTime::from_seconds(fix.t).to_utc_calendar();
+        let dop = fix.diagnostics.dop.as_ref();
+        features.push(json!({
+            "type": "Feature",
+            "geometry": {"type": "Point", "coordinates": coordinates(g)},
+            "properties": {
+                "t": fix.t,
+                "utc": format!("{y:04}-{mo:02}-{d:02}T{h:02}:{mi:02}:{s:06.3}Z"),
+                "clock_bias_m": fix.clock_bias,
+                "clock_drift_m_per_s": fix.clock_drift,
+                "sigma_position_m": fix.sigma.position,
+                "satellites_used": fix.satellites_used,
+                "pdop": dop.map(|d| d.pdop),
+                "hdop": dop.and_then(|d| d.hdop),
+                "stage": fix.stage,
+            },
+        }));
+    }
+    json!({"type": "FeatureCollection", "features": features}).to_string()
+}
+
+/// GPS − UTC (s) at a GPS-seconds time, for callers that label output in UTC.
+pub fn leap_seconds_at(t_gps_s: f64) -> i32 {
+    gps_minus_utc_s(GpsTime::from_seconds(t_gps_s))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A fix as the session writes it: NYA1's first epoch (2024-05-03 00:00:00 GPS =
+    /// 2024-05-02 23:59:42 UTC), position near the station.
+    fn fix(t: f64, latitude_deg: f64, longitude_deg: f64) -> wire::Fix {
+        let text = format!(
+            r#"{{"t": {t}, "position": [1202433.9, 252632.0, 6237772.3], "clock_bias": -0.92, "clock_drift": 0.01,
+            "stage": "refined", "satellites_used": ["G05", "G07", "G13", "G30"], "residuals": [],
+            "sigma": {{"position": [0.5, 0.4, 1.2], "clock_bias": 1.1, "clock_drift": 0.05}},
+            "geodetic": {{"latitude_deg": {latitude_deg}, "longitude_deg": {longitude_deg}, "height_m": 83.991}},
+            "diagnostics": {{"p_eigen_min": 1.0, "p_eigen_max": 2.0, "p_condition": 2.0, "rate_bound": 0.1,
+            "innovation_rms": 1.0, "scale": 1.0, "dop": {{"gdop": 1.9, "pdop": 1.673, "tdop": 0.9, "hdop": 0.764, "vdop": 1.488}}}}}}"#
+        );
+        wire::decode(&text).unwrap()
+    }
+
+    #[test]
+    fn checksum_of_a_known_sentence() {
+        // The widely quoted example GGA sentence with its published checksum 47.
+        let body = "GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,";
+        assert_eq!(nmea_checksum(body), 0x47);
+    }
+
+    #[test]
+    fn gga_fields_hand_checked() {
+        // 78.929554362° = 78° 55.77326'; 11.865294876° = 11° 51.91769'.
+        let gga = gga(&fix(1_398_729_600.0, 78.929_554_362, 11.865_294_876)).unwrap();
+        let body = "GPGGA,235942.00,7855.77326,N,01151.91769,E,1,04,0.76,83.991,M,0.000,M,,";
+        assert_eq!(gga, format!("${body}*{:02X}\r\n", nmea_checksum(body)));
+        // Southern and western hemispheres; minutes that round up carry into degrees.
+        let gga = super::gga(&fix(1_398_729_600.0, -33.999_999_999, -70.5)).unwrap();
+        assert!(gga.contains(",3400.00000,S,07030.00000,W,"), "{gga}");
+    }
+
+    #[test]
+    fn rmc_and_gsa_fields() {
+        let first = fix(796_435_200.0, 35.160_874_654, 139.613_828_298);
+        let rmc = rmc(&first, None).unwrap();
+        // 2005-04-02 00:00:00 GPS = 2005-04-01 23:59:47 UTC (13 leap seconds).
+        assert!(rmc.starts_with("$GPRMC,235947.00,A,3509.65248,N,13936.82970,E,,,010405,,,A*"), "{rmc}");
+        let gsa = gsa(&first);
+        assert_eq!(gsa.len(), 1);
+        assert!(gsa[0].starts_with("$GPGSA,A,3,05,07,13,30,,,,,,,,,1.67,0.76,1.49*"), "{}", gsa[0]);
+        let body = &gsa[0][1..gsa[0].len() - 5];
+        assert_eq!(&gsa[0][gsa[0].len() - 4..gsa[0].len() - 2], format!("{:02X}", nmea_checksum(body)));
+        // A second fix 30 s later and 15.4 m north: 0.5 m/s ≈ 0.972 knots, course 0°.
+        let mut second = fix(796_435_230.0, 35.160_874_654, 139.613_828_298);
+        let g = second.geodetic.as_ref().unwrap();
+        let north = crate::observability::enu_rotation(&crate::observability::Geodetic {
+            latitude_deg: g.latitude_deg,
+            longitude_deg: g.longitude_deg,
+            height_m: g.height_m,
+        })
+        .row(1)
+        .transpose();
+        for (k, p) in second.position.iter_mut().enumerate() {
+            *p += 15.0 * north[k];
+        }
+        let rmc = super::rmc(&second, Some(&first)).unwrap();
+        assert!(rmc.contains(",0.972,0.0,020405,"), "{rmc}");
+    }
+
+    #[test]
+    fn multi_system_fixes_use_gn_and_one_gsa_per_system() {
+        let mut f = fix(1_398_729_600.0, 78.9, 11.9);
+        f.satellites_used = vec!["G05".into(), "E11".into(), "E12".into(), "C19".into()];
+        let gsa = gsa(&f);
+        assert_eq!(gsa.len(), 3);
+        assert!(gsa[1].starts_with("$GNGSA,A,3,11,12,") && gsa[1].contains(",3*"), "{}", gsa[1]);
+        assert!(super::gga(&f).unwrap().starts_with("$GNGGA,"));
+    }
+
+    #[test]
+    fn csv_and_geojson() {
+        let fixes = [fix(1_398_729_600.0, 78.9, 11.9), fix(1_398_729_630.0, 78.9, 11.9)];
+        let row = csv_row(&fixes[0]);
+        assert_eq!(row.split(',').count(), CSV_HEADER.split(',').count());
+        assert!(row.starts_with("1398729600.000,1202433.9000,252632.0000,6237772.3000,78.900000000,"), "{row}");
+        assert!(row.ends_with(",4,1.673,0.764"), "{row}");
+        let v: serde_json::Value = serde_json::from_str(&geojson(&fixes)).unwrap();
+        assert_eq!(v["type"], "FeatureCollection");
+        assert_eq!(v["features"][0]["geometry"]["type"], "LineString");
+        assert_eq!(v["features"][0]["geometry"]["coordinates"][1][0], 11.9);
+        assert_eq!(v["features"][1]["properties"]["utc"], "2024-05-02T23:59:42.000Z");
+        assert_eq!(v["features"].as_array().unwrap().len(), 3);
+        assert_eq!(leap_seconds_at(1_398_729_600.0), 18);
+    }
+}

@@ -1,0 +1,491 @@
+//! From RINEX observations and broadcast ephemerides to the geometric model the observer
+//! consumes: per epoch, each satellite's Earth-fixed position at transmit time rotated into
+//! the frame of the receive time, and a pseudorange from which everything but the receiver
+//! clock has been removed, so that `range_i = |x − position_i| + b` (fixtures/real/README.md).
+//!
+//! Per satellite (IS-GPS-200 §20.3.3.3.3.1, §20.3.3.4.3, §20.3.3.5.2.5):
+//! 1. transmit time `t_tx = t_rx − P/c − Δt_sv(t_tx)` (receiver-clock time minus the
+//!    pseudorange's flight time gives satellite time; the clock polynomial gives GPS time);
+//! 2. the ephemeris of the satellite with t_oe nearest `t_tx`, healthy, within
+//!    [`MAX_EPHEMERIS_AGE_S`] (Galileo: I/NAV preferred for E1 users);
+//! 3. position and clock Δt_sv (with the relativistic term) at `t_tx` ([`super::ephemeris`]);
+//! 4. rotation by Ω̇_e τ, τ = |position − x₀| / c, into the Earth-fixed frame of the
+//!    receive time ([`rotate_for_flight_time`]);
+//! 5. `range = P − c·T_GD + c·Δt_sv − I − T`: single-frequency group delay, Klobuchar
+//!    ionosphere `I` (scaled by (f_L1/f)² off L1), Saastamoinen troposphere `T`, both at
+//!    the approximate receiver position x₀, which also decides the elevation mask.
+//!
+//! The approximate position x₀ ([`CorrectionPosition`]): by default a snapshot weighted
+//! least-squares solution of the same epoch, iterated with the corrections re-evaluated at
+//! each iterate (RTKLIB's `pntpos` with its default error model), seeded by the previous
+//! epoch's solution or the header's `APPROX POSITION XYZ`. That is how the fixtures'
+//! `epochs.jsonl` were reduced: this module reproduces them to ~1e-7 m. With
+//! [`CorrectionPosition::Header`] the header position is used as is (≤ 6 mm different on the
+//! fixtures; wrong for a moving receiver).
+
+use nalgebra::{Matrix4, Vector3, Vector4};
+
+use super::atmosphere::{Site, klobuchar_delay_m, saastamoinen_delay_m};
+use super::ephemeris::{SPEED_OF_LIGHT_M_PER_S, clock_polynomial_s, position_and_clock, rotate_for_flight_time};
+use super::nav::{Ephemeris, GalileoClock, Navigation};
+use super::obs::{ObsEpoch, Observations};
+use super::system::{SatId, System};
+use super::time::GpsTime;
+use crate::observability::{ecef_to_geodetic, enu_rotation};
+use crate::observer;
+use crate::wire;
+
+/// The default elevation mask (degrees).
+pub const DEFAULT_ELEVATION_MASK_DEG: f64 = 10.0;
+/// An ephemeris is used up to this far from its t_oe (s): the 4-hour curve-fit interval of
+/// IS-GPS-200 §20.3.4.4 is centred on t_oe, and a daily file starts with ephemerides whose
+/// t_oe is 2 h after its first epoch; 4 h leaves margin for late uploads.
+pub const MAX_EPHEMERIS_AGE_S: f64 = 4.0 * 3600.0;
+/// Snapshot iterations stop when the update is below this (m), as RTKLIB's `estpos`.
+const SNAPSHOT_CONVERGED_M: f64 = 1e-4;
+/// At most this many snapshot iterations (from the Earth's centre it takes ~6).
+const SNAPSHOT_MAX_ITERATIONS: usize = 20;
+/// Below this height (m) an iterate is not near the Earth's surface: elevations, the mask and
+/// the delay models are not applied (the first iterations of a solve from the centre).
+const NEAR_SURFACE_MIN_HEIGHT_M: f64 = -1.0e5;
+/// BeiDou B1I and GPS L1 carrier frequencies (Hz): Klobuchar's delay is for L1.
+const F_L1_HZ: f64 = 1_575.42e6;
+const F_B1I_HZ: f64 = 1_561.098e6;
+
+/// Where the delays and the elevation mask are evaluated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CorrectionPosition {
+    /// The epoch's own snapshot least-squares solution (falls back to the previous epoch's or
+    /// the header's position when the epoch has fewer than 4 usable satellites).
+    Snapshot,
+    /// The header's `APPROX POSITION XYZ` when present (else as `Snapshot`).
+    Header,
+}
+
+/// What to reduce and how.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReductionOptions {
+    /// Satellites below this elevation (degrees) are dropped.
+    pub elevation_mask_deg: f64,
+    /// Systems to use. Each system's signals reach the receiver with its own hardware delay
+    /// and the system's own time offset, which the one clock bias `b` of the model does not
+    /// separate: mixing systems costs metres unless the receiver's inter-system biases are small.
+    pub systems: Vec<System>,
+    /// Where the delays and the mask are evaluated.
+    pub correction_position: CorrectionPosition,
+}
+
+impl ReductionOptions {
+    /// GPS only, 10° mask, corrections at the snapshot solution: how the fixtures were reduced.
+    pub fn gps() -> Self {
+        Self {
+            elevation_mask_deg: DEFAULT_ELEVATION_MASK_DEG,
+            systems: vec![System::Gps],
+            correction_position: CorrectionPosition::Snapshot,
+        }
+    }
+}
+
+/// Why an observed satellite is not in a reduced epoch.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Exclusion {
+    /// No ephemeris within [`MAX_EPHEMERIS_AGE_S`] of the transmit time.
+    NoEphemeris,
+    /// Only ephemerides flagged unhealthy.
+    Unhealthy,
+    /// Below the elevation mask.
+    BelowMask {
+        /// Elevation (degrees).
+        elevation_deg: f64,
+    },
+}
+
+/// The snapshot least-squares solution of one epoch.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Snapshot {
+    /// Position (ECEF m).
+    pub position_m: Vector3<f64>,
+    /// Receiver clock bias (m).
+    pub clock_bias_m: f64,
+    /// Satellites used.
+    pub satellites: usize,
+    /// Iterations taken.
+    pub iterations: usize,
+}
+
+/// Where an epoch's corrections were evaluated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PositionSource {
+    /// The epoch's own snapshot solution.
+    Snapshot,
+    /// The previous epoch's solution (this one had too few satellites).
+    PreviousEpoch,
+    /// The header's `APPROX POSITION XYZ`.
+    Header,
+}
+
+/// A satellite of a reduced epoch, with what was removed from its pseudorange.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SatelliteDetail {
+    /// Satellite.
+    pub sat: SatId,
+    /// Elevation (degrees) at the correction position.
+    pub elevation_deg: f64,
+    /// Azimuth (degrees from north, clockwise).
+    pub azimuth_deg: f64,
+    /// Satellite clock c·Δt_sv added (m), relativistic term included.
+    pub satellite_clock_m: f64,
+    /// Group delay c·T_GD subtracted (m).
+    pub group_delay_m: f64,
+    /// Ionospheric delay subtracted (m).
+    pub ionosphere_m: f64,
+    /// Tropospheric delay subtracted (m).
+    pub troposphere_m: f64,
+    /// Line of the ephemeris record used in the navigation file.
+    pub ephemeris_line: usize,
+}
+
+/// One reduced epoch.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReducedEpoch {
+    /// Receive time (receiver clock), GPS time.
+    pub time: GpsTime,
+    /// The observer's input: `t_s` is `time` in GPS seconds since 1980-01-06.
+    pub epoch: observer::Epoch<3>,
+    /// Per satellite of `epoch`, in the same order.
+    pub details: Vec<SatelliteDetail>,
+    /// Where the delays and the mask were evaluated (ECEF m).
+    pub correction_position_m: Vector3<f64>,
+    /// Which position that is.
+    pub position_source: PositionSource,
+    /// The snapshot solution, when it was computed and converged.
+    pub snapshot: Option<Snapshot>,
+    /// Observed satellites of the selected systems left out, and why.
+    pub excluded: Vec<(SatId, Exclusion)>,
+    /// Line of the epoch record in the observation file.
+    pub line: usize,
+}
+
+impl ReducedEpoch {
+    /// The wire form (`wire::Epoch`, as in `fixtures/real/*/epochs.jsonl`).
+    pub fn to_wire(&self) -> wire::Epoch {
+        wire::Epoch::from_core(&self.epoch, None)
+    }
+}
+
+/// An epoch that could not be reduced.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DroppedEpoch {
+    /// Receive time.
+    pub time: GpsTime,
+    /// Line of the epoch record.
+    pub line: usize,
+    /// Why.
+    pub reason: String,
+}
+
+/// The result of reducing a file.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct Reduction {
+    /// Reduced epochs, in time order.
+    pub epochs: Vec<ReducedEpoch>,
+    /// Epochs that could not be reduced (no position to evaluate corrections at).
+    pub dropped: Vec<DroppedEpoch>,
+    /// File-level remarks (e.g. no Klobuchar coefficients: no ionosphere removed).
+    pub warnings: Vec<String>,
+}
+
+/// A satellite with what does not depend on the receiver position.
+struct Candidate<'a> {
+    sat: SatId,
+    eph: &'a Ephemeris,
+    /// Position at transmit time, Earth-fixed frame of the transmit time.
+    position_tx: Vector3<f64>,
+    /// P − c·T_GD + c·Δt_sv (m).
+    range_without_delays_m: f64,
+    satellite_clock_m: f64,
+    group_delay_m: f64,
+    /// Klobuchar delay scale (f_L1/f)².
+    iono_scale: f64,
+}
+
+/// A candidate seen from a receiver position.
+struct Seen {
+    position: Vector3<f64>,
+    elevation_rad: f64,
+    azimuth_rad: f64,
+    ionosphere_m: f64,
+    troposphere_m: f64,
+}
+
+/// The geometry of a receiver position: its site and ENU rotation, when near the surface.
+struct Receiver {
+    position: Vector3<f64>,
+    local: Option<(Site, nalgebra::Matrix3<f64>)>,
+}
+
+impl Receiver {
+    fn at(position: Vector3<f64>) -> Self {
+        let g = ecef_to_geodetic(&position);
+        let local = (g.height_m > NEAR_SURFACE_MIN_HEIGHT_M && g.height_m.is_finite()).then(|| {
+            let site = Site {
+                latitude_rad: g.latitude_deg.to_radians(),
+                longitude_rad: g.longitude_deg.to_radians(),
+                height_m: g.height_m,
+            };
+            (site, enu_rotation(&g))
+        });
+        Self { position, local }
+    }
+}
+
+/// Selects ephemerides and reduces epochs one at a time (it keeps the previous solution).
+pub struct Reducer<'a> {
+    nav: &'a Navigation,
+    options: ReductionOptions,
+    header_position: Option<Vector3<f64>>,
+    previous: Option<Vector3<f64>>,
+}
+
+impl<'a> Reducer<'a> {
+    /// A reducer over `nav`; `header_position` is the observation file's `APPROX POSITION XYZ`.
+    pub fn new(nav: &'a Navigation, header_position: Option<[f64; 3]>, options: ReductionOptions) -> Self {
+        let header_position = header_position.map(|p| Vector3::new(p[0], p[1], p[2]));
+        Self { nav, options, header_position, previous: None }
+    }
+
+    /// The ephemeris for `sat` at (approximate) transmit time `t` (IS-GPS-200 §20.3.4.4:
+    /// nearest t_oe; healthy; Galileo I/NAV before F/NAV).
+    fn select(&self, sat: SatId, t: GpsTime) -> Result<&'a Ephemeris, Exclusion> {
+        let mut best: Option<(u8, f64, &'a Ephemeris)> = None;
+        let mut unhealthy = false;
+        for eph in self.nav.of(sat) {
+            let age = t.seconds_since(eph.toe).abs();
+            if age > MAX_EPHEMERIS_AGE_S {
+                continue;
+            }
+            if !eph.healthy() {
+                unhealthy = true;
+                continue;
+            }
+            let rank = u8::from(eph.galileo_clock == Some(GalileoClock::E1E5a));
+            if best.is_none_or(|(r, a, _)| (rank, age) < (r, a)) {
+                best = Some((rank, age, eph));
+            }
+        }
+        best.map(|(_, _, e)| e).ok_or(if unhealthy { Exclusion::Unhealthy } else { Exclusion::NoEphemeris })
+    }
+
+    fn candidates(&self, epoch: &ObsEpoch, excluded: &mut Vec<(SatId, Exclusion)>) -> Vec<Candidate<'a>> {
+        let mut out = Vec::with_capacity(epoch.pseudoranges.len());
+        for p in &epoch.pseudoranges {
+            if !self.options.systems.contains(&p.sat.system) {
+                continue;
+            }
+            // Satellite time of transmission, then GPS time through the clock polynomial.
+            let t_sv = epoch.time.plus_seconds(-p.range_m / SPEED_OF_LIGHT_M_PER_S);
+            let eph = match self.select(p.sat, t_sv) {
+                Ok(e) => e,
+                Err(why) => {
+                    excluded.push((p.sat, why));
+                    continue;
+                }
+            };
+            let t_tx = t_sv.plus_seconds(-clock_polynomial_s(eph, t_sv));
+            let (position_tx, clock_s) = position_and_clock(eph, t_tx);
+            let satellite_clock_m = SPEED_OF_LIGHT_M_PER_S * clock_s;
+            let group_delay_m = SPEED_OF_LIGHT_M_PER_S * eph.group_delay_s;
+            let iono_scale = if p.sat.system == System::BeiDou { (F_L1_HZ / F_B1I_HZ).powi(2) } else { 1.0 };
+            out.push(Candidate {
+                sat: p.sat,
+                eph,
+                position_tx,
+                range_without_delays_m: p.range_m - group_delay_m + satellite_clock_m,
+                satellite_clock_m,
+                group_delay_m,
+                iono_scale,
+            });
+        }
+        out
+    }
+
+    fn see(&self, c: &Candidate<'_>, receiver: &Receiver, tow_s: f64) -> Seen {
+        let tau_s = (c.position_tx - receiver.position).norm() / SPEED_OF_LIGHT_M_PER_S;
+        let position = rotate_for_flight_time(&c.position_tx, tau_s);
+        let Some((site, local)) = &receiver.local else {
+            return Seen {
+                position,
+                elevation_rad: std::f64::consts::FRAC_PI_2,
+                azimuth_rad: 0.0,
+                ionosphere_m: 0.0,
+                troposphere_m: 0.0,
+            };
+        };
+        let enu = local * (position - receiver.position);
+        let elevation_rad = enu.z.atan2(enu.x.hypot(enu.y));
+        let azimuth_rad = enu.x.atan2(enu.y).rem_euclid(std::f64::consts::TAU);
+        let ionosphere_m = self
+            .nav
+            .klobuchar
+            .as_ref()
+            .map_or(0.0, |k| c.iono_scale * klobuchar_delay_m(k, tow_s, site, azimuth_rad, elevation_rad));
+        Seen {
+            position,
+            elevation_rad,
+            azimuth_rad,
+            ionosphere_m,
+            troposphere_m: saastamoinen_delay_m(site, elevation_rad),
+        }
+    }
+
+    /// The snapshot weighted least-squares solution (RTKLIB `estpos`): Gauss–Newton on
+    /// `(x, b)`, every delay and the mask re-evaluated at each iterate, weights from RTKLIB's
+    /// default error model ([`pseudorange_variance_m2`]).
+    fn snapshot(&self, candidates: &[Candidate<'_>], start: Vector3<f64>, tow_s: f64) -> Option<Snapshot> {
+        let mask_rad = self.options.elevation_mask_deg.to_radians();
+        let mut x = start;
+        let mut b = 0.0;
+        for iteration in 1..=SNAPSHOT_MAX_ITERATIONS {
+            let receiver = Receiver::at(x);
+            let mut normal = Matrix4::<f64>::zeros();
+            let mut rhs = Vector4::<f64>::zeros();
+            let mut used = 0;
+            for c in candidates {
+                let seen = self.see(c, &receiver, tow_s);
+                if receiver.local.is_some() && seen.elevation_rad < mask_rad {
+                    continue;
+                }
+                let offset = x - seen.position;
+                let rho = offset.norm();
+                if rho.is_nan() || rho <= 0.0 {
+                    continue;
+                }
+                let residual = c.range_without_delays_m - seen.ionosphere_m - seen.troposphere_m - (rho + b);
+                let row = Vector4::new(offset.x / rho, offset.y / rho, offset.z / rho, 1.0);
+                let weight = 1.0 / pseudorange_variance_m2(c.eph, seen.elevation_rad, seen.ionosphere_m);
+                normal += row * row.transpose() * weight;
+                rhs += row * (weight * residual);
+                used += 1;
+            }
+            if used < 4 {
+                return None;
+            }
+            let dx = normal.cholesky()?.solve(&rhs);
+            if !dx.iter().all(|v| v.is_finite()) {
+                return None;
+            }
+            x += dx.fixed_rows::<3>(0);
+            b += dx[3];
+            if dx.norm() < SNAPSHOT_CONVERGED_M {
+                return Some(Snapshot { position_m: x, clock_bias_m: b, satellites: used, iterations: iteration });
+            }
+        }
+        None
+    }
+
+    /// Reduce one epoch.
+    pub fn reduce(&mut self, epoch: &ObsEpoch) -> Result<ReducedEpoch, DroppedEpoch> {
+        let mut excluded = Vec::new();
+        let candidates = self.candidates(epoch, &mut excluded);
+        let tow_s = epoch.time.tow();
+        let use_header = self.options.correction_position == CorrectionPosition::Header;
+        let (position, source, snapshot) = match (use_header, self.header_position) {
+            (true, Some(h)) => (h, PositionSource::Header, None),
+            _ => {
+                let start = self.previous.or(self.header_position).unwrap_or_else(Vector3::zeros);
+                match self.snapshot(&candidates, start, tow_s) {
+                    Some(s) => (s.position_m, PositionSource::Snapshot, Some(s)),
+                    None => match (self.previous, self.header_position) {
+                        (Some(p), _) => (p, PositionSource::PreviousEpoch, None),
+                        (None, Some(h)) => (h, PositionSource::Header, None),
+                        (None, None) => {
+                            return Err(DroppedEpoch {
+                                time: epoch.time,
+                                line: epoch.line,
+                                reason: format!(
+                                    "no snapshot solution ({} usable satellites) and no approximate position to evaluate corrections at",
+                                    candidates.len()
+                                ),
+                            });
+                        }
+                    },
+                }
+            }
+        };
+        if snapshot.is_some() {
+            self.previous = Some(position);
+        }
+        let receiver = Receiver::at(position);
+        let mask_deg = self.options.elevation_mask_deg;
+        let mut satellites = Vec::with_capacity(candidates.len());
+        let mut details = Vec::with_capacity(candidates.len());
+        for c in &candidates {
+            let seen = self.see(c, &receiver, tow_s);
+            let elevation_deg = seen.elevation_rad.to_degrees();
+            if elevation_deg < mask_deg {
+                excluded.push((c.sat, Exclusion::BelowMask { elevation_deg }));
+                continue;
+            }
+            satellites.push(observer::Satellite {
+                id: c.sat.to_string(),
+                position: seen.position,
+                velocity: None,
+                range_m: c.range_without_delays_m - seen.ionosphere_m - seen.troposphere_m,
+            });
+            details.push(SatelliteDetail {
+                sat: c.sat,
+                elevation_deg,
+                azimuth_deg: seen.azimuth_rad.to_degrees(),
+                satellite_clock_m: c.satellite_clock_m,
+                group_delay_m: c.group_delay_m,
+                ionosphere_m: seen.ionosphere_m,
+                troposphere_m: seen.troposphere_m,
+                ephemeris_line: c.eph.line,
+            });
+        }
+        Ok(ReducedEpoch {
+            time: epoch.time,
+            epoch: observer::Epoch { t_s: epoch.time.seconds(), velocity: None, satellites },
+            details,
+            correction_position_m: position,
+            position_source: source,
+            snapshot,
+            excluded,
+            line: epoch.line,
+        })
+    }
+}
+
+/// RTKLIB's default pseudorange error model (m²), used to weight the snapshot solution:
+/// `100² (0.003² + 0.003²/sin el)` (code/phase error ratio 100, a = b = 3 mm), the
+/// ephemeris accuracy (URA rounded up to the IS-GPS-200 §20.3.3.3.1.3 table), a 0.3 m code
+/// bias, half the Klobuchar delay and 0.3 m/(sin el + 0.1) of troposphere.
+pub fn pseudorange_variance_m2(eph: &Ephemeris, elevation_rad: f64, ionosphere_m: f64) -> f64 {
+    const URA_M: [f64; 15] =
+        [2.4, 3.4, 4.85, 6.85, 9.65, 13.65, 24.0, 48.0, 96.0, 192.0, 384.0, 768.0, 1536.0, 3072.0, 6144.0];
+    let sin_el = elevation_rad.sin().max(1e-3);
+    let measurement = 100.0f64.powi(2) * (0.003f64.powi(2) + 0.003f64.powi(2) / sin_el);
+    let ura = match eph.sat.system {
+        System::Gps => URA_M.iter().copied().find(|u| *u >= eph.accuracy_m).unwrap_or(6144.0),
+        _ => eph.accuracy_m.clamp(0.1, 6144.0),
+    };
+    measurement + ura * ura + 0.3f64.powi(2) + (0.5 * ionosphere_m).powi(2) + (0.3 / (sin_el + 0.1)).powi(2)
+}
+
+/// Reduce every epoch of an observation file.
+pub fn reduce(obs: &Observations, nav: &Navigation, options: &ReductionOptions) -> Reduction {
+    let mut reduction = Reduction::default();
+    if nav.klobuchar.is_none() {
+        reduction
+            .warnings
+            .push("the navigation file has no Klobuchar coefficients: no ionospheric delay removed".to_string());
+    }
+    let mut reducer = Reducer::new(nav, obs.approx_position_m, options.clone());
+    for epoch in &obs.epochs {
+        match reducer.reduce(epoch) {
+            Ok(r) => reduction.epochs.push(r),
+            Err(d) => reduction.dropped.push(d),
+        }
+    }
+    reduction
+}
