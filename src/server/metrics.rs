@@ -136,7 +136,7 @@ impl Metrics {
         metric(
             "riccati_pnt_fixes_streamed_total",
             "counter",
-            "Fixes sent to WebSocket subscribers (one per fix per subscriber).",
+            "Fixes sent over WebSockets, as fix messages or batch replies (one per fix per socket).",
             self.fixes_streamed.load(Relaxed),
         );
         metric("riccati_pnt_websockets_open", "gauge", "WebSockets open.", self.ws_open.load(Relaxed));

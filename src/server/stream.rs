@@ -187,6 +187,7 @@ impl Subscriber {
         if let Some(last) = fixes.last() {
             self.last_sent_t = Some(last.t);
         }
+        self.state.metrics().fix_streamed(fixes.len() as u64);
         Ok(())
     }
 

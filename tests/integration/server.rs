@@ -942,3 +942,501 @@ async fn sessions_run_in_parallel_and_posts_to_one_session_serialise() {
     assert!(!heavy.is_finished(), "the small request finished while the large batch was still running");
     assert_eq!(within("heavy", heavy).await.unwrap(), 4000);
 }
+
+/// `api/openapi.yaml` and `api/websocket.md` against the code: every route served is in the
+/// spec and vice versa, the error codes are the server's, every example decodes with the real
+/// Rust types (strictly, like a request body), and live responses of every route validate
+/// against their schemas with no undocumented field — and every documented field of them shows
+/// up in some live response.
+mod spec {
+    use std::collections::{BTreeMap, BTreeSet};
+
+    use riccati_pnt::server::messages::{
+        FixPage, FixesReply, Health, ServerMessage, SessionCreated, SessionInfo, SessionList,
+    };
+    use riccati_pnt::wire::{Batch, CheckQuery, ErrorBody, SessionConfig, Uniqueness};
+    use serde_json::{Map, Value, json};
+    use yaml_rust2::{Yaml, YamlLoader};
+
+    use super::*;
+
+    fn to_json(yaml: &Yaml) -> Value {
+        match yaml {
+            Yaml::Real(text) => json!(text.parse::<f64>().expect("a YAML float")),
+            Yaml::Integer(i) => json!(i),
+            Yaml::String(s) => json!(s),
+            Yaml::Boolean(b) => json!(b),
+            Yaml::Array(items) => Value::Array(items.iter().map(to_json).collect()),
+            Yaml::Hash(map) => Value::Object(
+                map.iter()
+                    .map(|(k, v)| {
+                        let key = match k {
+                            Yaml::String(s) => s.clone(),
+                            Yaml::Integer(i) => i.to_string(),
+                            other => panic!("unsupported YAML key {other:?}"),
+                        };
+                        (key, to_json(v))
+                    })
+                    .collect(),
+            ),
+            Yaml::Null => Value::Null,
+            other => panic!("unsupported YAML node {other:?}"),
+        }
+    }
+
+    /// The spec as JSON.
+    pub fn openapi() -> Value {
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/api/openapi.yaml")).unwrap();
+        let docs = YamlLoader::load_from_str(&text).expect("api/openapi.yaml parses");
+        to_json(&docs[0])
+    }
+
+    /// Checks values against the spec's schemas (the subset of JSON Schema the spec uses).
+    pub struct Validator {
+        doc: Value,
+        /// `Schema.property` seen in some validated value.
+        pub covered: BTreeSet<String>,
+        /// Named schemas entered.
+        pub reached: BTreeSet<String>,
+    }
+
+    impl Validator {
+        pub fn new() -> Self {
+            Self { doc: openapi(), covered: BTreeSet::new(), reached: BTreeSet::new() }
+        }
+
+        fn schema(&self, name: &str) -> Value {
+            self.doc["components"]["schemas"].get(name).unwrap_or_else(|| panic!("no schema {name}")).clone()
+        }
+
+        /// Validate `value` against schema `name`; `closed`: refuse fields the schema does not
+        /// declare even where it allows others (for the server's own replies).
+        pub fn check(&mut self, name: &str, value: &Value, closed: bool) {
+            let schema = json!({"$ref": format!("#/components/schemas/{name}")});
+            if let Err(e) = self.walk(&schema, value, "$", closed, None) {
+                panic!("{name} does not match the spec: {e}\n{value}");
+            }
+        }
+
+        fn walk(
+            &mut self,
+            schema: &Value,
+            value: &Value,
+            at: &str,
+            closed: bool,
+            owner: Option<&str>,
+        ) -> Result<(), String> {
+            if let Some(reference) = schema.get("$ref").and_then(Value::as_str) {
+                let name = reference.strip_prefix("#/components/schemas/").ok_or(format!("bad $ref {reference}"))?;
+                self.reached.insert(name.to_string());
+                let target = self.schema(name);
+                return self.walk(&target, value, at, closed, Some(name));
+            }
+            for key in ["anyOf", "oneOf"] {
+                if let Some(branches) = schema.get(key).and_then(Value::as_array) {
+                    let mut errors = Vec::new();
+                    for branch in branches {
+                        let (covered, reached) = (self.covered.clone(), self.reached.clone());
+                        match self.walk(branch, value, at, closed, owner) {
+                            Ok(()) => return Ok(()),
+                            Err(e) => {
+                                errors.push(e);
+                                (self.covered, self.reached) = (covered, reached);
+                            }
+                        }
+                    }
+                    return Err(format!("{at}: no branch of {key} matches: {errors:?}"));
+                }
+            }
+            if let Some(expected) = schema.get("const") {
+                if expected != value {
+                    return Err(format!("{at}: expected {expected}"));
+                }
+            }
+            if let Some(options) = schema.get("enum").and_then(Value::as_array) {
+                if !options.contains(value) {
+                    return Err(format!("{at}: {value} not in {options:?}"));
+                }
+            }
+            if let Some(types) = schema.get("type") {
+                let types: Vec<&str> = match types {
+                    Value::String(t) => vec![t.as_str()],
+                    Value::Array(ts) => ts.iter().filter_map(Value::as_str).collect(),
+                    _ => return Err(format!("{at}: bad type in schema")),
+                };
+                let fits = |t: &str| match t {
+                    "object" => value.is_object(),
+                    "array" => value.is_array(),
+                    "string" => value.is_string(),
+                    "number" => value.is_number(),
+                    "integer" => value.is_u64() || value.is_i64(),
+                    "boolean" => value.is_boolean(),
+                    "null" => value.is_null(),
+                    _ => false,
+                };
+                if !types.iter().any(|t| fits(t)) {
+                    return Err(format!("{at}: {value} is not {types:?}"));
+                }
+            }
+            if let Some(object) = value.as_object() {
+                let properties = schema.get("properties").and_then(Value::as_object).cloned().unwrap_or_default();
+                for required in schema.get("required").and_then(Value::as_array).into_iter().flatten() {
+                    let key = required.as_str().unwrap_or_default();
+                    if !object.contains_key(key) {
+                        return Err(format!("{at}: missing required {key}"));
+                    }
+                }
+                let open = schema.get("additionalProperties") == Some(&Value::Bool(true));
+                for (key, item) in object {
+                    match properties.get(key) {
+                        Some(sub) => {
+                            if let Some(owner) = owner {
+                                self.covered.insert(format!("{owner}.{key}"));
+                            }
+                            self.walk(sub, item, &format!("{at}.{key}"), closed, None)?;
+                        }
+                        None => {
+                            // An open object without declared fields (error `details`) takes
+                            // anything; a schema without `properties` constrains no keys.
+                            let allowed = if open {
+                                !closed || properties.is_empty()
+                            } else {
+                                schema.get("properties").is_none() && !closed
+                            };
+                            if !allowed {
+                                return Err(format!("{at}: undocumented field {key}"));
+                            }
+                        }
+                    }
+                }
+            }
+            if let (Some(items), Some(array)) = (schema.get("items"), value.as_array()) {
+                for (i, item) in array.iter().enumerate() {
+                    self.walk(items, item, &format!("{at}[{i}]"), closed, None)?;
+                }
+            }
+            Ok(())
+        }
+
+        /// Every property of every schema reached, as `Schema.property`.
+        pub fn documented(&self) -> BTreeSet<String> {
+            let mut all = BTreeSet::new();
+            for name in &self.reached {
+                let schema = self.schema(name);
+                for key in schema.get("properties").and_then(Value::as_object).into_iter().flat_map(Map::keys) {
+                    all.insert(format!("{name}.{key}"));
+                }
+            }
+            all
+        }
+    }
+
+    /// Decode an example's value with the real type named by its `x-type`, as the server would.
+    fn decode_as(kind: &str, value: &Value) -> Result<(), String> {
+        let text = value.to_string();
+        let strict = |r: Result<(), wire::FieldError>| r.map_err(|e| e.to_string());
+        match kind {
+            "SessionConfig" => strict(wire::decode::<SessionConfig>(&text).map(drop)),
+            "Batch" => strict(wire::decode::<Batch>(&text).map(drop)),
+            "CheckQuery" => strict(wire::decode::<CheckQuery>(&text).map(drop)),
+            "Epoch" => strict(wire::decode::<Epoch>(&text).map(drop)),
+            "SessionCreated" => strict(wire::decode::<SessionCreated>(&text).map(drop)),
+            "SessionList" => strict(wire::decode::<SessionList>(&text).map(drop)),
+            "SessionInfo" => strict(wire::decode::<SessionInfo>(&text).map(drop)),
+            "FixesReply" => strict(wire::decode::<FixesReply>(&text).map(drop)),
+            "FixPage" => strict(wire::decode::<FixPage>(&text).map(drop)),
+            "Uniqueness" => strict(wire::decode::<Uniqueness>(&text).map(drop)),
+            "Health" => strict(wire::decode::<Health>(&text).map(drop)),
+            "ErrorBody" => strict(wire::decode::<ErrorBody>(&text).map(drop)),
+            "ServerMessage" => strict(wire::decode::<ServerMessage>(&text).map(drop)),
+            other => Err(format!("unknown x-type {other}")),
+        }
+    }
+
+    #[test]
+    fn routes_codes_and_references_match_the_code() {
+        let doc = openapi();
+        assert_eq!(doc["openapi"], "3.1.0");
+        let mut documented = BTreeSet::new();
+        for (path, item) in doc["paths"].as_object().unwrap() {
+            for method in ["get", "post", "put", "patch", "delete"] {
+                if item.get(method).is_some() {
+                    documented.insert((method.to_uppercase(), path.clone()));
+                }
+            }
+        }
+        let served: BTreeSet<(String, String)> =
+            server::ROUTES.iter().map(|(m, p)| (m.to_string(), p.to_string())).collect();
+        assert_eq!(documented, served, "api/openapi.yaml paths vs server::ROUTES");
+
+        let statuses: BTreeMap<String, u64> = doc["components"]["schemas"]["ErrorCode"]["x-status"]
+            .as_object()
+            .unwrap()
+            .iter()
+            .map(|(k, v)| (k.clone(), v.as_u64().unwrap()))
+            .collect();
+        let codes: BTreeMap<String, u64> =
+            server::error::CODES.iter().map(|(c, s)| (c.to_string(), u64::from(*s))).collect();
+        assert_eq!(statuses, codes, "ErrorCode x-status vs server::error::CODES");
+        let listed: BTreeSet<String> = doc["components"]["schemas"]["ErrorCode"]["enum"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c.as_str().unwrap().to_string())
+            .collect();
+        assert_eq!(listed, codes.keys().cloned().collect::<BTreeSet<_>>());
+
+        // Every $ref resolves.
+        fn refs(value: &Value, out: &mut Vec<String>) {
+            match value {
+                Value::Object(map) => {
+                    if let Some(Value::String(r)) = map.get("$ref") {
+                        out.push(r.clone());
+                    }
+                    map.values().for_each(|v| refs(v, out));
+                }
+                Value::Array(items) => items.iter().for_each(|v| refs(v, out)),
+                _ => {}
+            }
+        }
+        let mut all = Vec::new();
+        refs(&doc, &mut all);
+        for reference in all {
+            let pointer = reference.strip_prefix('#').unwrap_or_else(|| panic!("external $ref {reference}"));
+            assert!(doc.pointer(pointer).is_some(), "dangling $ref {reference}");
+        }
+        // The limits the spec names are the binary's defaults.
+        let description = doc["info"]["description"].as_str().unwrap().split_whitespace().collect::<Vec<_>>().join(" ");
+        let l = Limits::DEFAULT;
+        for (flag, value) in [
+            ("max-body-bytes", l.max_body_bytes),
+            ("max-epochs-per-batch", l.max_epochs_per_batch),
+            ("max-satellites-per-epoch", l.max_satellites_per_epoch),
+            ("history-len", l.history_len),
+            ("stream-capacity", l.stream_capacity),
+            ("max-sessions", l.max_sessions),
+            ("max-fixes-per-page", l.max_fixes_per_page),
+        ] {
+            assert!(
+                description.contains(&format!("`--{flag}` [{value}]")),
+                "--{flag} [{value}] in the spec's description"
+            );
+        }
+    }
+
+    #[test]
+    fn every_example_decodes_with_the_real_types_and_matches_its_schema() {
+        let doc = openapi();
+        let mut validator = Validator::new();
+        let examples = doc["components"]["examples"].as_object().unwrap();
+        assert!(examples.len() >= 15);
+        for (name, example) in examples {
+            let kind = example["x-type"].as_str().unwrap_or_else(|| panic!("example {name} has no x-type"));
+            decode_as(kind, &example["value"]).unwrap_or_else(|e| panic!("example {name} ({kind}): {e}"));
+            validator.check(kind, &example["value"], false);
+        }
+        // Examples are referenced where they are used, and every one is used.
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/api/openapi.yaml")).unwrap();
+        for name in examples.keys() {
+            assert!(text.contains(&format!("#/components/examples/{name}'")), "example {name} is never used");
+        }
+        // The session files shipped in fixtures/ are valid sessions and match the schema.
+        for file in ["gnss-default.json", "gnss-static.json", "paper-room.json", "room-2d.json"] {
+            let text = std::fs::read_to_string(fixture(&format!("sessions/{file}"))).unwrap();
+            decode_as("SessionConfig", &serde_json::from_str(&text).unwrap()).unwrap();
+            validator.check("SessionConfig", &serde_json::from_str(&text).unwrap(), false);
+        }
+    }
+
+    #[test]
+    fn the_validator_refuses_what_the_spec_does_not_say() {
+        Validator::new().check("Health", &json!({"status": "ok", "sessions": 1}), true);
+        for bad in [
+            json!({"status": "ok", "sessions": 1, "extra": true}),
+            json!({"status": "fine", "sessions": 1}),
+            json!({"status": "ok"}),
+            json!({"status": "ok", "sessions": 1.5}),
+        ] {
+            let outcome = std::panic::catch_unwind(|| Validator::new().check("Health", &bad, true));
+            assert!(outcome.is_err(), "accepted {bad}");
+        }
+    }
+
+    /// The JSON blocks of `api/websocket.md`: (`server` or `client`, value).
+    fn websocket_examples() -> Vec<(String, Value)> {
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/api/websocket.md")).unwrap();
+        let mut out = Vec::new();
+        let mut lines = text.lines();
+        while let Some(line) = lines.next() {
+            if let Some(kind) = line.strip_prefix("```json ") {
+                let body: Vec<&str> = lines.by_ref().take_while(|l| !l.starts_with("```")).collect();
+                let value = serde_json::from_str(&body.join("\n")).unwrap_or_else(|e| panic!("websocket.md: {e}"));
+                out.push((kind.trim().to_string(), value));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn websocket_messages_in_the_docs_decode_with_the_real_types() {
+        let examples = websocket_examples();
+        let mut validator = Validator::new();
+        let mut kinds = BTreeSet::new();
+        for (side, value) in &examples {
+            match side.as_str() {
+                "server" => {
+                    decode_as("ServerMessage", value).unwrap_or_else(|e| panic!("{e}: {value}"));
+                    validator.check("ServerMessage", value, false);
+                    kinds.insert(value["type"].as_str().unwrap().to_string());
+                }
+                "client" => {
+                    decode_as("Batch", value).unwrap_or_else(|e| panic!("{e}: {value}"));
+                    validator.check("ClientMessage", value, false);
+                }
+                other => panic!("unknown block kind {other}"),
+            }
+        }
+        let all: BTreeSet<String> =
+            ["subscribed", "fix", "fixes", "lagged", "error"].iter().map(|s| s.to_string()).collect();
+        assert_eq!(kinds, all, "every server message is shown in api/websocket.md");
+        assert!(examples.iter().any(|(side, _)| side == "client"));
+    }
+
+    #[tokio::test(flavor = "multi_thread")]
+    async fn live_responses_of_every_route_match_the_spec() {
+        let server = Server::default().await;
+        let mut v = Validator::new();
+        let mut seen_routes = BTreeSet::new();
+        let mut note = |m: &str, p: &str| {
+            seen_routes.insert((m.to_string(), p.to_string()));
+        };
+
+        // A GNSS session (Earth-fixed: geodetic, HDOP/VDOP) with the second stage, and a paper one.
+        let (epochs, _) = gps_static();
+        let body =
+            json!({"model": "clock_bias", "dimension": 3, "frame": "ecef", "diagnostics": {"uniqueness_every": 1}});
+        let (status, created) = server.post_json("/v1/sessions", None, &body.to_string()).await;
+        assert_eq!(status, StatusCode::CREATED);
+        v.check("SessionCreated", &created, true);
+        note("POST", "/v1/sessions");
+        let (id, token) = (created["id"].as_str().unwrap().to_string(), created["token"].as_str().unwrap().to_string());
+        let (status, info) = server.get(&format!("/v1/sessions/{id}"), Some(&token)).await;
+        assert_eq!(status, StatusCode::OK);
+        v.check("SessionInfo", &info, true);
+
+        let url = server.ws_url(&format!("/v1/sessions/{id}/stream"));
+        let mut ws = ws_connect(ws_request(&url, Some(("authorization", format!("Bearer {token}"))))).await.unwrap();
+        note("GET", "/v1/sessions/{id}/stream");
+        let hello = next_json(&mut ws).await;
+        v.check("ServerMessage", &hello, true);
+
+        let batch = serde_json::to_string(&wire::Batch { epochs: epochs[..3].to_vec() }).unwrap();
+        let (status, fixes) = server.post_json(&format!("/v1/sessions/{id}/measurements"), Some(&token), &batch).await;
+        assert_eq!(status, StatusCode::OK);
+        v.check("FixesReply", &fixes, true);
+        note("POST", "/v1/sessions/{id}/measurements");
+        for _ in 0..3 {
+            let message = next_json(&mut ws).await;
+            assert_eq!(message["type"], "fix");
+            v.check("ServerMessage", &message, true);
+        }
+        let own = serde_json::to_string(&wire::Batch { epochs: epochs[3..5].to_vec() }).unwrap();
+        within("send", ws.send(Message::text(own))).await.unwrap();
+        let reply = next_json(&mut ws).await;
+        assert_eq!(reply["type"], "fixes");
+        v.check("ServerMessage", &reply, true);
+        within("send", ws.send(Message::text("{}"))).await.unwrap();
+        let refusal = next_json(&mut ws).await;
+        assert_eq!(refusal["type"], "error");
+        v.check("ServerMessage", &refusal, true);
+
+        let (_, page) = server.get(&format!("/v1/sessions/{id}/fixes?after=0&limit=2"), Some(&token)).await;
+        v.check("FixPage", &page, true);
+        note("GET", "/v1/sessions/{id}/fixes");
+        let (_, info) = server.get(&format!("/v1/sessions/{id}"), Some(&token)).await;
+        v.check("SessionInfo", &info, true);
+        note("GET", "/v1/sessions/{id}");
+        let (status, list) = server.get("/v1/sessions", Some(ADMIN)).await;
+        assert_eq!(status, StatusCode::OK);
+        v.check("SessionList", &list, true);
+        note("GET", "/v1/sessions");
+
+        let query = std::fs::read_to_string(fixture("sessions/check-unique.json")).unwrap();
+        let (_, report) = server.post_json("/v1/uniqueness", None, &query).await;
+        v.check("Uniqueness", &report, true);
+        note("POST", "/v1/uniqueness");
+        let (_, health) = server.get("/healthz", None).await;
+        v.check("Health", &health, true);
+        note("GET", "/healthz");
+        let metrics = server.metrics().await;
+        let description = openapi()["paths"]["/metrics"]["get"]["description"].as_str().unwrap().to_string();
+        for line in metrics.lines().filter(|l| l.starts_with("# TYPE ")) {
+            let name = line.split_whitespace().nth(2).unwrap();
+            assert!(description.contains(&format!("`{name}")), "metric {name} is not documented");
+        }
+        note("GET", "/metrics");
+
+        // Every error the routes can give is an ErrorBody.
+        for (status, error) in [
+            server.post_json(&format!("/v1/sessions/{id}/measurements"), Some(&token), "{\"epochs\": [1]}").await,
+            server.post_json(&format!("/v1/sessions/{id}/measurements"), Some(&token), &batch).await,
+            server.get(&format!("/v1/sessions/{id}"), None).await,
+            server.get("/v1/sessions", None).await,
+            server.post_json("/v1/sessions", None, "{\"model\": \"x\", \"dimension\": 3}").await,
+        ] {
+            assert!(status.is_client_error());
+            v.check("ErrorBody", &error, false);
+        }
+
+        // A paper-tuned session gives `riccati` fixes (no second stage).
+        let paper = json!({"model": "clock_bias", "dimension": 2, "frame": "local", "tuning": {"paper": {"p0": 1.0, "q": 1.0, "v": 0.01}}});
+        let (pid, ptoken) = server.create(&paper).await;
+        let room = generate_2d_epochs();
+        let body = json!({"epochs": room}).to_string();
+        let (status, fixes) = server.post_json(&format!("/v1/sessions/{pid}/measurements"), Some(&ptoken), &body).await;
+        assert_eq!(status, StatusCode::OK, "{fixes}");
+        v.check("FixesReply", &fixes, true);
+
+        let request = server.http.delete(server.url(&format!("/v1/sessions/{id}"))).bearer_auth(&token);
+        assert_eq!(server.send(request).await.0, StatusCode::NO_CONTENT);
+        note("DELETE", "/v1/sessions/{id}");
+
+        let all: BTreeSet<(String, String)> =
+            server::ROUTES.iter().map(|(m, p)| (m.to_string(), p.to_string())).collect();
+        assert_eq!(seen_routes, all, "every route exercised");
+        // Every documented field of the replies was produced by some reply, but for these,
+        // which need situations this test does not create.
+        let rare: BTreeSet<String> = [
+            "Satellite.velocity", // echoed configs carry no epochs
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        let missing: Vec<String> =
+            v.documented().difference(&v.covered).filter(|p| !rare.contains(*p)).cloned().collect();
+        let input_side = [
+            "SessionConfig.",
+            "Initial.",
+            "Tuning.",
+            "PhysicalTuning.",
+            "PaperTuning.",
+            "DiagnosticsConfig.",
+            "Refinement.",
+            "CheckQuery.",
+            "CheckSatellite.",
+        ];
+        let missing: Vec<String> =
+            missing.into_iter().filter(|p| !input_side.iter().any(|s| p.starts_with(s))).collect();
+        assert!(missing.is_empty(), "documented but never produced: {missing:?}");
+        server.stop().await;
+    }
+
+    fn generate_2d_epochs() -> Vec<Epoch> {
+        let cfg = ScenarioConfig { duration_s: 0.5, ..ScenarioConfig::default_for("room-2d-static").unwrap() };
+        riccati_pnt::sim::generate_2d("room-2d-static", &cfg)
+            .unwrap()
+            .iter()
+            .map(|e| Epoch::from_core(&e.epoch, None))
+            .collect()
+    }
+}

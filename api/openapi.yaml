@@ -1,0 +1,788 @@
+openapi: 3.1.0
+info:
+  title: riccati-pnt service
+  version: 0.1.0
+  summary: Position and clock bias from biased ranges with the Riccati observers of Hamel & Samson.
+  description: |
+    `riccati-pnt serve` holds many observer sessions, takes measurement batches over HTTP
+    (JSON or NDJSON) or a WebSocket, and streams every fix with its diagnostics to the
+    session's subscribers. The JSON objects (epoch, session, fix, check query) are the same as
+    the command line's. WebSocket messages: `api/websocket.md`. User guide: `docs/service.md`.
+
+    **Authentication.** `POST /v1/sessions` answers a random 256-bit `token`. Every request on
+    that session carries it as `Authorization: Bearer <token>`; the stream also accepts it as a
+    `Sec-WebSocket-Protocol` entry `bearer.<token>` (offered together with `riccati-pnt.v1`) or a
+    `token` query parameter. An unknown session, a missing token and a wrong token all get the
+    same `404 session_not_found`, so a reply never tells whether a session exists. Listing all
+    sessions needs the admin token (`RICCATI_PNT_ADMIN_TOKEN`).
+
+    **Errors.** Every refusal is `{"error": {"code", "message", "details"}}`; `details.path`
+    names the place (`epochs[17].satellites[3].range`), `details.line` the 1-based line of an
+    NDJSON body. Codes and statuses are listed under `components.schemas.ErrorCode`. A refused
+    batch changes nothing in the session.
+
+    **Limits** (flags of `riccati-pnt serve`, defaults in brackets): `--max-body-bytes`
+    [16777216], `--max-epochs-per-batch` [1000], `--max-satellites-per-epoch` [256],
+    `--history-len` [2048], `--stream-capacity` [1024], `--max-sessions` [1000],
+    `--max-fixes-per-page` [1000], `--ws-send-timeout-s` [10], `--shutdown-grace-s` [5],
+    `--tcp-send-buffer-bytes` [kernel default].
+  license:
+    name: MIT OR Apache-2.0
+servers:
+  - url: http://127.0.0.1:8080
+tags:
+  - name: sessions
+  - name: measurements
+  - name: stateless
+  - name: operations
+security: []
+
+paths:
+  /v1/sessions:
+    post:
+      tags: [sessions]
+      operationId: createSession
+      summary: Create a session
+      description: Validates the session object and builds its observer. The token is shown once.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/SessionConfig'}
+            examples:
+              gnss: {$ref: '#/components/examples/SessionGnss'}
+              room: {$ref: '#/components/examples/SessionRoom2d'}
+              paper: {$ref: '#/components/examples/SessionPaper'}
+      responses:
+        '201':
+          description: Created.
+          headers:
+            Location:
+              description: '`/v1/sessions/{id}`'
+              schema: {type: string}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/SessionCreated'}
+              examples:
+                created: {$ref: '#/components/examples/SessionCreated'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '413': {$ref: '#/components/responses/TooLarge'}
+        '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '422': {$ref: '#/components/responses/Unprocessable'}
+        '503': {$ref: '#/components/responses/TooManySessions'}
+    get:
+      tags: [sessions]
+      operationId: listSessions
+      summary: List all sessions (admin token)
+      security: [{admin: []}]
+      responses:
+        '200':
+          description: Every session, in no particular order.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/SessionList'}
+              examples:
+                list: {$ref: '#/components/examples/SessionList'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+
+  /v1/sessions/{id}:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    get:
+      tags: [sessions]
+      operationId: getSession
+      summary: A session's configuration, latest fix and counters
+      security: [{session: []}]
+      responses:
+        '200':
+          description: The session.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/SessionInfo'}
+              examples:
+                info: {$ref: '#/components/examples/SessionInfo'}
+        '404': {$ref: '#/components/responses/SessionNotFound'}
+    delete:
+      tags: [sessions]
+      operationId: deleteSession
+      summary: Delete a session and close its WebSockets (close code 1000)
+      security: [{session: []}]
+      responses:
+        '204':
+          description: Deleted.
+        '404': {$ref: '#/components/responses/SessionNotFound'}
+
+  /v1/sessions/{id}/measurements:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    post:
+      tags: [measurements]
+      operationId: postMeasurements
+      summary: Apply a batch of epochs; one fix per epoch, in order
+      description: |
+        Batches of one session are applied strictly in order (concurrent posts queue); a batch is
+        atomic: if any epoch is refused, none is applied. Every fix is also pushed to the
+        session's WebSocket subscribers. With `Content-Type: application/x-ndjson` (also
+        `application/jsonl`) the body is one epoch object per line, blank lines ignored;
+        `epochs[i]` in an error is then the i-th epoch line and `details.line` its line number.
+        No `Content-Type` is read as JSON.
+      security: [{session: []}]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/Batch'}
+            examples:
+              batch: {$ref: '#/components/examples/Batch'}
+          application/x-ndjson:
+            schema:
+              type: string
+              description: One `Epoch` object per line.
+      responses:
+        '200':
+          description: The fixes.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/FixesReply'}
+              examples:
+                fixes: {$ref: '#/components/examples/FixesReply'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '404': {$ref: '#/components/responses/SessionNotFound'}
+        '413': {$ref: '#/components/responses/TooLarge'}
+        '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '422': {$ref: '#/components/responses/Unprocessable'}
+
+  /v1/sessions/{id}/fixes:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    get:
+      tags: [measurements]
+      operationId: getFixes
+      summary: Recent fixes from the session's bounded history
+      description: |
+        Fixes with `t > after`, oldest first, at most `limit`. The history holds the last
+        `history_len` fixes; `oldest_t` tells whether fixes after `after` were already dropped.
+        Page with `after` = the last `t` received while `more` is true.
+      security: [{session: []}]
+      parameters:
+        - name: after
+          in: query
+          required: false
+          description: 'Only fixes with `t` strictly greater (default: from the oldest held).'
+          schema: {type: number}
+        - name: limit
+          in: query
+          required: false
+          description: At most this many (default and cap `max_fixes_per_page`, larger values are capped).
+          schema: {type: integer, minimum: 1}
+      responses:
+        '200':
+          description: A page of fixes.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/FixPage'}
+              examples:
+                page: {$ref: '#/components/examples/FixPage'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '404': {$ref: '#/components/responses/SessionNotFound'}
+
+  /v1/sessions/{id}/stream:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    get:
+      tags: [measurements]
+      operationId: streamFixes
+      summary: WebSocket of the session's fixes (messages in api/websocket.md)
+      description: |
+        Upgrade to a WebSocket (subprotocol `riccati-pnt.v1` when offered). The server pushes a
+        `fix` message for every new fix, whichever client posted the epochs; the client may send
+        `Batch` messages and gets a `fixes` reply. A subscriber more than `stream_capacity` fixes
+        behind gets a `lagged` message. Authentication: the `Authorization` header, a
+        `Sec-WebSocket-Protocol` entry `bearer.<token>` next to `riccati-pnt.v1`, or `?token=`.
+        Refusals happen before the upgrade, as plain HTTP errors.
+      security: [{session: []}, {sessionQuery: []}]
+      parameters:
+        - name: token
+          in: query
+          required: false
+          description: The session token, for clients that cannot set headers (it may end up in proxy logs; prefer the subprotocol).
+          schema: {type: string}
+        - name: Sec-WebSocket-Protocol
+          in: header
+          required: false
+          description: '`riccati-pnt.v1, bearer.<token>`'
+          schema: {type: string}
+      responses:
+        '101':
+          description: Switching to the WebSocket protocol.
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '404': {$ref: '#/components/responses/SessionNotFound'}
+
+  /v1/uniqueness:
+    post:
+      tags: [stateless]
+      operationId: checkUniqueness
+      summary: The static uniqueness test of a position and satellite positions
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/CheckQuery'}
+            examples:
+              query: {$ref: '#/components/examples/CheckQuery'}
+      responses:
+        '200':
+          description: The report.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Uniqueness'}
+              examples:
+                report: {$ref: '#/components/examples/Uniqueness'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '413': {$ref: '#/components/responses/TooLarge'}
+        '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '422': {$ref: '#/components/responses/Unprocessable'}
+
+  /healthz:
+    get:
+      tags: [operations]
+      operationId: health
+      summary: Liveness
+      responses:
+        '200':
+          description: The server answers.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Health'}
+              examples:
+                ok: {$ref: '#/components/examples/Health'}
+
+  /metrics:
+    get:
+      tags: [operations]
+      operationId: metrics
+      summary: Prometheus metrics (text format 0.0.4)
+      description: |
+        `riccati_pnt_sessions` (gauge), `riccati_pnt_sessions_created_total`,
+        `riccati_pnt_sessions_deleted_total`, `riccati_pnt_batches_processed_total`,
+        `riccati_pnt_epochs_processed_total`, `riccati_pnt_fixes_streamed_total`,
+        `riccati_pnt_websockets_open` (gauge), `riccati_pnt_websockets_total`,
+        `riccati_pnt_websocket_lagged_total`, `riccati_pnt_websocket_missed_fixes_total`,
+        `riccati_pnt_websocket_send_timeouts_total`,
+        `riccati_pnt_rejected_requests_total{reason="<error code>"}`, and the histogram
+        `riccati_pnt_epoch_processing_seconds`.
+      responses:
+        '200':
+          description: The metrics.
+          content:
+            text/plain:
+              schema: {type: string}
+
+components:
+  securitySchemes:
+    session:
+      type: http
+      scheme: bearer
+      description: The `token` of `POST /v1/sessions`.
+    sessionQuery:
+      type: apiKey
+      in: query
+      name: token
+      description: WebSocket route only.
+    admin:
+      type: http
+      scheme: bearer
+      description: The admin token (environment variable `RICCATI_PNT_ADMIN_TOKEN`).
+
+  parameters:
+    SessionId:
+      name: id
+      in: path
+      required: true
+      description: Session id (16 hex digits).
+      schema: {type: string}
+
+  responses:
+    BadRequest:
+      description: '`invalid_json`, `invalid_field`, `invalid_query`, `websocket_required`.'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+          examples:
+            invalid_field: {$ref: '#/components/examples/ErrorInvalidField'}
+            invalid_json: {$ref: '#/components/examples/ErrorInvalidJson'}
+    Unauthorized:
+      description: '`unauthorized` (listing sessions needs the admin token).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+    SessionNotFound:
+      description: '`session_not_found`: unknown session, missing token or wrong token — indistinguishable.'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+          examples:
+            not_found: {$ref: '#/components/examples/ErrorSessionNotFound'}
+    TooLarge:
+      description: '`body_too_large`, `batch_too_large` (`details.limit`, `details.got`).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+          examples:
+            batch: {$ref: '#/components/examples/ErrorBatchTooLarge'}
+    UnsupportedMediaType:
+      description: '`unsupported_media_type`.'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+    Unprocessable:
+      description: |
+        `invalid_value`, `wrong_dimension`, `unknown_model`, `invalid_tuning`,
+        `duplicate_satellite`, `non_monotonic_time`, `too_few_satellites`, `numerical_failure`.
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+          examples:
+            invalid_value: {$ref: '#/components/examples/ErrorInvalidValue'}
+            non_monotonic_time: {$ref: '#/components/examples/ErrorNonMonotonic'}
+    TooManySessions:
+      description: '`too_many_sessions` (`details.limit`).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+
+  schemas:
+    # ------------------------------------------------------------------ errors
+    ErrorCode:
+      description: Every error code, with its HTTP status.
+      type: string
+      x-status:
+        invalid_json: 400
+        invalid_field: 400
+        invalid_query: 400
+        websocket_required: 400
+        unauthorized: 401
+        session_not_found: 404
+        not_found: 404
+        method_not_allowed: 405
+        body_too_large: 413
+        batch_too_large: 413
+        unsupported_media_type: 415
+        invalid_value: 422
+        wrong_dimension: 422
+        unknown_model: 422
+        invalid_tuning: 422
+        duplicate_satellite: 422
+        non_monotonic_time: 422
+        too_few_satellites: 422
+        numerical_failure: 422
+        internal: 500
+        too_many_sessions: 503
+      enum: [invalid_json, invalid_field, invalid_query, websocket_required, unauthorized,
+             session_not_found, not_found, method_not_allowed, body_too_large, batch_too_large,
+             unsupported_media_type, invalid_value, wrong_dimension, unknown_model, invalid_tuning,
+             duplicate_satellite, non_monotonic_time, too_few_satellites, numerical_failure,
+             internal, too_many_sessions]
+    ErrorBody:
+      type: object
+      required: [error]
+      properties:
+        error: {$ref: '#/components/schemas/ErrorDetail'}
+    ErrorDetail:
+      type: object
+      required: [code, message, details]
+      properties:
+        code: {$ref: '#/components/schemas/ErrorCode'}
+        message: {type: string}
+        details:
+          type: object
+          description: '`path` (JSON path of the problem), `line` (NDJSON line), `column`, `line_in_object`, `limit`, `got`, `parameter`.'
+          additionalProperties: true
+
+    # ------------------------------------------------------------------ epochs
+    Vector:
+      description: A position or velocity; its length is the session's dimension (2 or 3).
+      type: array
+      items: {type: number}
+    Satellite:
+      type: object
+      additionalProperties: false
+      required: [id, position, range]
+      properties:
+        id: {type: string, description: 'Stable id, unique within an epoch (e.g. `G05`).'}
+        position: {$ref: '#/components/schemas/Vector'}
+        velocity: {$ref: '#/components/schemas/Vector'}
+        range: {type: number, description: 'Biased range (m).'}
+    Truth:
+      description: Simulation truth; ignored by the observer.
+      type: object
+      additionalProperties: false
+      required: [position, velocity, clock_bias, clock_drift]
+      properties:
+        position: {$ref: '#/components/schemas/Vector'}
+        velocity: {$ref: '#/components/schemas/Vector'}
+        clock_bias: {type: number}
+        clock_drift: {type: number}
+    Epoch:
+      type: object
+      additionalProperties: false
+      required: [t, satellites]
+      properties:
+        t: {type: number, description: 'Time (s); strictly increasing within a session.'}
+        velocity: {$ref: '#/components/schemas/Vector', description: 'Mean body velocity over the interval ending here (m/s); absent = static.'}
+        satellites:
+          type: array
+          minItems: 1
+          items: {$ref: '#/components/schemas/Satellite'}
+        truth: {$ref: '#/components/schemas/Truth'}
+    Batch:
+      type: object
+      additionalProperties: false
+      required: [epochs]
+      properties:
+        epochs:
+          type: array
+          items: {$ref: '#/components/schemas/Epoch'}
+
+    # ------------------------------------------------------------------ sessions
+    MatrixValue:
+      description: A scalar times identity, the diagonal, or the rows.
+      anyOf:
+        - type: number
+        - type: array
+          items: {type: number}
+        - type: array
+          items:
+            type: array
+            items: {type: number}
+    PaperTuning:
+      type: object
+      additionalProperties: false
+      required: [p0, q, v]
+      properties:
+        k: {type: number, minimum: 0.5, default: 1}
+        p0: {$ref: '#/components/schemas/MatrixValue'}
+        q: {$ref: '#/components/schemas/MatrixValue'}
+        v: {$ref: '#/components/schemas/MatrixValue'}
+        alpha:
+          type: [array, 'null']
+          items: {type: number}
+    PhysicalTuning:
+      type: object
+      additionalProperties: false
+      properties:
+        range_sigma_m: {type: number}
+        position_random_walk_m2_per_s: {type: number}
+        clock_random_walk_m2_per_s: {type: number}
+        initial_position_sigma_m: {type: number}
+        initial_clock_sigma_m: {type: number}
+        form: {type: string, enum: [hold, continuous_discrete]}
+    Tuning:
+      anyOf:
+        - type: object
+          additionalProperties: false
+          required: [paper]
+          properties:
+            paper: {$ref: '#/components/schemas/PaperTuning'}
+        - $ref: '#/components/schemas/PhysicalTuning'
+    Initial:
+      type: object
+      additionalProperties: false
+      properties:
+        position: {$ref: '#/components/schemas/Vector'}
+        clock_bias: {type: number}
+    DiagnosticsConfig:
+      type: object
+      additionalProperties: false
+      properties:
+        uniqueness_every: {type: integer, minimum: 0, description: 'Every this many epochs (default 1; 0 = never).'}
+        uniqueness_tolerance: {type: number}
+    Refinement:
+      description: The second stage (default on with physical tuning, off with the paper's).
+      type: object
+      additionalProperties: false
+      properties:
+        enabled: {type: boolean}
+        clock_random_walk_m2_per_s: {type: number}
+        drift_random_walk_m2_per_s3: {type: number}
+        initial_drift_sigma_m_per_s: {type: number}
+        gate_sigmas: {type: number}
+        disagreement_floor_m: {type: number}
+    SessionConfig:
+      type: object
+      additionalProperties: false
+      required: [model, dimension]
+      properties:
+        model: {type: string, enum: [clock_bias]}
+        dimension: {type: integer, enum: [2, 3]}
+        frame: {type: string, enum: [auto, ecef, local], default: auto}
+        initial: {$ref: '#/components/schemas/Initial'}
+        tuning: {$ref: '#/components/schemas/Tuning'}
+        diagnostics: {$ref: '#/components/schemas/DiagnosticsConfig'}
+        refinement: {$ref: '#/components/schemas/Refinement'}
+    SessionCreated:
+      type: object
+      required: [id, token, config]
+      properties:
+        id: {type: string}
+        token: {type: string, description: '64 hex digits (256 random bits); shown once.'}
+        config: {$ref: '#/components/schemas/SessionConfig'}
+    Counters:
+      type: object
+      required: [epochs, batches, rejected_batches]
+      properties:
+        epochs: {type: integer}
+        batches: {type: integer}
+        rejected_batches: {type: integer}
+    SessionInfo:
+      type: object
+      required: [id, config, counters, last_t, last_fix, history_len, history_oldest_t, subscribers, created_unix_s]
+      properties:
+        id: {type: string}
+        config: {$ref: '#/components/schemas/SessionConfig'}
+        counters: {$ref: '#/components/schemas/Counters'}
+        last_t: {type: [number, 'null']}
+        last_fix:
+          anyOf:
+            - $ref: '#/components/schemas/Fix'
+            - type: 'null'
+        history_len: {type: integer}
+        history_oldest_t: {type: [number, 'null']}
+        subscribers: {type: integer}
+        created_unix_s: {type: number}
+    SessionSummary:
+      type: object
+      required: [id, model, dimension, epochs, last_t, subscribers]
+      properties:
+        id: {type: string}
+        model: {type: string, enum: [clock_bias]}
+        dimension: {type: integer}
+        epochs: {type: integer}
+        last_t: {type: [number, 'null']}
+        subscribers: {type: integer}
+    SessionList:
+      type: object
+      required: [sessions]
+      properties:
+        sessions:
+          type: array
+          items: {$ref: '#/components/schemas/SessionSummary'}
+
+    # ------------------------------------------------------------------ fixes
+    Residual:
+      type: object
+      required: [id, innovation, residual]
+      properties:
+        id: {type: string}
+        innovation: {type: number, description: 'Range minus prediction before the epoch (m).'}
+        residual: {type: number, description: 'Range minus prediction after (m).'}
+    Sigma:
+      type: object
+      required: [position, clock_bias]
+      properties:
+        position: {$ref: '#/components/schemas/Vector'}
+        clock_bias: {type: number}
+        clock_drift: {type: number}
+    Geodetic:
+      type: object
+      required: [latitude_deg, longitude_deg, height_m]
+      properties:
+        latitude_deg: {type: number}
+        longitude_deg: {type: number}
+        height_m: {type: number}
+    Dop:
+      type: object
+      required: [gdop, pdop, tdop]
+      properties:
+        gdop: {type: number}
+        pdop: {type: number}
+        tdop: {type: number}
+        hdop: {type: number}
+        vdop: {type: number}
+    Uniqueness:
+      type: object
+      required: [verdict, margin, rank, singular_values, minimiser, observability_sigma_min, criteria_agree, tolerance, satellites]
+      properties:
+        verdict: {type: string, enum: [insufficient, coplanar, ambiguous, unique]}
+        margin: {type: number, description: '‖G w* − Δd‖ (m).'}
+        rank: {type: integer}
+        singular_values: {type: array, items: {type: number}}
+        minimiser: {type: array, items: {type: number}}
+        observability_sigma_min: {type: number}
+        criteria_agree: {type: boolean}
+        tolerance: {type: number}
+        satellites: {type: integer}
+    RefinementDiagnostics:
+      type: object
+      required: [engaged, applied, resets, clock_reacquisitions, riccati_position, riccati_clock_bias]
+      properties:
+        engaged: {type: boolean}
+        nis: {type: number}
+        nis_gate: {type: number}
+        applied: {type: boolean}
+        disagreement_m: {type: number}
+        resets: {type: integer}
+        clock_reacquisitions: {type: integer}
+        riccati_position: {$ref: '#/components/schemas/Vector'}
+        riccati_clock_bias: {type: number}
+    Diagnostics:
+      type: object
+      required: [p_eigen_min, p_eigen_max, p_condition, rate_bound, innovation_rms, scale]
+      properties:
+        p_eigen_min: {type: number}
+        p_eigen_max: {type: number}
+        p_condition: {type: number}
+        rate_bound: {type: number}
+        innovation_rms: {type: number}
+        scale: {type: number}
+        dop: {$ref: '#/components/schemas/Dop'}
+        uniqueness: {$ref: '#/components/schemas/Uniqueness'}
+        refinement: {$ref: '#/components/schemas/RefinementDiagnostics'}
+    Fix:
+      type: object
+      required: [t, position, clock_bias, stage, satellites_used, residuals, sigma, diagnostics]
+      properties:
+        t: {type: number}
+        position: {$ref: '#/components/schemas/Vector'}
+        clock_bias: {type: number}
+        clock_drift: {type: number}
+        stage: {type: string, enum: [riccati, refined]}
+        covariance:
+          type: array
+          items: {type: array, items: {type: number}}
+        satellites_used: {type: array, items: {type: string}}
+        residuals: {type: array, items: {$ref: '#/components/schemas/Residual'}}
+        sigma: {$ref: '#/components/schemas/Sigma'}
+        geodetic: {$ref: '#/components/schemas/Geodetic'}
+        diagnostics: {$ref: '#/components/schemas/Diagnostics'}
+    FixesReply:
+      type: object
+      required: [fixes]
+      properties:
+        fixes: {type: array, items: {$ref: '#/components/schemas/Fix'}}
+    FixPage:
+      type: object
+      required: [fixes, more, oldest_t]
+      properties:
+        fixes: {type: array, items: {$ref: '#/components/schemas/Fix'}}
+        more: {type: boolean, description: 'More fixes after the last one are held.'}
+        oldest_t: {type: [number, 'null'], description: 'Time of the oldest fix held.'}
+
+    # ------------------------------------------------------------------ stateless
+    CheckSatellite:
+      type: object
+      additionalProperties: false
+      required: [position]
+      properties:
+        position: {$ref: '#/components/schemas/Vector'}
+        id: {type: string}
+    CheckQuery:
+      type: object
+      additionalProperties: false
+      required: [position, satellites]
+      properties:
+        position: {$ref: '#/components/schemas/Vector'}
+        satellites: {type: array, items: {$ref: '#/components/schemas/CheckSatellite'}}
+        tolerance: {type: number}
+        clock_bias: {type: number}
+    Health:
+      type: object
+      required: [status, sessions]
+      properties:
+        status: {type: string, const: ok}
+        sessions: {type: integer}
+
+    # ------------------------------------------------------------------ WebSocket (api/websocket.md)
+    ServerMessage:
+      description: What the server sends on `/v1/sessions/{id}/stream`, tagged by `type`.
+      oneOf:
+        - type: object
+          required: [type, session, last_t]
+          properties:
+            type: {const: subscribed}
+            session: {type: string}
+            last_t: {type: [number, 'null']}
+        - type: object
+          required: [type, fix]
+          properties:
+            type: {const: fix}
+            fix: {$ref: '#/components/schemas/Fix'}
+        - type: object
+          required: [type, fixes]
+          properties:
+            type: {const: fixes}
+            fixes: {type: array, items: {$ref: '#/components/schemas/Fix'}}
+        - type: object
+          required: [type, missed, resync_from_t]
+          properties:
+            type: {const: lagged}
+            missed: {type: integer}
+            resync_from_t: {type: [number, 'null']}
+        - type: object
+          required: [type, error]
+          properties:
+            type: {const: error}
+            error: {$ref: '#/components/schemas/ErrorDetail'}
+    ClientMessage:
+      description: What a client may send on the stream (a text frame).
+      $ref: '#/components/schemas/Batch'
+
+  examples:
+    SessionGnss:
+      summary: GNSS receiver known to be static, Earth-fixed frame
+      x-type: SessionConfig
+      value: {"model": "clock_bias", "dimension": 3, "frame": "ecef", "tuning": {"range_sigma_m": 1.0, "position_random_walk_m2_per_s": 0.0}, "diagnostics": {"uniqueness_every": 10}}
+    SessionRoom2d:
+      summary: Six anchors on the walls of a room, 2-D
+      x-type: SessionConfig
+      value: {"model": "clock_bias", "dimension": 2, "frame": "local", "initial": {"position": [5.0, 4.0]}, "tuning": {"range_sigma_m": 0.05, "initial_position_sigma_m": 100.0, "initial_clock_sigma_m": 10.0}, "refinement": {"enabled": true}}
+    SessionPaper:
+      summary: The paper's raw tuning
+      x-type: SessionConfig
+      value: {"model": "clock_bias", "dimension": 3, "frame": "local", "tuning": {"paper": {"k": 1.0, "p0": 1.0, "q": 1.0, "v": 0.01}}}
+    SessionCreated:
+      x-type: SessionCreated
+      value: {"id": "8a2e87b3e9d8e6f6", "token": "3cc058999ac6cb1225474bbcea5c7a6bc40ff6587494a58b133f952ea1f274f7", "config": {"model": "clock_bias", "dimension": 2, "frame": "local", "initial": {}, "tuning": {"range_sigma_m": 0.05}, "diagnostics": {}}}
+    SessionList:
+      x-type: SessionList
+      value: {"sessions": [{"id": "8a2e87b3e9d8e6f6", "model": "clock_bias", "dimension": 2, "epochs": 2, "last_t": 0.1, "subscribers": 1}]}
+    SessionInfo:
+      x-type: SessionInfo
+      value: {"id": "8a2e87b3e9d8e6f6", "config": {"model": "clock_bias", "dimension": 2, "frame": "local", "initial": {}, "diagnostics": {}}, "counters": {"epochs": 0, "batches": 0, "rejected_batches": 0}, "last_t": null, "last_fix": null, "history_len": 0, "history_oldest_t": null, "subscribers": 0, "created_unix_s": 1765620000.5}
+    Batch:
+      summary: One epoch of a 2-D room (a `truth` object may follow the satellites)
+      x-type: Batch
+      value: {"epochs": [{"t": 0.0, "satellites": [{"id": "A1", "position": [0.0, 1.5], "range": 7.8786}, {"id": "A2", "position": [0.0, 6.2], "range": 6.9765}, {"id": "A3", "position": [4.7, 8.0], "range": 6.5354}, {"id": "A4", "position": [10.0, 6.6], "range": 9.6394}, {"id": "A5", "position": [10.0, 2.1], "range": 9.8254}, {"id": "A6", "position": [3.9, 0.0], "velocity": [0.0, 0.0], "range": 7.5755}]}]}
+    FixesReply:
+      x-type: FixesReply
+      value: {"fixes": [{"t": 0.0, "position": [3.6747, 4.6183], "clock_bias": 3.0027, "clock_drift": 0.0, "stage": "refined", "covariance": [[0.00078, -0.000097], [-0.000097, 0.00094]], "satellites_used": ["A1", "A2", "A3", "A4", "A5", "A6"], "residuals": [{"id": "A1", "innovation": 6.3786, "residual": 0.0564}, {"id": "A2", "innovation": 0.7765, "residual": -0.0269}, {"id": "A3", "innovation": -2.743, "residual": -0.001}, {"id": "A4", "innovation": -2.3423, "residual": 0.0081}, {"id": "A5", "innovation": -0.3928, "residual": 0.0144}, {"id": "A6", "innovation": 3.6755, "residual": -0.0511}], "sigma": {"position": [0.028, 0.0307], "clock_bias": 0.0207, "clock_drift": 1000.0}, "diagnostics": {"p_eigen_min": 7.34e-07, "p_eigen_max": 0.000558, "p_condition": 759.7, "rate_bound": 1.25e-05, "innovation_rms": 3.366, "scale": 11.98, "dop": {"gdop": 0.9275, "pdop": 0.8302, "tdop": 0.4136}, "uniqueness": {"verdict": "unique", "margin": 1.786, "rank": 2, "singular_values": [16.557, 7.491], "minimiser": [0.1963, -0.1886], "observability_sigma_min": 0.087, "criteria_agree": true, "tolerance": 1e-09, "satellites": 6}, "refinement": {"engaged": true, "applied": true, "disagreement_m": 0.0233, "resets": 0, "clock_reacquisitions": 0, "riccati_position": [3.6934, 4.6045], "riccati_clock_bias": 3.0905}}}]}
+    FixPage:
+      x-type: FixPage
+      value: {"fixes": [{"t": 1398729630.0, "position": [1202433.9, 252632.2, 6237772.3], "clock_bias": -1.33, "stage": "riccati", "satellites_used": ["G05", "G07", "G08", "G13"], "residuals": [{"id": "G05", "innovation": 0.2, "residual": 0.1}, {"id": "G07", "innovation": -0.3, "residual": -0.1}, {"id": "G08", "innovation": 0.1, "residual": 0.0}, {"id": "G13", "innovation": 0.4, "residual": 0.2}], "sigma": {"position": [0.5, 0.6, 1.4], "clock_bias": 1.1}, "geodetic": {"latitude_deg": 78.9297, "longitude_deg": 11.8651, "height_m": 84.2}, "diagnostics": {"p_eigen_min": 1.0e-17, "p_eigen_max": 2.0e-12, "p_condition": 2.0e5, "rate_bound": 1.0e-4, "innovation_rms": 0.28, "scale": 26559700.0, "dop": {"gdop": 2.3, "pdop": 2.0, "tdop": 1.1, "hdop": 1.06, "vdop": 1.72}}}], "more": false, "oldest_t": 1398729600.0}
+    CheckQuery:
+      x-type: CheckQuery
+      value: {"position": [1.0, 2.0, 1.5], "clock_bias": 0.3, "satellites": [{"position": [0.0, 0.0, 3.0]}, {"position": [8.0, 0.0, 2.5]}, {"position": [8.0, 6.0, 0.2]}, {"position": [0.0, 6.0, 2.8]}, {"position": [4.0, 3.0, 3.0], "id": "A5"}, {"position": [0.5, 5.0, 0.1]}]}
+    Uniqueness:
+      x-type: Uniqueness
+      value: {"verdict": "unique", "margin": 1.2, "rank": 3, "singular_values": [11.3, 7.5, 3.9], "minimiser": [0.11, -0.05, 0.21], "observability_sigma_min": 0.04, "criteria_agree": true, "tolerance": 1e-09, "satellites": 6}
+    Health:
+      x-type: Health
+      value: {"status": "ok", "sessions": 3}
+    ErrorInvalidField:
+      x-type: ErrorBody
+      value: {"error": {"code": "invalid_field", "message": "invalid type: string \"oops\", expected f64", "details": {"path": "epochs[17].satellites[3].range"}}}
+    ErrorInvalidJson:
+      x-type: ErrorBody
+      value: {"error": {"code": "invalid_json", "message": "EOF while parsing a list", "details": {"path": "epochs", "line_in_object": 1, "column": 12}}}
+    ErrorSessionNotFound:
+      x-type: ErrorBody
+      value: {"error": {"code": "session_not_found", "message": "no such session, or a missing or wrong session token", "details": {}}}
+    ErrorBatchTooLarge:
+      x-type: ErrorBody
+      value: {"error": {"code": "batch_too_large", "message": "too many items at epochs: 1001, limit 1000", "details": {"path": "epochs", "limit": 1000, "got": 1001}}}
+    ErrorInvalidValue:
+      x-type: ErrorBody
+      value: {"error": {"code": "invalid_value", "message": "invalid epoch: satellite 3 range: absurd (beyond 4e9 m)", "details": {"path": "epochs[17].satellites[3].range", "line": 18}}}
+    ErrorNonMonotonic:
+      x-type: ErrorBody
+      value: {"error": {"code": "non_monotonic_time", "message": "epoch time 10 s is not after the previous epoch (12 s)", "details": {"path": "epochs[0].t"}}}
