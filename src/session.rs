@@ -353,6 +353,7 @@ fn self_fix<const D: usize, const N: usize>(
         (fix.satellites.iter().map(|s| s.innovation_m * s.innovation_m).sum::<f64>() / fix.satellites.len() as f64)
             .sqrt()
     };
+    let excluded = |i: usize| refined.as_ref().is_some_and(|r| r.excluded.contains(&i));
     let residual = |i: usize, first_stage: f64| refined.as_ref().map_or(first_stage, |r| r.residuals_m[i]);
     let sigma = match &refined {
         Some(r) => wire::Sigma {
@@ -374,6 +375,7 @@ fn self_fix<const D: usize, const N: usize>(
         disagreement_m: refined.as_ref().map(|r| r.disagreement_m),
         resets: second.resets(),
         clock_reacquisitions: second.clock_reacquisitions(),
+        exclusions: second.exclusions(),
         riccati_position: fix.position.as_slice().to_vec(),
         riccati_clock_bias: fix.clock_bias_m,
     });
@@ -386,7 +388,20 @@ fn self_fix<const D: usize, const N: usize>(
         covariance: refined
             .as_ref()
             .map(|r| (0..D).map(|i| (0..D).map(|j| r.position_covariance[(i, j)]).collect()).collect()),
-        satellites_used: fix.satellites.iter().map(|s| s.id.clone()).collect(),
+        satellites_used: fix
+            .satellites
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| !excluded(*i))
+            .map(|(_, s)| s.id.clone())
+            .collect(),
+        satellites_excluded: fix
+            .satellites
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| excluded(*i))
+            .map(|(_, s)| s.id.clone())
+            .collect(),
         residuals: fix
             .satellites
             .iter()

@@ -486,6 +486,8 @@ pub struct RefinementDiagnostics {
     pub resets: u64,
     /// Clock re-acquisitions (common-mode range jumps, e.g. 1 ms clock steps) so far.
     pub clock_reacquisitions: u64,
+    /// Satellite-epochs excluded as faulty so far.
+    pub exclusions: u64,
     /// The first stage's (Riccati observer's) position (m).
     pub riccati_position: Vec<f64>,
     /// The first stage's clock bias (m).
@@ -555,6 +557,10 @@ pub struct Fix {
     pub covariance: Option<Vec<Vec<f64>>>,
     /// Ids of the satellites used.
     pub satellites_used: Vec<String>,
+    /// Ids of the satellites excluded as faulty at this epoch (innovation/χ² gate of the
+    /// second stage; `docs/refinement.md`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub satellites_excluded: Vec<String>,
     /// Innovations and residuals.
     pub residuals: Vec<Residual>,
     /// 1-σ figures.

@@ -44,6 +44,8 @@ use super::linalg::{Matrix, Vector};
 pub const NIS_GATE_PROBABILITY: f64 = 1.0 - 1e-4;
 /// Standard-normal quantile of [`NIS_GATE_PROBABILITY`].
 const NIS_GATE_Z: f64 = 3.719;
+/// Satellites fault exclusion may remove from one epoch at most.
+pub const MAX_EXCLUSIONS: usize = 3;
 /// Consecutive strikes that reset the stage to the first stage's estimate.
 pub const STRIKES_TO_RESET: u32 = 3;
 /// Prior σ of the clock bias when it is re-acquired after a common-mode jump (m; ~33 ms).
@@ -160,8 +162,10 @@ pub struct RefinedFix<const D: usize> {
     pub disagreement_m: f64,
     /// Whether the epoch was applied (false: a strike, the output is the prediction).
     pub applied: bool,
-    /// Post-fit residuals per satellite, epoch order (m).
+    /// Post-fit residuals per satellite, epoch order, excluded ones included (m).
     pub residuals_m: Vec<f64>,
+    /// Indices (epoch order) of the satellites excluded as faulty at this epoch.
+    pub excluded: Vec<usize>,
 }
 
 /// The second stage, `N = D + 2` states `[x − o, b, d]`.
@@ -173,6 +177,9 @@ pub struct LocalFilter<const D: usize, const N: usize> {
     strikes: u32,
     resets: u64,
     clock_reacquisitions: u64,
+    exclusions: u64,
+    /// Which satellites of the current epoch are in use (scratch, reused).
+    used: Vec<bool>,
 }
 
 impl<const D: usize, const N: usize> LocalFilter<D, N> {
@@ -183,7 +190,7 @@ impl<const D: usize, const N: usize> LocalFilter<D, N> {
     /// A disengaged second stage.
     pub fn new(tuning: RefineTuning) -> Self {
         let () = Self::DIMENSIONS_AGREE;
-        Self { tuning, engaged: None, strikes: 0, resets: 0, clock_reacquisitions: 0 }
+        Self { tuning, engaged: None, strikes: 0, resets: 0, clock_reacquisitions: 0, exclusions: 0, used: Vec::new() }
     }
 
     /// Whether the stage currently produces the output.
@@ -201,6 +208,11 @@ impl<const D: usize, const N: usize> LocalFilter<D, N> {
         self.clock_reacquisitions
     }
 
+    /// How many satellite-epochs fault exclusion has removed so far.
+    pub fn exclusions(&self) -> u64 {
+        self.exclusions
+    }
+
     /// The tuning.
     pub fn tuning(&self) -> &RefineTuning {
         &self.tuning
@@ -208,70 +220,113 @@ impl<const D: usize, const N: usize> LocalFilter<D, N> {
 
     /// Process an epoch after the first stage has: predict, test, update (iterated), or
     /// engage/reset from `first`. `None` while disengaged (the first stage's fix stands).
+    ///
+    /// Each attempt — the plain update, then the clock re-acquisition — is tried on the
+    /// satellites still in use; when both fail, the satellite with the largest standardised
+    /// post-fit residual (of the clock-loosened fit, so that a clock error is not blamed on one
+    /// satellite) is excluded and the attempts repeat, up to [`MAX_EXCLUSIONS`] satellites and
+    /// never below `n + 2` in use (fault detection and exclusion).
     pub fn process(&mut self, epoch: &Epoch<D>, first: &FirstStage<D>) -> Result<Option<RefinedFix<D>>, EngineError> {
+        self.used.clear();
+        self.used.resize(epoch.satellites.len(), true);
         if self.engaged.is_none() {
-            // A snapshot needs D + 1 ranges; once engaged, any number updates the filter.
-            if epoch.satellites.len() < D + 1 {
-                return Ok(None);
-            }
             return self.engage(epoch, first);
         }
         self.predict(epoch)?;
-        let Some((engine, origin, _)) = self.engaged.as_mut() else { return Ok(None) };
-        let (posterior, nis) = iterated_update(engine, origin, epoch, self.tuning.range_sigma_m)?;
-        let gate = chi_square_quantile(epoch.satellites.len() as f64);
-        let position = *origin + SVector::<f64, D>::from_fn(|j, _| posterior.state()[j]);
-        let disagreement = (position - first.position).norm();
-        let variance = (0..D).map(|j| posterior.covariance()[(j, j)]).sum::<f64>();
-        let disagrees = Self::disagrees(&self.tuning, disagreement, variance, first);
-        if nis <= gate && !disagrees {
-            self.strikes = 0;
-            *engine = posterior;
-            return Ok(Some(Self::report(engine, origin, epoch, first, nis, gate, true)));
-        }
-        if nis > gate {
+        let Some((engine, origin, _)) = self.engaged.as_ref() else { return Ok(None) };
+        let (engine, origin) = (engine.clone(), *origin);
+        let mut first_nis = f64::NAN;
+        let mut first_gate = f64::NAN;
+        for exclusions in 0..=MAX_EXCLUSIONS {
+            let in_use = self.used.iter().filter(|u| **u).count();
+            let gate = chi_square_quantile(in_use as f64);
+            let plain = fit(&engine, &origin, epoch, &self.used, self.tuning.range_sigma_m)?;
+            if exclusions == 0 {
+                (first_nis, first_gate) = (plain.nis, gate);
+            }
+            if plain.nis <= gate && !self.disagrees_at(&plain, &origin, first) {
+                return Ok(Some(self.accept(plain.posterior, epoch, first, first_nis, first_gate, false)));
+            }
             // A common-mode jump of every range is the receiver clock stepping (1 ms steps are
-            // common): re-acquire the clock with the position kept. Accepted only if the
-            // re-acquired epoch passes the gate itself.
-            let mut retry = engine.clone();
-            let mut p = *retry.covariance();
-            for j in 0..N {
-                for k in [Self::B, Self::DRIFT] {
-                    p[(j, k)] = 0.0;
-                    p[(k, j)] = 0.0;
-                }
+            // common): re-acquire the clock with the position kept.
+            let reacquired = fit(&self.loosened_clock(&engine)?, &origin, epoch, &self.used, self.tuning.range_sigma_m)?;
+            if reacquired.post_fit_chi2 <= gate && !self.disagrees_at(&reacquired, &origin, first) {
+                return Ok(Some(self.accept(reacquired.posterior, epoch, first, first_nis, first_gate, true)));
             }
-            p[(Self::B, Self::B)] = REACQUIRE_CLOCK_SIGMA_M.powi(2);
-            p[(Self::DRIFT, Self::DRIFT)] = self.tuning.initial_drift_sigma_m_per_s.powi(2);
-            let mut state = *retry.state();
-            state[Self::DRIFT] = 0.0;
-            retry.reset(state, p)?;
-            let (reacquired, _) = iterated_update(&retry, origin, epoch, self.tuning.range_sigma_m)?;
-            // The re-acquired epoch's own fit: post-fit χ² against the same gate.
-            let q = 1.0 / (self.tuning.range_sigma_m * self.tuning.range_sigma_m);
-            let retry_chi2: f64 = residuals(&reacquired, origin, epoch).iter().map(|r| q * r * r).sum();
-            let moved = *origin + SVector::<f64, D>::from_fn(|j, _| reacquired.state()[j]);
-            let variance = (0..D).map(|j| reacquired.covariance()[(j, j)]).sum::<f64>();
-            if retry_chi2 <= gate && !Self::disagrees(&self.tuning, (moved - first.position).norm(), variance, first) {
-                self.strikes = 0;
-                self.clock_reacquisitions += 1;
-                *engine = reacquired;
-                return Ok(Some(Self::report(engine, origin, epoch, first, nis, gate, true)));
+            if in_use <= D + 2 {
+                break;
+            }
+            match reacquired.worst {
+                Some(i) => self.used[i] = false,
+                None => break,
             }
         }
+        self.used.iter_mut().for_each(|u| *u = true);
         self.strikes += 1;
         if self.strikes >= STRIKES_TO_RESET {
             self.resets += 1;
             return self.engage(epoch, first);
         }
-        Ok(Some(Self::report(engine, origin, epoch, first, nis, gate, false)))
+        let Some((engine, origin, _)) = self.engaged.as_ref() else { return Ok(None) };
+        Ok(Some(self.report(engine, origin, epoch, first, first_nis, first_gate, false)))
+    }
+
+    /// Commit an accepted posterior and report it.
+    fn accept(
+        &mut self,
+        posterior: RiccatiEngine<N>,
+        epoch: &Epoch<D>,
+        first: &FirstStage<D>,
+        nis: f64,
+        gate: f64,
+        reacquired: bool,
+    ) -> RefinedFix<D> {
+        self.strikes = 0;
+        self.clock_reacquisitions += u64::from(reacquired);
+        self.exclusions += self.used.iter().filter(|u| !**u).count() as u64;
+        let origin = match self.engaged.as_mut() {
+            Some((engine, origin, _)) => {
+                *engine = posterior.clone();
+                *origin
+            }
+            None => first.position, // not reached: accept is only called while engaged
+        };
+        self.report(&posterior, &origin, epoch, first, nis, gate, true)
+    }
+
+    /// The engaged filter with the clock prior loosened (σ_b = [`REACQUIRE_CLOCK_SIGMA_M`], drift
+    /// prior reset) and the position kept.
+    fn loosened_clock(&self, engine: &RiccatiEngine<N>) -> Result<RiccatiEngine<N>, EngineError> {
+        let mut retry = engine.clone();
+        let mut p = *retry.covariance();
+        for j in 0..N {
+            for k in [Self::B, Self::DRIFT] {
+                p[(j, k)] = 0.0;
+                p[(k, j)] = 0.0;
+            }
+        }
+        p[(Self::B, Self::B)] = REACQUIRE_CLOCK_SIGMA_M.powi(2);
+        p[(Self::DRIFT, Self::DRIFT)] = self.tuning.initial_drift_sigma_m_per_s.powi(2);
+        let mut state = *retry.state();
+        state[Self::DRIFT] = 0.0;
+        retry.reset(state, p)?;
+        Ok(retry)
+    }
+
+    fn disagrees_at(&self, fit: &Fit<N>, origin: &SVector<f64, D>, first: &FirstStage<D>) -> bool {
+        let position = origin + SVector::<f64, D>::from_fn(|j, _| fit.posterior.state()[j]);
+        let variance = (0..D).map(|j| fit.posterior.covariance()[(j, j)]).sum::<f64>();
+        Self::disagrees(&self.tuning, (position - first.position).norm(), variance, first)
     }
 
     /// Start (or restart) from the first stage's estimate with a loose prior, and apply the
-    /// epoch by Gauss–Newton: the snapshot least-squares solution near the first stage's.
+    /// epoch by Gauss–Newton: the snapshot least-squares solution near the first stage's, with
+    /// the same fault exclusion as an engaged epoch.
     fn engage(&mut self, epoch: &Epoch<D>, first: &FirstStage<D>) -> Result<Option<RefinedFix<D>>, EngineError> {
         self.engaged = None;
         self.strikes = 0;
+        self.used.iter_mut().for_each(|u| *u = true);
+        // A snapshot needs n + 1 ranges.
         if epoch.satellites.len() < D + 1 {
             return Ok(None);
         }
@@ -284,20 +339,27 @@ impl<const D: usize, const N: usize> LocalFilter<D, N> {
         x0[Self::B] = first.clock_bias_m;
         let origin = first.position;
         let prior = RiccatiEngine::new(x0, p0, 1.0)?;
-        let (posterior, _) = iterated_update(&prior, &origin, epoch, self.tuning.range_sigma_m)?;
-        let residual_rms = rms(&residuals(&posterior, &origin, epoch));
-        let moved = SVector::<f64, D>::from_fn(|j, _| posterior.state()[j]).norm();
-        // The snapshot must explain the ranges and stay where the first stage says the body
-        // is (the same gate as supervision); otherwise the first stage's fix stands.
-        if residual_rms.is_nan()
-            || residual_rms > self.tuning.engage_residual_m
-            || Self::disagrees(&self.tuning, moved, 0.0, first)
-        {
-            return Ok(None);
+        for _ in 0..=MAX_EXCLUSIONS {
+            let in_use = self.used.iter().filter(|u| **u).count();
+            let snapshot = fit(&prior, &origin, epoch, &self.used, self.tuning.range_sigma_m)?;
+            // The snapshot must explain the ranges (with redundancy, its χ² passes the gate) and
+            // stay where the first stage says the body is; otherwise the first stage's fix stands.
+            let redundant = in_use > D + 1;
+            let explains = snapshot.residual_rms_m <= self.tuning.engage_residual_m
+                && (!redundant || snapshot.post_fit_chi2 <= chi_square_quantile(in_use as f64));
+            if explains && !self.disagrees_at(&snapshot, &origin, first) {
+                self.exclusions += self.used.iter().filter(|u| !**u).count() as u64;
+                let report = self.report(&snapshot.posterior, &origin, epoch, first, f64::NAN, f64::NAN, true);
+                self.engaged = Some((snapshot.posterior, origin, epoch.t_s));
+                return Ok(Some(report));
+            }
+            match snapshot.worst {
+                Some(i) if in_use > D + 2 => self.used[i] = false,
+                _ => break,
+            }
         }
-        let report = Self::report(&posterior, &origin, epoch, first, f64::NAN, f64::NAN, true);
-        self.engaged = Some((posterior, origin, epoch.t_s));
-        Ok(Some(report))
+        self.used.iter_mut().for_each(|u| *u = true);
+        Ok(None)
     }
 
     /// The supervision test: the stages' positions `distance` apart disagree when it exceeds
@@ -335,7 +397,9 @@ impl<const D: usize, const N: usize> LocalFilter<D, N> {
         Ok(())
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn report(
+        &self,
         engine: &RiccatiEngine<N>,
         origin: &SVector<f64, D>,
         epoch: &Epoch<D>,
@@ -359,6 +423,7 @@ impl<const D: usize, const N: usize> LocalFilter<D, N> {
             disagreement_m: (position - first.position).norm(),
             applied,
             residuals_m: residuals(engine, origin, epoch),
+            excluded: self.used.iter().enumerate().filter(|(_, u)| !**u).map(|(i, _)| i).collect(),
         }
     }
 }
@@ -378,24 +443,40 @@ fn linearise<const D: usize, const N: usize>(state: &Vector<N>, z: &SVector<f64,
     (row, distance + state[D])
 }
 
-/// Gauss–Newton iterated update from `prior` (IEKF); returns the posterior engine and the NIS of
-/// the epoch's innovations against the prior, `νᵀ(HPHᵀ + R)⁻¹ν`, computed in information form
-/// as `q Σνᵢ² − gᵀ P⁺ g` with `g = q Hᵀν` (Woodbury), so nothing is `l × l`.
-fn iterated_update<const D: usize, const N: usize>(
+/// One attempt at an epoch: the posterior and the numbers the supervisor tests.
+struct Fit<const N: usize> {
+    posterior: RiccatiEngine<N>,
+    /// NIS of the used satellites' innovations against the prior.
+    nis: f64,
+    /// Σ (post-fit residual / σ)² over the used satellites.
+    post_fit_chi2: f64,
+    /// RMS post-fit residual over the used satellites (m).
+    residual_rms_m: f64,
+    /// The used satellite with the largest standardised post-fit residual
+    /// `rᵢ / √(σ² − hᵢᵀP⁺hᵢ)`.
+    worst: Option<usize>,
+}
+
+/// Gauss–Newton iterated update from `prior` (IEKF) with the satellites where `used` is true,
+/// and its test numbers. The NIS `νᵀ(HPHᵀ + R)⁻¹ν` is computed in information form as
+/// `q Σνᵢ² − gᵀ P⁺ g` with `g = q Hᵀν` (Woodbury), so nothing is `l × l`.
+fn fit<const D: usize, const N: usize>(
     prior: &RiccatiEngine<N>,
     origin: &SVector<f64, D>,
     epoch: &Epoch<D>,
+    used: &[bool],
     sigma_m: f64,
-) -> Result<(RiccatiEngine<N>, f64), EngineError> {
+) -> Result<Fit<N>, EngineError> {
     let q = 1.0 / (sigma_m * sigma_m);
     let mut nis = f64::NAN;
     let mut linearisation = *prior.state();
     let mut posterior = prior.clone();
+    let in_use = || epoch.satellites.iter().zip(used).enumerate().filter(|(_, (_, u))| **u);
     for iteration in 0..MAX_ITERATIONS {
         let mut info = Information::<N>::zero();
         let mut sum_nu2 = 0.0;
         let mut g = Vector::<N>::zeros();
-        for sat in &epoch.satellites {
+        for (_, (sat, _)) in in_use() {
             let z = sat.position - origin;
             let (row, predicted) = linearise::<D, N>(&linearisation, &z);
             // y_lin = ȳ − h(Z_lin) + H Z_lin: the update then moves by P⁺Hᵀq(ȳ − h(Z_lin) − H(Z⁻ − Z_lin)).
@@ -418,7 +499,20 @@ fn iterated_update<const D: usize, const N: usize>(
             break;
         }
     }
-    Ok((posterior, nis))
+    let (mut chi2, mut count, mut worst, mut worst_score) = (0.0, 0usize, None, 0.0);
+    for (i, (sat, _)) in in_use() {
+        let (row, predicted) = linearise::<D, N>(posterior.state(), &(sat.position - origin));
+        let r = sat.range_m - predicted;
+        chi2 += q * r * r;
+        count += 1;
+        let variance = (sigma_m * sigma_m - row.dot(&(posterior.covariance() * row))).max(1e-3 * sigma_m * sigma_m);
+        let score = r * r / variance;
+        if score > worst_score {
+            (worst, worst_score) = (Some(i), score);
+        }
+    }
+    let residual_rms_m = if count == 0 { 0.0 } else { (chi2 / q / count as f64).sqrt() };
+    Ok(Fit { posterior, nis, post_fit_chi2: chi2, residual_rms_m, worst })
 }
 
 fn residuals<const D: usize, const N: usize>(
@@ -427,10 +521,6 @@ fn residuals<const D: usize, const N: usize>(
     epoch: &Epoch<D>,
 ) -> Vec<f64> {
     epoch.satellites.iter().map(|s| s.range_m - linearise::<D, N>(engine.state(), &(s.position - origin)).1).collect()
-}
-
-fn rms(values: &[f64]) -> f64 {
-    if values.is_empty() { 0.0 } else { (values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64).sqrt() }
 }
 
 /// χ²(k) quantile at [`NIS_GATE_PROBABILITY`] by the Wilson–Hilferty approximation: at this

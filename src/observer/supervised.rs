@@ -34,7 +34,11 @@ impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
 
     /// One epoch through both stages. The first stage's fix always; the second's when it is
     /// engaged (then it is the output).
+    ///
+    /// When the second stage excludes faulty satellites, the first stage's epoch is redone
+    /// without them, so a fault drags neither stage.
     pub fn process(&mut self, epoch: &Epoch<D>) -> Result<(ClockBiasFix<D>, Option<RefinedFix<D>>), ModelError> {
+        let before = self.second.is_some().then(|| self.first.clone());
         let fix = self.first.process(epoch)?;
         let Some(second) = self.second.as_mut() else { return Ok((fix, None)) };
         let residuals: Vec<f64> = fix.satellites.iter().map(|s| s.residual_m).collect();
@@ -48,6 +52,36 @@ impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
             residual_spread_m,
         };
         let refined = second.process(epoch, &first)?;
+        if let (Some(r), Some(before)) = (&refined, before)
+            && !r.excluded.is_empty()
+        {
+            let mut kept = epoch.clone();
+            kept.satellites = epoch
+                .satellites
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| !r.excluded.contains(i))
+                .map(|(_, s)| s.clone())
+                .collect();
+            self.first = before;
+            let mut redone = self.first.process(&kept)?;
+            // Keep the epoch's satellite order in the first stage's report: excluded ones carry
+            // their residual against the redone estimate.
+            redone.satellites = epoch
+                .satellites
+                .iter()
+                .map(|s| {
+                    let predicted = (redone.position - s.position).norm() + redone.clock_bias_m;
+                    let kept = redone.satellites.iter().find(|k| k.id == s.id);
+                    super::clock_bias::SatelliteResidual {
+                        id: s.id.clone(),
+                        innovation_m: kept.map_or(f64::NAN, |k| k.innovation_m),
+                        residual_m: kept.map_or(s.range_m - predicted, |k| k.residual_m),
+                    }
+                })
+                .collect();
+            return Ok((redone, refined));
+        }
         Ok((fix, refined))
     }
 }

@@ -185,3 +185,78 @@ fn four_satellites_are_flagged_not_silently_trusted() {
         assert_ne!(verdict, "unique", "t = {}: four satellites reported unique", fix.t);
     }
 }
+
+/// Run a default session over `epochs` with `fault_m` added to satellite `faulty` from index
+/// `from` on; the fixes.
+fn with_fault(epochs: &[riccati_pnt::wire::Epoch], faulty: &str, from: usize, fault_m: f64) -> Vec<riccati_pnt::wire::Fix> {
+    use riccati_pnt::session::Session;
+    use riccati_pnt::wire;
+    let mut epochs = epochs.to_vec();
+    for e in epochs.iter_mut().skip(from) {
+        for s in e.satellites.iter_mut().filter(|s| s.id == faulty) {
+            s.range += fault_m;
+        }
+    }
+    let config: wire::SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
+    Session::new(config).unwrap().process_batch(&epochs).unwrap()
+}
+
+fn distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt()
+}
+
+/// A 100 m step on one satellite of a synthetic static receiver: the satellite is excluded at
+/// every epoch from the step on, reported with its residual, and the fix is not dragged.
+#[test]
+fn a_faulty_satellite_is_excluded_and_does_not_drag_the_fix() {
+    use riccati_pnt::wire;
+    let run = scenario_run("gps-static", 21, 200, SIGMA_M);
+    let epochs: Vec<wire::Epoch> =
+        run.iter().map(|e| wire::Epoch::from_core(&e.epoch, None)).collect();
+    let faulty = run[100].epoch.satellites[0].id.clone();
+    let clean = with_fault(&epochs, &faulty, 100, 0.0);
+    let faulted = with_fault(&epochs, &faulty, 100, 100.0);
+    let mut excluded = 0;
+    let mut present = 0;
+    for (k, fix) in faulted.iter().enumerate().skip(100) {
+        if !run[k].epoch.satellites.iter().any(|s| s.id == faulty) {
+            continue;
+        }
+        present += 1;
+        if fix.satellites_excluded == [faulty.clone()] {
+            excluded += 1;
+            let r = fix.residuals.iter().find(|r| r.id == faulty).unwrap();
+            assert!((r.residual - 100.0).abs() < 10.0, "epoch {k}: residual {} m", r.residual);
+        }
+        assert!(!fix.satellites_used.contains(&faulty) || fix.satellites_excluded.is_empty());
+        let error = distance(&fix.position, run[k].truth.position.as_slice());
+        let clean_error = distance(&clean[k].position, run[k].truth.position.as_slice());
+        assert!(error < clean_error + 1.0, "epoch {k}: {error} m against {clean_error} m clean");
+    }
+    eprintln!("excluded at {excluded} of {present} epochs");
+    assert!(present > 50 && excluded == present, "excluded at {excluded} of {present} epochs");
+    assert!(clean.iter().all(|f| f.satellites_excluded.is_empty()), "a clean run excludes nothing");
+}
+
+/// The same on the real NYA1 data: a 100 m step on one satellite half-way; the last-half RMS
+/// stays below the clean snapshot solution's, and the satellite is excluded every epoch.
+#[test]
+fn a_faulty_satellite_on_real_data_is_excluded() {
+    use riccati_pnt::wire;
+    let text = std::fs::read_to_string(crate::support::fixture("real/nya1_2024124/epochs.jsonl")).unwrap();
+    let epochs: Vec<wire::Epoch> = text.lines().map(|l| wire::decode(l).unwrap()).collect();
+    let faulty = epochs[60].satellites[3].id.clone();
+    let fixes = with_fault(&epochs, &faulty, 60, 100.0);
+    let reference = [1202434.1303, 252632.2212, 6237772.4351];
+    let errors: Vec<f64> = fixes[60..].iter().map(|f| distance(&f.position, &reference)).collect();
+    let rms = crate::support::rms(&errors);
+    let excluded = fixes[60..]
+        .iter()
+        .zip(&epochs[60..])
+        .filter(|(f, e)| e.satellites.iter().any(|s| s.id == faulty) && f.satellites_excluded == [faulty.clone()])
+        .count();
+    let present = epochs[60..].iter().filter(|e| e.satellites.iter().any(|s| s.id == faulty)).count();
+    eprintln!("NYA1 with a 100 m fault on {faulty}: last-half RMS {rms:.2} m, excluded {excluded}/{present}");
+    assert!(rms < 1.28, "RMS {rms} m");
+    assert_eq!(excluded, present);
+}
