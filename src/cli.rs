@@ -8,6 +8,7 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
+use riccati_pnt::gnss::{self, output::FixWriter};
 use riccati_pnt::server::{self, auth::Token, limits};
 use riccati_pnt::session::Session;
 use riccati_pnt::sim::{self, ScenarioConfig};
@@ -28,13 +29,41 @@ pub enum Command {
     /// Run the HTTP + WebSocket service (docs/service.md). The admin token for listing
     /// sessions, if wanted, comes from the environment variable RICCATI_PNT_ADMIN_TOKEN.
     Serve(ServeArgs),
-    /// Run a session over epochs (JSON lines, file or stdin) and print one fix per epoch.
+    /// Run a session over epochs (JSON lines, file or stdin, or RINEX files) and print one
+    /// fix per epoch.
     Solve {
         /// Session object (JSON).
         #[arg(long)]
         session: PathBuf,
-        /// Epochs, one JSON object per line; stdin if absent.
+        /// Epochs, one JSON object per line; stdin if absent (and no --rinex-obs).
+        #[arg(conflicts_with = "rinex_obs")]
         epochs: Option<PathBuf>,
+        /// A RINEX observation file (2.10-4.xx) instead of epochs; needs --rinex-nav.
+        #[arg(long, requires = "rinex_nav")]
+        rinex_obs: Option<PathBuf>,
+        /// The RINEX navigation file (broadcast ephemerides) for --rinex-obs.
+        #[arg(long, requires = "rinex_obs")]
+        rinex_nav: Option<PathBuf>,
+        /// How RINEX files are reduced to epochs.
+        #[command(flatten)]
+        reduction: ReductionArgs,
+        /// Output: json (one fix per line), nmea (GGA, RMC, GSA per fix), csv, geojson.
+        #[arg(long, default_value = "json")]
+        format: gnss::output::Format,
+    },
+    /// Reduce RINEX observation + navigation files to epochs (one JSON object per line): satellite
+    /// positions at transmit time, pseudoranges corrected for satellite clock, group delay,
+    /// ionosphere and troposphere.
+    Rinex {
+        /// RINEX observation file (2.10-4.xx).
+        #[arg(long)]
+        obs: PathBuf,
+        /// RINEX navigation file (GPS; Galileo and BeiDou in RINEX 3/4).
+        #[arg(long)]
+        nav: PathBuf,
+        /// How the files are reduced.
+        #[command(flatten)]
+        reduction: ReductionArgs,
     },
     /// Generate a synthetic scenario: one epoch per line, each with a `truth` object.
     Simulate {
@@ -69,6 +98,63 @@ pub enum Command {
         /// Query object; stdin if absent.
         query: Option<PathBuf>,
     },
+}
+
+/// How RINEX files become epochs (`rinex`, `solve --rinex-obs`).
+#[derive(clap::Args, Debug)]
+pub struct ReductionArgs {
+    /// Elevation mask (degrees).
+    #[arg(long, default_value_t = gnss::DEFAULT_ELEVATION_MASK_DEG)]
+    pub mask_deg: f64,
+    /// Satellite systems, e.g. G or G,E,C (G GPS, E Galileo, C BeiDou). One clock bias serves
+    /// them all: mixing systems adds their inter-system biases to the error.
+    #[arg(long, default_value = "G")]
+    pub systems: String,
+    /// Where delays and the mask are evaluated: snapshot (each epoch's least-squares fix) or
+    /// header (APPROX POSITION XYZ).
+    #[arg(long, default_value = "snapshot")]
+    pub correction_position: String,
+}
+
+impl ReductionArgs {
+    fn options(&self) -> Result<gnss::ReductionOptions> {
+        if !(self.mask_deg.is_finite() && (-90.0..=90.0).contains(&self.mask_deg)) {
+            bail!("--mask-deg must be an elevation in degrees (-90..90)");
+        }
+        let systems = gnss::parse_systems(&self.systems).map_err(|e| anyhow::anyhow!("--systems: {e}"))?;
+        let correction_position = match self.correction_position.as_str() {
+            "snapshot" => gnss::CorrectionPosition::Snapshot,
+            "header" => gnss::CorrectionPosition::Header,
+            other => bail!("--correction-position: {other:?} is neither snapshot nor header"),
+        };
+        Ok(gnss::ReductionOptions { elevation_mask_deg: self.mask_deg, systems, correction_position })
+    }
+}
+
+/// Read and reduce RINEX files; dropped epochs and warnings go to the log (stderr).
+fn rinex_epochs(obs: &PathBuf, nav: &PathBuf, reduction: &ReductionArgs) -> Result<Vec<gnss::ReducedEpoch>> {
+    let options = reduction.options()?;
+    let observations = gnss::Observations::from_path(obs)?;
+    let navigation = gnss::Navigation::from_path(nav)?;
+    let reduced = gnss::reduce(&observations, &navigation, &options);
+    for warning in &reduced.warnings {
+        tracing::warn!("{}: {warning}", nav.display());
+    }
+    for d in &reduced.dropped {
+        tracing::warn!("{}: line {}: epoch dropped: {}", obs.display(), d.line, d.reason);
+    }
+    Ok(reduced.epochs)
+}
+
+fn rinex(obs: &PathBuf, nav: &PathBuf, reduction: &ReductionArgs) -> Result<()> {
+    let stdout = std::io::stdout();
+    let mut out = BufWriter::new(stdout.lock());
+    for epoch in rinex_epochs(obs, nav, reduction)? {
+        serde_json::to_writer(&mut out, &epoch.to_wire())?;
+        out.write_all(b"\n")?;
+    }
+    out.flush()?;
+    Ok(())
 }
 
 /// Flags of `serve`: the address and every limit (defaults and reasons: docs/service.md).
@@ -152,7 +238,14 @@ fn read_all(path: Option<&PathBuf>) -> Result<String> {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Serve(args) => crate::serve(args),
-        Command::Solve { session, epochs } => solve(&session, epochs.as_ref()),
+        Command::Solve { session, epochs, rinex_obs, rinex_nav, reduction, format } => {
+            let input = match (rinex_obs, rinex_nav) {
+                (Some(obs), Some(nav)) => SolveInput::Rinex { obs, nav, reduction },
+                _ => SolveInput::Lines(epochs),
+            };
+            solve(&session, input, format)
+        }
+        Command::Rinex { obs, nav, reduction } => rinex(&obs, &nav, &reduction),
         Command::Simulate { scenario, list, seed, duration_s, rate_hz, sigma_m, clock_bias_m, clock_drift_m_per_s } => {
             if list {
                 for name in sim::scenario_names() {
@@ -180,34 +273,58 @@ pub fn run(cli: Cli) -> Result<()> {
     }
 }
 
-fn solve(session_path: &PathBuf, epochs: Option<&PathBuf>) -> Result<()> {
+/// Where `solve` reads epochs from.
+enum SolveInput {
+    /// JSON lines, from a file or stdin.
+    Lines(Option<PathBuf>),
+    /// RINEX files, reduced.
+    Rinex { obs: PathBuf, nav: PathBuf, reduction: ReductionArgs },
+}
+
+fn solve(session_path: &PathBuf, input: SolveInput, format: gnss::output::Format) -> Result<()> {
     let text =
         std::fs::read_to_string(session_path).with_context(|| format!("cannot read {}", session_path.display()))?;
     let config: SessionConfig =
         wire::decode(&text).map_err(|e| anyhow::anyhow!("invalid session {}: {e}", session_path.display()))?;
     let mut session = Session::new(config).map_err(|e| anyhow::anyhow!("invalid session: {}", e.field()))?;
-    let input = open_input(epochs)?;
     let stdout = std::io::stdout();
     let mut out = BufWriter::new(stdout.lock());
-    for (line_number, line) in input.lines().enumerate() {
-        let line = line.context("cannot read epochs")?;
-        if line.trim().is_empty() {
-            continue;
-        }
-        let epoch: wire::Epoch = wire::decode(&line).map_err(|e| anyhow::anyhow!("line {}: {}", line_number + 1, e))?;
-        let fixes = match session.process_batch(std::slice::from_ref(&epoch)) {
+    let mut writer = FixWriter::new(format);
+    out.write_all(writer.start().as_bytes())?;
+    // One epoch through the session; `place` names its line for errors.
+    let mut apply = |epoch: &wire::Epoch, place: &str, out: &mut BufWriter<std::io::StdoutLock<'_>>| -> Result<()> {
+        let fixes = match session.process_batch(std::slice::from_ref(epoch)) {
             Ok(f) => f,
             Err(e) => {
                 let mut field = e.field().clone();
                 field.path = field.path.replacen("epochs[0]", "", 1).trim_start_matches('.').to_string();
-                bail!("line {}: {} ({})", line_number + 1, field, e.code());
+                bail!("{place}: {} ({})", field, e.code());
             }
         };
         for fix in fixes {
-            serde_json::to_writer(&mut out, &fix)?;
-            out.write_all(b"\n")?;
+            out.write_all(writer.push(fix).as_bytes())?;
+        }
+        Ok(())
+    };
+    match input {
+        SolveInput::Lines(epochs) => {
+            for (line_number, line) in open_input(epochs.as_ref())?.lines().enumerate() {
+                let line = line.context("cannot read epochs")?;
+                if line.trim().is_empty() {
+                    continue;
+                }
+                let epoch: wire::Epoch =
+                    wire::decode(&line).map_err(|e| anyhow::anyhow!("line {}: {}", line_number + 1, e))?;
+                apply(&epoch, &format!("line {}", line_number + 1), &mut out)?;
+            }
+        }
+        SolveInput::Rinex { obs, nav, reduction } => {
+            for epoch in rinex_epochs(&obs, &nav, &reduction)? {
+                apply(&epoch.to_wire(), &format!("{} line {}", obs.display(), epoch.line), &mut out)?;
+            }
         }
     }
+    out.write_all(writer.finish().as_bytes())?;
     out.flush()?;
     Ok(())
 }

@@ -62,7 +62,7 @@ use std::path::Path;
 #[non_exhaustive]
 pub enum GnssError {
     /// Malformed content: file, line and field.
-    #[error("{0}")]
+    #[error(transparent)]
     Parse(#[from] ParseError),
     /// The file could not be read.
     #[error("cannot read {path}: {message}")]

@@ -343,3 +343,78 @@ mod tests {
         assert_eq!(leap_seconds_at(1_398_729_600.0), 18);
     }
 }
+
+/// The text formats of `solve --format`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// One `wire::Fix` JSON object per line.
+    Json,
+    /// GGA, RMC, GSA sentences per fix.
+    Nmea,
+    /// [`CSV_HEADER`] then one row per fix.
+    Csv,
+    /// One GeoJSON FeatureCollection at the end.
+    GeoJson,
+}
+
+impl std::str::FromStr for Format {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "json" => Ok(Self::Json),
+            "nmea" => Ok(Self::Nmea),
+            "csv" => Ok(Self::Csv),
+            "geojson" => Ok(Self::GeoJson),
+            other => Err(format!("unknown format {other:?} (json, nmea, csv, geojson)")),
+        }
+    }
+}
+
+/// Turns a stream of fixes into text in one [`Format`]: [`Self::start`], then
+/// [`Self::push`] per fix, then [`Self::finish`]; each returns what to write next. It keeps
+/// the previous fix (RMC's speed and course) and, for GeoJSON, every fix.
+#[derive(Clone, Debug)]
+pub struct FixWriter {
+    format: Format,
+    previous: Option<wire::Fix>,
+    collected: Vec<wire::Fix>,
+}
+
+impl FixWriter {
+    /// A writer in `format`.
+    pub fn new(format: Format) -> Self {
+        Self { format, previous: None, collected: Vec::new() }
+    }
+
+    /// Text before the first fix (the CSV header).
+    pub fn start(&self) -> String {
+        match self.format {
+            Format::Csv => format!("{CSV_HEADER}\n"),
+            _ => String::new(),
+        }
+    }
+
+    /// The text of one fix.
+    pub fn push(&mut self, fix: wire::Fix) -> String {
+        let text = match self.format {
+            Format::Json => serde_json::to_string(&fix).map(|s| s + "\n").unwrap_or_default(),
+            Format::Nmea => nmea(&fix, self.previous.as_ref()),
+            Format::Csv => csv_row(&fix) + "\n",
+            Format::GeoJson => {
+                self.collected.push(fix.clone());
+                String::new()
+            }
+        };
+        self.previous = Some(fix);
+        text
+    }
+
+    /// Text after the last fix (the GeoJSON document).
+    pub fn finish(self) -> String {
+        match self.format {
+            Format::GeoJson => geojson(&self.collected) + "\n",
+            _ => String::new(),
+        }
+    }
+}
