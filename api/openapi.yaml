@@ -614,7 +614,7 @@ components:
         satellites: {type: integer}
     RefinementDiagnostics:
       type: object
-      required: [engaged, applied, resets, clock_reacquisitions, riccati_position, riccati_clock_bias]
+      required: [engaged, applied, resets, clock_reacquisitions, exclusions, riccati_position, riccati_clock_bias]
       properties:
         engaged: {type: boolean}
         nis: {type: number}
@@ -623,6 +623,7 @@ components:
         disagreement_m: {type: number}
         resets: {type: integer}
         clock_reacquisitions: {type: integer}
+        exclusions: {type: integer, description: 'Satellite-epochs excluded as faulty so far.'}
         riccati_position: {$ref: '#/components/schemas/Vector'}
         riccati_clock_bias: {type: number}
     Diagnostics:
@@ -651,6 +652,7 @@ components:
           type: array
           items: {type: array, items: {type: number}}
         satellites_used: {type: array, items: {type: string}}
+        satellites_excluded: {type: array, items: {type: string}, description: 'Satellites excluded as faulty at this epoch (absent when none).'}
         residuals: {type: array, items: {$ref: '#/components/schemas/Residual'}}
         sigma: {$ref: '#/components/schemas/Sigma'}
         geodetic: {$ref: '#/components/schemas/Geodetic'}
@@ -755,7 +757,7 @@ components:
       value: {"epochs": [{"t": 0.0, "satellites": [{"id": "A1", "position": [0.0, 1.5], "range": 7.8786}, {"id": "A2", "position": [0.0, 6.2], "range": 6.9765}, {"id": "A3", "position": [4.7, 8.0], "range": 6.5354}, {"id": "A4", "position": [10.0, 6.6], "range": 9.6394}, {"id": "A5", "position": [10.0, 2.1], "range": 9.8254}, {"id": "A6", "position": [3.9, 0.0], "velocity": [0.0, 0.0], "range": 7.5755}]}]}
     FixesReply:
       x-type: FixesReply
-      value: {"fixes": [{"t": 0.0, "position": [3.6747, 4.6183], "clock_bias": 3.0027, "clock_drift": 0.0, "stage": "refined", "covariance": [[0.00078, -0.000097], [-0.000097, 0.00094]], "satellites_used": ["A1", "A2", "A3", "A4", "A5", "A6"], "residuals": [{"id": "A1", "innovation": 6.3786, "residual": 0.0564}, {"id": "A2", "innovation": 0.7765, "residual": -0.0269}, {"id": "A3", "innovation": -2.743, "residual": -0.001}, {"id": "A4", "innovation": -2.3423, "residual": 0.0081}, {"id": "A5", "innovation": -0.3928, "residual": 0.0144}, {"id": "A6", "innovation": 3.6755, "residual": -0.0511}], "sigma": {"position": [0.028, 0.0307], "clock_bias": 0.0207, "clock_drift": 1000.0}, "diagnostics": {"p_eigen_min": 7.34e-07, "p_eigen_max": 0.000558, "p_condition": 759.7, "rate_bound": 1.25e-05, "innovation_rms": 3.366, "scale": 11.98, "dop": {"gdop": 0.9275, "pdop": 0.8302, "tdop": 0.4136}, "uniqueness": {"verdict": "unique", "margin": 1.786, "rank": 2, "singular_values": [16.557, 7.491], "minimiser": [0.1963, -0.1886], "observability_sigma_min": 0.087, "criteria_agree": true, "tolerance": 1e-09, "satellites": 6}, "refinement": {"engaged": true, "applied": true, "disagreement_m": 0.0233, "resets": 0, "clock_reacquisitions": 0, "riccati_position": [3.6934, 4.6045], "riccati_clock_bias": 3.0905}}}]}
+      value: {"fixes": [{"t": 0.0, "position": [3.6747, 4.6183], "clock_bias": 3.0027, "clock_drift": 0.0, "stage": "refined", "covariance": [[0.00078, -0.000097], [-0.000097, 0.00094]], "satellites_used": ["A1", "A2", "A3", "A4", "A5", "A6"], "residuals": [{"id": "A1", "innovation": 6.3786, "residual": 0.0564}, {"id": "A2", "innovation": 0.7765, "residual": -0.0269}, {"id": "A3", "innovation": -2.743, "residual": -0.001}, {"id": "A4", "innovation": -2.3423, "residual": 0.0081}, {"id": "A5", "innovation": -0.3928, "residual": 0.0144}, {"id": "A6", "innovation": 3.6755, "residual": -0.0511}], "sigma": {"position": [0.028, 0.0307], "clock_bias": 0.0207, "clock_drift": 1000.0}, "diagnostics": {"p_eigen_min": 7.34e-07, "p_eigen_max": 0.000558, "p_condition": 759.7, "rate_bound": 1.25e-05, "innovation_rms": 3.366, "scale": 11.98, "dop": {"gdop": 0.9275, "pdop": 0.8302, "tdop": 0.4136}, "uniqueness": {"verdict": "unique", "margin": 1.786, "rank": 2, "singular_values": [16.557, 7.491], "minimiser": [0.1963, -0.1886], "observability_sigma_min": 0.087, "criteria_agree": true, "tolerance": 1e-09, "satellites": 6}, "refinement": {"engaged": true, "applied": true, "disagreement_m": 0.0233, "resets": 0, "clock_reacquisitions": 0, "exclusions": 0, "riccati_position": [3.6934, 4.6045], "riccati_clock_bias": 3.0905}}}]}
     FixPage:
       x-type: FixPage
       value: {"fixes": [{"t": 1398729630.0, "position": [1202433.9, 252632.2, 6237772.3], "clock_bias": -1.33, "stage": "riccati", "satellites_used": ["G05", "G07", "G08", "G13"], "residuals": [{"id": "G05", "innovation": 0.2, "residual": 0.1}, {"id": "G07", "innovation": -0.3, "residual": -0.1}, {"id": "G08", "innovation": 0.1, "residual": 0.0}, {"id": "G13", "innovation": 0.4, "residual": 0.2}], "sigma": {"position": [0.5, 0.6, 1.4], "clock_bias": 1.1}, "geodetic": {"latitude_deg": 78.9297, "longitude_deg": 11.8651, "height_m": 84.2}, "diagnostics": {"p_eigen_min": 1.0e-17, "p_eigen_max": 2.0e-12, "p_condition": 2.0e5, "rate_bound": 1.0e-4, "innovation_rms": 0.28, "scale": 26559700.0, "dop": {"gdop": 2.3, "pdop": 2.0, "tdop": 1.1, "hdop": 1.06, "vdop": 1.72}}}], "more": false, "oldest_t": 1398729600.0}

@@ -1407,7 +1407,8 @@ mod spec {
         // Every documented field of the replies was produced by some reply, but for these,
         // which need situations this test does not create.
         let rare: BTreeSet<String> = [
-            "Satellite.velocity", // echoed configs carry no epochs
+            "Satellite.velocity",      // echoed configs carry no epochs
+            "Fix.satellites_excluded", // needs a faulty satellite (tests/integration/refinement.rs)
         ]
         .iter()
         .map(|s| s.to_string())
