@@ -1,0 +1,62 @@
+//! Whole-file processing, RINEX in → fixes out, for each fixture station
+//! (`fixtures/real/`, 120 epochs at 30 s each):
+//!
+//! * `rinex_file/reduce/<station>` — parse the observation and navigation text and reduce
+//!   every epoch (ephemerides, Sagnac, clocks, delays, mask, the per-epoch snapshot solve
+//!   for the correction position);
+//! * `rinex_file/solve/<station>` — the same, then every epoch through the default session
+//!   (`{"model":"clock_bias","dimension":3}`, cold start) to its `wire::Fix`, as
+//!   `riccati-pnt solve --rinex-obs … --rinex-nav …` does.
+//!
+//! Throughput is in epochs, so criterion reports epochs/s; µs per epoch is its inverse. The
+//! files are read into memory once, outside the timing.
+
+use std::hint::black_box;
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+
+use riccati_pnt::gnss::{self, Navigation, Observations, ReductionOptions};
+use riccati_pnt::session::Session;
+use riccati_pnt::wire;
+
+const STATIONS: [(&str, &str, &str); 2] = [
+    ("nya1_2024124", "NYA100NOR_S_20241240000_01H_30S_MO_first1h.rnx", "NYA100NOR_S_20241240000_01D_GN.rnx"),
+    ("gsi0759_2005092", "07590920.05o", "07590920.05n"),
+];
+
+fn read(dir: &str, file: &str) -> String {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/real").join(dir).join(file);
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn reduce(obs: &str, nav: &str) -> Vec<wire::Epoch> {
+    let obs = Observations::parse(obs).expect("fixture parses");
+    let nav = Navigation::parse(nav).expect("fixture parses");
+    gnss::reduce(&obs, &nav, &ReductionOptions::gps()).epochs.iter().map(|e| e.to_wire()).collect()
+}
+
+fn solve(obs: &str, nav: &str) -> Vec<wire::Fix> {
+    let epochs = reduce(obs, nav);
+    let config: wire::SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
+    let mut session = Session::new(config).unwrap();
+    epochs.iter().map(|e| session.process_batch(std::slice::from_ref(e)).unwrap().remove(0)).collect()
+}
+
+fn bench(c: &mut Criterion) {
+    let mut group = c.benchmark_group("rinex_file");
+    for (dir, obs_file, nav_file) in STATIONS {
+        let (obs, nav) = (read(dir, obs_file), read(dir, nav_file));
+        let epochs = reduce(&obs, &nav).len();
+        group.throughput(Throughput::Elements(epochs as u64));
+        group.bench_with_input(BenchmarkId::new("reduce", dir), &(&obs, &nav), |b, (o, n)| {
+            b.iter(|| black_box(reduce(black_box(o), black_box(n))))
+        });
+        group.bench_with_input(BenchmarkId::new("solve", dir), &(&obs, &nav), |b, (o, n)| {
+            b.iter(|| black_box(solve(black_box(o), black_box(n))))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
