@@ -63,8 +63,11 @@ impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
                 .filter(|(i, _)| !r.excluded.contains(i))
                 .map(|(_, s)| s.clone())
                 .collect();
-            self.first = before;
-            let mut redone = self.first.process(&kept)?;
+            let mut redo = before;
+            // A first stage that cannot take the reduced set (the paper form needs a fixed one)
+            // keeps its epoch with every satellite.
+            let Ok(mut redone) = redo.process(&kept) else { return Ok((fix, refined)) };
+            self.first = redo;
             // Keep the epoch's satellite order in the first stage's report: excluded ones carry
             // their residual against the redone estimate.
             redone.satellites = epoch
