@@ -476,3 +476,128 @@ fn ephemeris(sat: SatId, toc_system: GpsTime, v: &Values, line: &Line<'_>) -> Re
         line: line.number,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gnss::ephemeris::position_and_clock;
+
+    const GPS_RECORD: &str = "G05 2024 05 03 02 00 00-1.713121309876E-04-1.364242052659E-12 0.000000000000E+00
+     4.200000000000E+01-9.562500000000E+00 4.543403536708E-09 1.651359513615E+00
+    -5.774199962616E-07 1.256587530952E-02 7.808208465576E-06 5.153678092957E+03
+     4.392000000000E+05-2.402812242508E-07 1.466243505647E+00 4.656612873077E-08
+     9.623062617470E-01 2.312500000000E+02 7.882833055638E-01-8.204627469952E-09
+    -3.828730910582E-10 1.000000000000E+00 2.312000000000E+03 0.000000000000E+00
+     2.000000000000E+00 0.000000000000E+00 1.862645149231E-09 4.200000000000E+01
+     4.320180000000E+05 4.000000000000E+00
+";
+
+    /// RINEX 3: a GPS, a GLONASS (skipped, 4 lines), a Galileo I/NAV and a BeiDou GEO record.
+    fn rinex3() -> String {
+        format!(
+            "     3.05           N: GNSS NAV DATA    M: MIXED            RINEX VERSION / TYPE
+GPSA   1.9558E-08  2.2352E-08 -1.1921E-07 -1.1921E-07       IONOSPHERIC CORR
+GPSB   1.2083E+05  9.8304E+04 -1.9661E+05 -6.5536E+04       IONOSPHERIC CORR
+    18                                                      LEAP SECONDS
+                                                            END OF HEADER
+{GPS_RECORD}R01 2024 05 03 00 15 00 7.305387407541E-05 0.000000000000E+00 4.320000000000E+05
+     1.234567890000E+04 1.000000000000E+00 0.000000000000E+00 0.000000000000E+00
+     1.234567890000E+04 1.000000000000E+00 0.000000000000E+00 1.000000000000E+00
+     1.234567890000E+04 1.000000000000E+00 0.000000000000E+00 0.000000000000E+00
+E11 2024 05 03 00 10 00-5.638245004229E-04-7.531752999057E-12 0.000000000000E+00
+     7.000000000000E+01-1.237500000000E+01 3.101557255011E-09 8.003950113505E-01
+    -5.830079317093E-07 3.431456163526E-04 1.164898276329E-05 5.440625286102E+03
+     4.326000000000E+05 1.862645149231E-09-1.479584357010E+00-1.303851604462E-08
+     9.730697749473E-01 9.931250000000E+01-5.592617326290E-01-5.514515969010E-09
+    -2.578678518924E-10 5.170000000000E+02 2.312000000000E+03 0.000000000000E+00
+     3.120000000000E+00 0.000000000000E+00-1.396983861923E-09-1.629814505577E-09
+     4.332250000000E+05
+C01 2024 05 03 00 00 00 2.339561469853E-04 4.059241629813E-11 0.000000000000E+00
+     1.000000000000E+00-4.437500000000E+02-2.643681587286E-09-2.871937930020E+00
+    -1.452770084143E-05 6.775232823566E-04 1.989398151636E-05 6.493399734497E+03
+     4.320000000000E+05-1.015327870846E-07-2.961468786993E+00-1.490116119385E-08
+     8.089596279617E-02-4.509687500000E+02-1.283064327404E+00 1.157548216924E-09
+    -1.328627627049E-10 0.000000000000E+00 9.560000000000E+02 0.000000000000E+00
+     2.000000000000E+00 0.000000000000E+00-5.800000000000E-09-1.020000000000E-08
+     4.320000000000E+05 1.000000000000E+00
+"
+        )
+    }
+
+    #[test]
+    fn rinex3_mixed_records_and_time_scales() {
+        let nav = Navigation::parse(&rinex3()).unwrap();
+        assert_eq!(nav.leap_seconds, Some(18));
+        assert_eq!(nav.klobuchar.unwrap().beta[1], 9.8304e4);
+        let ids: Vec<String> = nav.ephemerides.iter().map(|e| e.sat.to_string()).collect();
+        assert_eq!(ids, ["G05", "E11", "C01"]);
+        let (g, e, c) = (&nav.ephemerides[0], &nav.ephemerides[1], &nav.ephemerides[2]);
+        // GPS: t_oe 439200 s of week 2312 = 2024-05-03 02:00 GPS, T_GD from orbit 6.
+        assert_eq!(g.toe, GpsTime::from_calendar(2024, 5, 3, 2, 0, 0.0));
+        assert_eq!((g.group_delay_s, g.line), (1.862645149231e-9, 6));
+        // Galileo: data sources 517 = I/NAV, so BGD(E1, E5b).
+        assert_eq!(e.galileo_clock, Some(GalileoClock::E1E5b));
+        assert_eq!(e.group_delay_s, -1.629814505577e-9);
+        assert!(e.healthy());
+        // BeiDou: t_oc and t_oe in BDT are 14 s behind GPS time; BDT week 956 = GPS week 2312.
+        assert_eq!(c.toc, GpsTime::from_calendar(2024, 5, 3, 0, 0, 14.0));
+        assert_eq!(c.toe, GpsTime::from_week_tow(2312, 432_014.0));
+        assert_eq!(c.group_delay_s, -5.8e-9);
+        assert_eq!(nav.of(c.sat).len(), 1);
+    }
+
+    #[test]
+    fn beidou_geo_orbits_are_nearly_fixed_in_the_earth_frame() {
+        let nav = Navigation::parse(&rinex3()).unwrap();
+        let c = &nav.ephemerides[2];
+        assert!(c.sat.is_beidou_geo());
+        let (p0, _) = position_and_clock(c, c.toe);
+        let (p1, _) = position_and_clock(c, c.toe.plus_seconds(60.0));
+        // Radius ~42 160 km; Earth-fixed speed of an inclined GEO ~ i ω r ≈ 250 m/s, not the
+        // ~3 km/s the MEO formula would give.
+        assert!((p0.norm() - 4.2164e7).abs() < 5e5, "{}", p0.norm());
+        let speed = (p1 - p0).norm() / 60.0;
+        assert!(speed < 400.0, "{speed} m/s");
+    }
+
+    #[test]
+    fn rinex4_eph_and_ion_records() {
+        let text = format!(
+            "     4.00           N: GNSS NAV DATA    M: MIXED            RINEX VERSION / TYPE
+                                                            END OF HEADER
+> EPH G05 CNAV
+G05 2024 05 03 02 00 00-1.713121309876E-04-1.364242052659E-12 0.000000000000E+00
+     4.200000000000E+01-9.562500000000E+00 4.543403536708E-09 1.651359513615E+00
+> ION G05 LNAV
+    2024 05 03 00 00 00 1.955777406693E-08 2.235174179077E-08-1.192092895508E-07
+    -1.192092895508E-07 1.208320000000E+05 9.830400000000E+04-1.966080000000E+05
+    -6.553600000000E+04
+> EPH G05 LNAV
+{GPS_RECORD}> STO GP UTC
+    2024 05 03 00 00 00
+"
+        );
+        let nav = Navigation::parse(&text).unwrap();
+        assert_eq!(nav.ephemerides.len(), 1);
+        assert_eq!(nav.ephemerides[0].sqrt_a, 5.153678092957e3);
+        let k = nav.klobuchar.unwrap();
+        assert_eq!((k.alpha[3], k.beta[0], k.beta[3]), (-1.192092895508e-7, 1.20832e5, -6.5536e4));
+    }
+
+    #[test]
+    fn bad_records_name_their_line_and_field() {
+        let header = "     3.05           N: GNSS NAV DATA    G: GPS              RINEX VERSION / TYPE
+                                                            END OF HEADER
+";
+        let cut: String = GPS_RECORD.lines().take(5).map(|l| format!("{l}\n")).collect();
+        let err = Navigation::parse(&format!("{header}{cut}")).unwrap_err();
+        assert_eq!((err.line, err.field.as_str()), (3, "broadcast orbit"), "{err}");
+        let eccentric = GPS_RECORD.replace("1.256587530952E-02", "7.256587530952E-01");
+        let err = Navigation::parse(&format!("{header}{eccentric}")).unwrap_err();
+        assert_eq!((err.line, err.field.as_str()), (3, "e"), "{err}");
+        let err =
+            Navigation::parse("     3.05           O: OBS              G: GPS              RINEX VERSION / TYPE\n")
+                .unwrap_err();
+        assert_eq!(err.field, "file type");
+    }
+}

@@ -391,3 +391,86 @@ fn parse_v3_data<'a>(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sat(prn: u8) -> SatId {
+        SatId { system: System::Gps, prn }
+    }
+
+    /// RINEX 2.11: 13 satellites (the list continues on a second line), a flag-4 header record
+    /// that reorders the types, a flag-6 cycle-slip record, a blank observation.
+    #[test]
+    fn rinex2_continuation_lines_event_flags_and_type_changes() {
+        let mut text = String::from(
+            "     2.11           OBSERVATION DATA    M (MIXED)           RINEX VERSION / TYPE
+ -3976219.5082  3382372.5671  3652512.9849                  APPROX POSITION XYZ
+     2    C1    P2                                          # / TYPES OF OBSERV
+                                                            END OF HEADER
+ 05  4  2  0  0  0.0000000  0 13G01G02G03G04G05G06G07G08G09G10G11R12
+                                G13
+",
+        );
+        for k in 1..=13 {
+            let value = if k == 2 { "              ".to_string() } else { format!("{:14.3}", 2.0e7 + f64::from(k)) };
+            text.push_str(&format!("{value}  {:14.3}  \n", 3.0e7));
+        }
+        text.push_str(
+            "                            4  2
+     3    L1    C1    P2                                    # / TYPES OF OBSERV
+a comment                                                   COMMENT
+ 05  4  2  0  0 30.0000000  6  1G01
+  11111111.111    11111111.111    11111111.111
+ 05  4  2  0  1  0.0050000  1  2G01G13
+  99999999.999    21000000.001    30000000.000
+  99999999.999    21000000.013    30000000.000
+",
+        );
+        let obs = Observations::parse(&text).unwrap();
+        assert_eq!(obs.approx_position_m, Some([-3976219.5082, 3382372.5671, 3652512.9849]));
+        assert_eq!(obs.epochs.len(), 2);
+        let first = &obs.epochs[0];
+        // G02 has no C1; R12 is not a supported system; G13 comes from the continuation line.
+        assert_eq!(first.pseudoranges.len(), 11);
+        assert_eq!(first.pseudoranges.last().unwrap(), &Pseudorange { sat: sat(13), range_m: 20_000_013.0 });
+        let second = &obs.epochs[1];
+        assert_eq!((second.flag, second.line), (1, 25));
+        assert_eq!(second.time, GpsTime::from_calendar(2005, 4, 2, 0, 1, 0.005));
+        // After the flag-4 record C1 is the second type.
+        assert_eq!(second.pseudoranges[1], Pseudorange { sat: sat(13), range_m: 21_000_000.013 });
+    }
+
+    /// RINEX 3: per-system types, BeiDou B1I as C2I (3.02 on), epochs in BDT.
+    #[test]
+    fn rinex3_per_system_codes_and_bdt_epochs() {
+        let text = "     3.04           OBSERVATION DATA    M                   RINEX VERSION / TYPE
+G    2 C1C L1C                                              SYS / # / OBS TYPES
+E    2 L1X C1X                                              SYS / # / OBS TYPES
+C    2 C2I C7I                                              SYS / # / OBS TYPES
+  2024     5     3     0     0    0.0000000     BDT         TIME OF FIRST OBS
+                                                            END OF HEADER
+> 2024 05 03 00 00  0.0000000  0  4
+G05  21834790.641   114742641.63918
+E11  99999999.999    23000000.500
+C01  38000000.250    38000000.000
+R04  21857928.258
+";
+        let obs = Observations::parse(text).unwrap();
+        let e = &obs.epochs[0];
+        assert_eq!(e.time, GpsTime::from_calendar(2024, 5, 3, 0, 0, 14.0));
+        let got: Vec<(String, f64)> = e.pseudoranges.iter().map(|p| (p.sat.to_string(), p.range_m)).collect();
+        assert_eq!(
+            got,
+            [
+                ("G05".to_string(), 21_834_790.641),
+                ("E11".to_string(), 23_000_000.5),
+                ("C01".to_string(), 38_000_000.25)
+            ]
+        );
+        assert_eq!(code_preference(System::BeiDou, 3.01)[0], "C1I");
+        let crinex = "1.0                 COMPACT RINEX FORMAT                    CRINEX VERS   / TYPE\n";
+        assert!(Observations::parse(crinex).unwrap_err().problem.contains("crx2rnx"));
+    }
+}
