@@ -249,7 +249,8 @@ impl<const D: usize, const N: usize> LocalFilter<D, N> {
             }
             // A common-mode jump of every range is the receiver clock stepping (1 ms steps are
             // common): re-acquire the clock with the position kept.
-            let reacquired = fit(&self.loosened_clock(&engine)?, &origin, epoch, &self.used, self.tuning.range_sigma_m)?;
+            let reacquired =
+                fit(&self.loosened_clock(&engine)?, &origin, epoch, &self.used, self.tuning.range_sigma_m)?;
             if reacquired.post_fit_chi2 <= gate && !self.disagrees_at(&reacquired, &origin, first) {
                 return Ok(Some(self.accept(reacquired.posterior, epoch, first, first_nis, first_gate, true)));
             }

@@ -188,7 +188,12 @@ fn four_satellites_are_flagged_not_silently_trusted() {
 
 /// Run a default session over `epochs` with `fault_m` added to satellite `faulty` from index
 /// `from` on; the fixes.
-fn with_fault(epochs: &[riccati_pnt::wire::Epoch], faulty: &str, from: usize, fault_m: f64) -> Vec<riccati_pnt::wire::Fix> {
+fn with_fault(
+    epochs: &[riccati_pnt::wire::Epoch],
+    faulty: &str,
+    from: usize,
+    fault_m: f64,
+) -> Vec<riccati_pnt::wire::Fix> {
     use riccati_pnt::session::Session;
     use riccati_pnt::wire;
     let mut epochs = epochs.to_vec();
@@ -211,8 +216,7 @@ fn distance(a: &[f64], b: &[f64]) -> f64 {
 fn a_faulty_satellite_is_excluded_and_does_not_drag_the_fix() {
     use riccati_pnt::wire;
     let run = scenario_run("gps-static", 21, 200, SIGMA_M);
-    let epochs: Vec<wire::Epoch> =
-        run.iter().map(|e| wire::Epoch::from_core(&e.epoch, None)).collect();
+    let epochs: Vec<wire::Epoch> = run.iter().map(|e| wire::Epoch::from_core(&e.epoch, None)).collect();
     let faulty = run[100].epoch.satellites[0].id.clone();
     let clean = with_fault(&epochs, &faulty, 100, 0.0);
     let faulted = with_fault(&epochs, &faulty, 100, 100.0);
