@@ -1,0 +1,189 @@
+//! Load on the service, in-process on loopback, through real sockets (reqwest for HTTP,
+//! tokio-tungstenite for the WebSocket):
+//!
+//! * `post/10` and `post/1000` — `POST /v1/sessions/{id}/measurements` of a 10-epoch and a
+//!   1000-epoch batch (JSON), static GNSS receiver, 7–9 satellites, uniqueness test every 10th
+//!   epoch: decode, per-session queue, observer on the blocking pool, fixes serialised once,
+//!   reply. Throughput in epochs/s.
+//! * `post_parallel/2x10` — two sessions posting 10-epoch batches at once (both cores).
+//! * `stream/1000` — one WebSocket subscriber: from the start of a 1000-epoch POST until the
+//!   subscriber has received all 1000 `fix` messages. Throughput in fixes/s end to end.
+//!
+//! Request bodies are serialised before the clock starts; each iteration posts epochs later
+//! than the last (a pool of simulated epochs replayed with shifted times), and a fresh session
+//! is created outside the timing when the pool runs out. Iterations are bounded by criterion's
+//! sample counts; nothing runs unbounded.
+
+use std::time::{Duration, Instant};
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use futures_util::StreamExt;
+use riccati_pnt::server::{self, Config, Limits, Running};
+use riccati_pnt::sim::{ScenarioConfig, generate_3d};
+use riccati_pnt::wire::{Batch, Epoch};
+use serde_json::{Value, json};
+use tokio::runtime::Runtime;
+use tokio_tungstenite::tungstenite::Message;
+use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+
+/// Epochs of the replay pool (one simulated hour at 1 Hz).
+const POOL: usize = 3600;
+/// Bound on any await of the benchmark: a hang fails instead of blocking.
+const STEP: Duration = Duration::from_secs(60);
+
+struct Bench {
+    runtime: Runtime,
+    running: Running,
+    http: reqwest::Client,
+    base: String,
+    pool: Vec<Epoch>,
+}
+
+/// A session and where its next epoch comes from.
+struct Feed {
+    id: String,
+    token: String,
+    next: usize,
+}
+
+impl Bench {
+    fn new() -> Self {
+        let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime");
+        let config = Config { addr: "127.0.0.1:0".into(), limits: Limits::DEFAULT, admin_token: None };
+        let running = runtime.block_on(server::spawn(config)).expect("server starts");
+        let base = format!("http://{}", running.local_addr());
+        let cfg =
+            ScenarioConfig { duration_s: (POOL - 1) as f64, ..ScenarioConfig::default_for("gps-static").unwrap() };
+        let pool = generate_3d("gps-static", &cfg).unwrap().iter().map(|e| Epoch::from_core(&e.epoch, None)).collect();
+        Self { runtime, running, http: reqwest::Client::new(), base, pool }
+    }
+
+    async fn create(&self) -> Feed {
+        let session = json!({"model": "clock_bias", "dimension": 3, "frame": "ecef",
+            "tuning": {"range_sigma_m": 1.0, "position_random_walk_m2_per_s": 0.0},
+            "diagnostics": {"uniqueness_every": 10}});
+        let request = self.http.post(format!("{}/v1/sessions", self.base)).json(&session);
+        let reply: Value = tokio::time::timeout(STEP, async { request.send().await?.json().await })
+            .await
+            .expect("create in time")
+            .expect("session created");
+        Feed {
+            id: reply["id"].as_str().unwrap().to_string(),
+            token: reply["token"].as_str().unwrap().to_string(),
+            next: 0,
+        }
+    }
+
+    /// The next `n` epochs of `feed` as a request body: the pool replayed, each pass 1 h later.
+    fn body(&self, feed: &mut Feed, n: usize) -> String {
+        let epochs: Vec<Epoch> = (feed.next..feed.next + n)
+            .map(|k| {
+                let mut e = self.pool[k % POOL].clone();
+                e.t += (k / POOL * POOL) as f64;
+                e
+            })
+            .collect();
+        feed.next += n;
+        serde_json::to_string(&Batch { epochs }).unwrap()
+    }
+
+    async fn post(&self, feed: &Feed, body: String) -> usize {
+        let request = self
+            .http
+            .post(format!("{}/v1/sessions/{}/measurements", self.base, feed.id))
+            .bearer_auth(&feed.token)
+            .header("content-type", "application/json")
+            .body(body);
+        let response = tokio::time::timeout(STEP, request.send()).await.expect("post in time").expect("post sent");
+        assert!(response.status().is_success(), "{}", response.status());
+        tokio::time::timeout(STEP, response.bytes()).await.expect("reply in time").expect("reply read").len()
+    }
+
+    /// Time `iters` posts of `n`-epoch batches on one session.
+    fn posts(&self, iters: u64, n: usize) -> Duration {
+        self.runtime.block_on(async {
+            let mut feed = self.create().await;
+            let bodies: Vec<String> = (0..iters).map(|_| self.body(&mut feed, n)).collect();
+            let started = Instant::now();
+            for body in bodies {
+                self.post(&feed, body).await;
+            }
+            started.elapsed()
+        })
+    }
+}
+
+fn benches(c: &mut Criterion) {
+    let bench = Bench::new();
+
+    let mut group = c.benchmark_group("post");
+    group.throughput(Throughput::Elements(10));
+    group.bench_function("10", |b| b.iter_custom(|iters| bench.posts(iters, 10)));
+    group.throughput(Throughput::Elements(1000));
+    group.sample_size(10);
+    group.bench_function("1000", |b| b.iter_custom(|iters| bench.posts(iters, 1000)));
+    group.finish();
+
+    let mut group = c.benchmark_group("post_parallel");
+    group.throughput(Throughput::Elements(20));
+    group.bench_function("2x10", |b| {
+        b.iter_custom(|iters| {
+            bench.runtime.block_on(async {
+                let (mut a, mut b) = (bench.create().await, bench.create().await);
+                let bodies: Vec<(String, String)> =
+                    (0..iters).map(|_| (bench.body(&mut a, 10), bench.body(&mut b, 10))).collect();
+                let started = Instant::now();
+                for (x, y) in bodies {
+                    tokio::join!(bench.post(&a, x), bench.post(&b, y));
+                }
+                started.elapsed()
+            })
+        })
+    });
+    group.finish();
+
+    let mut group = c.benchmark_group("stream");
+    group.throughput(Throughput::Elements(1000));
+    group.sample_size(10);
+    group.bench_function("1000", |b| {
+        b.iter_custom(|iters| {
+            bench.runtime.block_on(async {
+                let mut feed = bench.create().await;
+                let url = format!("ws://{}/v1/sessions/{}/stream", bench.running.local_addr(), feed.id);
+                let mut request = url.into_client_request().unwrap();
+                request.headers_mut().insert("authorization", format!("Bearer {}", feed.token).parse().unwrap());
+                let (mut ws, _) = tokio::time::timeout(STEP, tokio_tungstenite::connect_async(request))
+                    .await
+                    .expect("connect in time")
+                    .expect("subscribed");
+                let _hello = tokio::time::timeout(STEP, ws.next()).await.expect("hello in time");
+                let bodies: Vec<String> = (0..iters).map(|_| bench.body(&mut feed, 1000)).collect();
+                let started = Instant::now();
+                for body in bodies {
+                    let reader = async {
+                        let mut fixes = 0;
+                        while fixes < 1000 {
+                            match tokio::time::timeout(STEP, ws.next()).await.expect("fix in time") {
+                                Some(Ok(Message::Text(text))) => {
+                                    assert!(text.starts_with("{\"type\":\"fix\""), "{}", &text[..60.min(text.len())]);
+                                    fixes += 1;
+                                }
+                                Some(Ok(_)) => {}
+                                other => panic!("stream ended: {other:?}"),
+                            }
+                        }
+                    };
+                    tokio::join!(bench.post(&feed, body), reader);
+                }
+                started.elapsed()
+            })
+        })
+    });
+    group.finish();
+
+    bench.running.shutdown();
+    bench.runtime.block_on(async { tokio::time::timeout(STEP, bench.running.join()).await }).ok();
+}
+
+criterion_group!(server_load, benches);
+criterion_main!(server_load);
