@@ -32,6 +32,10 @@ pub struct Summary {
     pub snapshot_errors_3d: Vec<f64>,
     pub snapshot_errors_horizontal: Vec<f64>,
     pub last_drift_m_per_s: Option<f64>,
+    /// Distance of each fix to the epoch's snapshot solution (m).
+    pub gaps_to_snapshot: Vec<f64>,
+    /// 3-D scatter of the snapshot solutions about their mean over the last half hour (m).
+    pub snapshot_scatter_m: f64,
 }
 
 fn reference_position(dir: &str) -> [f64; 3] {
@@ -79,7 +83,12 @@ pub fn run(dir: &str, session: &str) -> Summary {
     let snapshots = snapshot_solutions(dir);
     assert_eq!(snapshots.len(), fixes.len());
     let offset = |p: &[f64]| -> Vec<f64> { p.iter().zip(&reference).map(|(a, b)| a - b).collect() };
+    let tail = &snapshots[snapshots.len() / 2..];
+    let mean: Vec<f64> = (0..3).map(|j| tail.iter().map(|s| s[j]).sum::<f64>() / tail.len() as f64).collect();
+    let snapshot_scatter_m = (tail.iter().map(|s| distance(s, &mean).powi(2)).sum::<f64>() / tail.len() as f64).sqrt();
     Summary {
+        gaps_to_snapshot: fixes.iter().zip(&snapshots).map(|(f, s)| distance(&f.position, s)).collect(),
+        snapshot_scatter_m,
         errors_3d: fixes.iter().map(|f| distance(&f.position, &reference)).collect(),
         errors_horizontal: fixes.iter().map(|f| horizontal(&offset(&f.position), &reference)).collect(),
         snapshot_errors_3d: snapshots.iter().map(|s| distance(s, &reference)).collect(),
@@ -109,6 +118,14 @@ fn default_session_beats_the_snapshot_solution_on_both_real_stations_from_a_cold
         for (k, e) in s.errors_3d[..3].iter().enumerate() {
             assert!(*e < 10.0, "{}: fix {k} is {e} m off", station.dir);
         }
+        // Epoch by epoch, within the snapshot's own scatter (3σ of its 3-D spread).
+        let worst_gap = s.gaps_to_snapshot[3..].iter().cloned().fold(0.0, f64::max);
+        assert!(
+            worst_gap < 3.0 * s.snapshot_scatter_m,
+            "{}: {worst_gap} m from the snapshot (its scatter {} m)",
+            station.dir,
+            s.snapshot_scatter_m
+        );
         let drift = s.last_drift_m_per_s.expect("the second stage reports the drift");
         assert!((drift - station.drift_m_per_s).abs() < 5.0, "{}: drift {drift} m/s", station.dir);
     }
