@@ -98,6 +98,13 @@ pub enum Command {
         /// Query object; stdin if absent.
         query: Option<PathBuf>,
     },
+    /// Run the paper's simulations (§V) through the engine and write their figures (SVG) and
+    /// a summary.md table into a directory.
+    Reproduce {
+        /// Output directory (created if needed).
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 /// How RINEX files become epochs (`rinex`, `solve --rinex-obs`).
@@ -251,9 +258,15 @@ pub fn run(cli: Cli) -> Result<()> {
                 for name in sim::scenario_names() {
                     println!("{name}");
                 }
+                for name in sim::paper::paper_scenario_names() {
+                    println!("{name}");
+                }
                 return Ok(());
             }
             let name = scenario.unwrap_or_default();
+            if name.starts_with("paper-") {
+                return simulate_paper(&name, seed, duration_s, rate_hz);
+            }
             let mut cfg = ScenarioConfig::default_for(&name)?;
             cfg.seed = seed.unwrap_or(cfg.seed);
             cfg.duration_s = duration_s.unwrap_or(cfg.duration_s);
@@ -262,6 +275,14 @@ pub fn run(cli: Cli) -> Result<()> {
             cfg.clock_bias_m = clock_bias_m.unwrap_or(cfg.clock_bias_m);
             cfg.clock_drift_m_per_s = clock_drift_m_per_s.unwrap_or(cfg.clock_drift_m_per_s);
             simulate(&name, &cfg)
+        }
+        Command::Reproduce { out } => {
+            for file in riccati_pnt::reproduce::write_all(&out, &sim::paper::PaperRunConfig::PAPER)
+                .map_err(|e| anyhow::anyhow!("reproduce: {e}"))?
+            {
+                println!("{}", file.display());
+            }
+            Ok(())
         }
         Command::Check { query } => {
             let text = read_all(query.as_ref())?;
@@ -359,5 +380,34 @@ fn truth<const D: usize>(t: &sim::Truth<D>) -> wire::Truth {
         velocity: t.velocity.as_slice().to_vec(),
         clock_bias: t.clock_bias_m,
         clock_drift: t.clock_drift_m_per_s,
+        velocity_bias: None,
     }
+}
+
+/// A paper scenario (§V): epochs with `direction` or `range` per source, the measured (biased)
+/// velocity, and the truth with its velocity bias.
+fn simulate_paper(name: &str, seed: Option<u64>, duration_s: Option<f64>, rate_hz: Option<f64>) -> Result<()> {
+    use sim::paper::{PaperRunConfig, PaperScenario, generate_paper};
+    let scenario = PaperScenario::from_name(name)?;
+    let d = PaperRunConfig::PAPER;
+    let cfg = PaperRunConfig {
+        seed: seed.unwrap_or(d.seed),
+        duration_s: duration_s.unwrap_or(d.duration_s),
+        rate_hz: rate_hz.unwrap_or(d.rate_hz),
+    };
+    let stdout = std::io::stdout();
+    let mut out = BufWriter::new(stdout.lock());
+    for e in generate_paper(&scenario, &cfg)? {
+        let truth = wire::Truth {
+            position: e.truth.position.as_slice().to_vec(),
+            velocity: e.truth.velocity.as_slice().to_vec(),
+            clock_bias: 0.0,
+            clock_drift: 0.0,
+            velocity_bias: Some(e.truth.velocity_bias.as_slice().to_vec()),
+        };
+        serde_json::to_writer(&mut out, &wire::Epoch::from_sources(&e.epoch, Some(truth)))?;
+        out.write_all(b"\n")?;
+    }
+    out.flush()?;
+    Ok(())
 }

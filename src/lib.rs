@@ -2,6 +2,7 @@
 pub mod gnss;
 pub mod observability;
 pub mod observer;
+pub mod reproduce;
 pub mod server;
 pub mod session;
 pub mod sim;

@@ -12,6 +12,8 @@ use crate::observer::supervised::SupervisedClockBias;
 use crate::observer::{InitialEstimate, ModelError, PaperTuning, Parameterisation, TuningError};
 use crate::wire::{self, FieldError, Frame, SessionConfig};
 
+mod position;
+
 /// Sources farther than this from the origin mark an Earth-fixed GNSS frame (`frame: auto`).
 pub const AUTO_ECEF_MIN_SOURCE_RADIUS_M: f64 = 1.0e7;
 
@@ -57,6 +59,8 @@ impl SessionError {
 enum Observer {
     ClockBias2(SupervisedClockBias<2, 4>),
     ClockBias3(SupervisedClockBias<3, 5>),
+    /// The paper's direction and range models (any dimension), behind one interface.
+    Position(Box<dyn position::PositionSession>),
 }
 
 /// Counters a session keeps.
@@ -80,9 +84,11 @@ pub struct Session {
     tolerance: UniquenessTolerance,
     counters: Counters,
     last_fix: Option<wire::Fix>,
+    /// C1, C2 and the Grammian for the clock-bias model (the position models keep theirs).
+    clock_excitation: position::ClockExcitation,
 }
 
-fn tuning_error(e: TuningError) -> FieldError {
+pub(crate) fn tuning_error(e: TuningError) -> FieldError {
     let field = match &e {
         TuningError::NonFinite { field }
         | TuningError::OutOfRange { field, .. }
@@ -92,7 +98,7 @@ fn tuning_error(e: TuningError) -> FieldError {
     FieldError::new(format!("tuning.{field}").trim_end_matches('.').to_string(), e.to_string())
 }
 
-fn model_error(index: usize, e: ModelError) -> SessionError {
+pub(crate) fn model_error(index: usize, e: ModelError) -> SessionError {
     let at = |rest: String| format!("epochs[{index}]{rest}");
     let (code, path) = match &e {
         ModelError::NoSatellites => ("too_few_satellites", at(".satellites".into())),
@@ -178,6 +184,9 @@ impl Session {
         let observer = match (config.model, config.dimension) {
             (wire::Model::ClockBias, 2) => Observer::ClockBias2(build(&config).map_err(SessionError::InvalidConfig)?),
             (wire::Model::ClockBias, 3) => Observer::ClockBias3(build(&config).map_err(SessionError::InvalidConfig)?),
+            (model, 2 | 3) if model != wire::Model::ClockBias => {
+                Observer::Position(position::build(&config).map_err(SessionError::InvalidConfig)?)
+            }
             (_, n) => {
                 return Err(SessionError::InvalidConfig(FieldError::new(
                     "dimension",
@@ -201,7 +210,9 @@ impl Session {
             }
             tolerance.relative = t;
         }
+        let window_s = position::excitation_window(&config).map_err(SessionError::InvalidConfig)?;
         Ok(Self {
+            clock_excitation: position::ClockExcitation::new(&config, window_s),
             frame: config.frame,
             uniqueness_every: config.diagnostics.uniqueness_every.unwrap_or(1),
             tolerance,
@@ -232,6 +243,7 @@ impl Session {
         match &self.observer {
             Observer::ClockBias2(o) => o.first_stage().last_t_s(),
             Observer::ClockBias3(o) => o.first_stage().last_t_s(),
+            Observer::Position(o) => o.last_t(),
         }
     }
 
@@ -274,7 +286,9 @@ impl Session {
                 let core = epoch.to_core::<2>().map_err(convert)?;
                 let (fix, refined) = o.process(&core).map_err(|e| model_error(index, e))?;
                 context.frame = Frame::Local;
-                self_fix(o, &core, fix, refined, context)
+                let mut fix = self_fix(o, &core, fix, refined, context);
+                fix.diagnostics.excitation = self.clock_excitation.observe2(&core, o.first_stage().scale_m());
+                fix
             }
             Observer::ClockBias3(o) => {
                 let core = epoch.to_core::<3>().map_err(convert)?;
@@ -284,8 +298,11 @@ impl Session {
                 }
                 let (fix, refined) = o.process(&core).map_err(|e| model_error(index, e))?;
                 context.frame = self.frame;
-                self_fix(o, &core, fix, refined, context)
+                let mut fix = self_fix(o, &core, fix, refined, context);
+                fix.diagnostics.excitation = self.clock_excitation.observe3(&core, o.first_stage().scale_m());
+                fix
             }
+            Observer::Position(o) => o.process(epoch, index)?,
         };
         self.counters.epochs += 1;
         Ok(fix)
@@ -383,6 +400,7 @@ fn self_fix<const D: usize, const N: usize>(
         t: fix.t_s,
         position: position.as_slice().to_vec(),
         clock_bias,
+        velocity_bias: None,
         clock_drift: refined.as_ref().map(|r| r.clock_drift_m_per_s),
         stage: if refined.is_some() { wire::Stage::Refined } else { wire::Stage::Riccati },
         covariance: refined
@@ -415,15 +433,10 @@ fn self_fix<const D: usize, const N: usize>(
         sigma,
         geodetic,
         diagnostics: wire::Diagnostics {
-            p_eigen_min: cond.p_eigen_min,
-            p_eigen_max: cond.p_eigen_max,
-            p_condition: cond.p_condition,
-            rate_bound: cond.rate_bound,
-            innovation_rms,
-            scale: first.scale_m(),
             dop,
             uniqueness,
             refinement,
+            ..position::conditioning_diagnostics(&cond, innovation_rms, first.scale_m())
         },
     }
 }

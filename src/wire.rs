@@ -73,8 +73,12 @@ pub struct Satellite {
     /// Source velocity (m/s), optional.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub velocity: Option<Vec<f64>>,
-    /// Biased range (metres).
-    pub range: f64,
+    /// Range (metres): biased for `clock_bias`, geometric for `range` models; required by them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range: Option<f64>,
+    /// Unit vector from the source to the body, for the direction models (required by them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub direction: Option<Vec<f64>>,
 }
 
 /// Truth attached to simulated epochs (ignored by the observer; used by tests and tools).
@@ -89,6 +93,9 @@ pub struct Truth {
     pub clock_bias: f64,
     /// True clock drift (m/s).
     pub clock_drift: f64,
+    /// True velocity bias `a` (m/s; paper scenarios), with `velocity` the true ẋ = u + a.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity_bias: Option<Vec<f64>>,
 }
 
 /// One epoch of measurements.
@@ -136,7 +143,9 @@ impl Epoch {
                     id: s.id.clone(),
                     position: vector::<D>(&s.position, &at("position"))?,
                     velocity: s.velocity.as_deref().map(|v| vector::<D>(v, &at("velocity"))).transpose()?,
-                    range_m: s.range,
+                    range_m: s.range.ok_or_else(|| {
+                        FieldError::new(at("range"), "missing: the clock_bias model needs a range per satellite")
+                    })?,
                 })
             })
             .collect::<Result<Vec<_>, FieldError>>()?;
@@ -155,7 +164,49 @@ impl Epoch {
                     id: s.id.clone(),
                     position: s.position.as_slice().to_vec(),
                     velocity: s.velocity.map(|v| v.as_slice().to_vec()),
+                    range: Some(s.range_m),
+                    direction: None,
+                })
+                .collect(),
+            truth,
+        }
+    }
+
+    /// Convert to the position models' epoch of dimension `D` (sources with whichever of
+    /// `range` and `direction` they carry; the model says which one it needs).
+    pub fn to_sources<const D: usize>(&self) -> Result<observer::position::SourceEpoch<D>, FieldError> {
+        let velocity = self.velocity.as_deref().map(|v| vector::<D>(v, "velocity")).transpose()?;
+        let sources = self
+            .satellites
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let at = |field: &str| format!("satellites[{i}].{field}");
+                Ok(observer::position::Source {
+                    id: s.id.clone(),
+                    position: vector::<D>(&s.position, &at("position"))?,
+                    range_m: s.range,
+                    direction: s.direction.as_deref().map(|v| vector::<D>(v, &at("direction"))).transpose()?,
+                })
+            })
+            .collect::<Result<Vec<_>, FieldError>>()?;
+        Ok(observer::position::SourceEpoch { t_s: self.t, velocity, sources })
+    }
+
+    /// From a position models' epoch (paper simulations), with optional truth.
+    pub fn from_sources<const D: usize>(epoch: &observer::position::SourceEpoch<D>, truth: Option<Truth>) -> Self {
+        Self {
+            t: epoch.t_s,
+            velocity: epoch.velocity.map(|v| v.as_slice().to_vec()),
+            satellites: epoch
+                .sources
+                .iter()
+                .map(|s| Satellite {
+                    id: s.id.clone(),
+                    position: s.position.as_slice().to_vec(),
+                    velocity: None,
                     range: s.range_m,
+                    direction: s.direction.map(|v| v.as_slice().to_vec()),
                 })
                 .collect(),
             truth,
@@ -172,6 +223,14 @@ impl Epoch {
 pub enum Model {
     /// Biased ranges ȳᵢ = |x − zᵢ| + b (paper §IV, "Biased range measurements").
     ClockBias,
+    /// Bearings yᵢ = (x − zᵢ)/|x − zᵢ|, measured velocity unbiased (paper §III.A, §III.C).
+    Direction,
+    /// Bearings with a constant velocity bias estimated (paper §III.B, §III.C).
+    DirectionVelocityBias,
+    /// Ranges |x − zᵢ|, measured velocity unbiased (paper §IV.A, §IV.C.1).
+    Range,
+    /// Ranges with a constant velocity bias estimated (paper §IV.B, §IV.C.2).
+    RangeVelocityBias,
 }
 
 /// The frame positions are expressed in.
@@ -315,6 +374,9 @@ pub struct Initial {
     /// Initial clock bias (m); default 0.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clock_bias: Option<f64>,
+    /// Initial velocity-bias estimate â(0) (m/s) for the `*_velocity_bias` models; default 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity_bias: Option<Vec<f64>>,
 }
 
 /// Diagnostics settings.
@@ -327,6 +389,11 @@ pub struct DiagnosticsConfig {
     /// Relative tolerance of the uniqueness test.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub uniqueness_tolerance: Option<f64>,
+    /// Window δ of the persistent-excitation diagnostics (s; default 10). The position models
+    /// always report `diagnostics.excitation`; the clock-bias model reports it (C1, C2) when
+    /// this is given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub excitation_window_s: Option<f64>,
 }
 
 /// The second stage (`"refinement"` of a session): a locally optimal filter on `(x, b, d)`
@@ -464,6 +531,53 @@ pub struct Diagnostics {
     /// The second stage (absent when the session has none).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub refinement: Option<RefinementDiagnostics>,
+    /// The paper's persistent-excitation condition of the model and the Riccati
+    /// observability Grammian over the last window, with the uniform-observability verdict.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub excitation: Option<Excitation>,
+}
+
+/// Persistent excitation and observability over the last window (paper §III–§IV lemmas).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Excitation {
+    /// Which condition: `directions` (λmin of (1/δ)∫ΣΠ_y), `velocity` (of ZDᵀDZᵀ + (1/δ)∫uuᵀ),
+    /// `acceleration` (of ZDᵀDZᵀ + (1/δ)∫u̇u̇ᵀ), `c1_c2` (clock bias: C1 and C2).
+    pub condition: String,
+    /// Window δ (s).
+    pub window_s: f64,
+    /// Whether a whole window of data has been seen (before that the verdict is provisional).
+    pub window_complete: bool,
+    /// Smallest eigenvalue of the windowed p.e. matrix.
+    pub pe_lambda_min: f64,
+    /// Largest eigenvalue of the windowed p.e. matrix.
+    pub pe_lambda_max: f64,
+    /// C2: largest |dȳ/dt| over the window (m/s; clock bias only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range_rate_max: Option<f64>,
+    /// Smallest eigenvalue of the windowed Riccati observability Grammian (model coordinates).
+    pub grammian_lambda_min: f64,
+    /// Largest eigenvalue of the windowed Riccati observability Grammian.
+    pub grammian_lambda_max: f64,
+    /// False: the run is not uniformly observable over the window (a structural null
+    /// direction: the estimate may not converge whatever the tuning).
+    pub uniformly_observable: bool,
+}
+
+impl Excitation {
+    /// From the core report.
+    pub fn from_core(r: &crate::observability::excitation::ExcitationReport) -> Self {
+        Self {
+            condition: r.condition.to_string(),
+            window_s: r.window_s,
+            window_complete: r.window_complete,
+            pe_lambda_min: r.pe_lambda_min,
+            pe_lambda_max: r.pe_lambda_max,
+            range_rate_max: r.range_rate_max,
+            grammian_lambda_min: r.grammian_lambda_min,
+            grammian_lambda_max: r.grammian_lambda_max,
+            uniformly_observable: r.uniformly_observable,
+        }
+    }
 }
 
 /// The second stage's state at a fix.
@@ -509,7 +623,8 @@ pub enum Stage {
 pub struct Residual {
     /// Satellite id.
     pub id: String,
-    /// ȳ − (|x̂⁻ − z| + b̂⁻) before the epoch (m).
+    /// ȳ − (|x̂⁻ − z| + b̂⁻) before the epoch (m); `range` models: ȳ − |x̂⁻ − z|; direction
+    /// models: the distance from x̂⁻ to the measured bearing line, |Π_y (x̂⁻ − z)|.
     pub innovation: f64,
     /// ȳ − (|x̂ − z| + b̂) after (m).
     pub residual: f64,
@@ -545,8 +660,11 @@ pub struct Fix {
     pub t: f64,
     /// Position (m).
     pub position: Vec<f64>,
-    /// Clock bias (m).
+    /// Clock bias (m); 0 for the models without a clock (directions, ranges).
     pub clock_bias: f64,
+    /// Velocity-bias estimate â (m/s), for the `*_velocity_bias` models.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity_bias: Option<Vec<f64>>,
     /// Clock drift (m/s), when the second stage produced the fix.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub clock_drift: Option<f64>,

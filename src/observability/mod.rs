@@ -5,12 +5,15 @@
 //!   item 1 (least squares on `G w = Δd` with faer), cross-checked by the
 //!   static observability matrix `M` of the appendix (DESIGN.md §3).
 //! - [`dop`](mod@dop): the classical GNSS dilutions of precision (DESIGN.md §4).
+//! - [`excitation`]: the paper's persistent-excitation conditions per model as windowed live
+//!   quantities, and the windowed Riccati observability Grammian.
 //! - [`geodesy`]: WGS-84 ECEF ⇄ geodetic, ENU frames, elevation/azimuth.
 //! - [`conditioning`]: spectrum and condition of the Riccati `P`, and the
 //!   eq. (dV) rate bound (DESIGN.md §4).
 
 pub mod conditioning;
 pub mod dop;
+pub mod excitation;
 pub mod geodesy;
 pub mod uniqueness;
 

@@ -1,6 +1,8 @@
 //! The Riccati observer: one generic engine and the models that feed it.
 //!
 //! * [`clock_bias`] — the biased-range (GNSS pseudorange) model, paper §IV;
+//! * [`direction`], [`range`] — the paper's bearing and range models (§III, §IV), thin layers
+//!   over the engine through [`position`]'s generic observer;
 //! * [`engine`] — the continuous-time observer and CRE (paper §II.B), exact over hold intervals;
 //! * [`epoch`] — the measurements of one epoch in core types;
 //! * [`refine`] — the supervised second stage on the original model (locally optimal);
@@ -8,9 +10,12 @@
 //! * [`reference`] — an independent adaptive integration of the same ODE, for validation;
 //! * [`tuning`] — the paper's raw tuning and the physical one.
 pub mod clock_bias;
+pub mod direction;
 pub mod engine;
 pub mod epoch;
 pub mod linalg;
+pub mod position;
+pub mod range;
 pub mod reference;
 pub mod refine;
 pub mod supervised;

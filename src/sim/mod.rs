@@ -13,6 +13,7 @@
 //!   WGS-84 geodetic/ECEF, local horizon and elevation helpers.
 //! - [`layouts`] — near-field anchor rooms and the degenerate layouts of the
 //!   paper's static uniqueness lemma (equal distance, cone, coplanar, minimal).
+//! - [`paper`] — the paper's §V simulations (bearings and ranges with a velocity bias).
 //! - [`scenario`] — named scenarios, their defaults, and the lazy
 //!   [`Simulation`] iterator that produces [`SimEpoch`]s.
 //!
@@ -32,6 +33,7 @@
 pub mod constellation;
 mod error;
 pub mod layouts;
+pub mod paper;
 pub mod rng;
 pub mod scenario;
 

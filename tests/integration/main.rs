@@ -5,6 +5,8 @@
 mod cli;
 mod observer;
 mod paper_form;
+mod paper_models;
+mod paper_simulations;
 mod real_data;
 mod refinement;
 mod rinex;

@@ -199,7 +199,9 @@ fn with_fault(
     let mut epochs = epochs.to_vec();
     for e in epochs.iter_mut().skip(from) {
         for s in e.satellites.iter_mut().filter(|s| s.id == faulty) {
-            s.range += fault_m;
+            if let Some(range) = s.range.as_mut() {
+                *range += fault_m;
+            }
         }
     }
     let config: wire::SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
