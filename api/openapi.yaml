@@ -407,12 +407,13 @@ components:
     Satellite:
       type: object
       additionalProperties: false
-      required: [id, position, range]
+      required: [id, position]
       properties:
         id: {type: string, description: 'Stable id, unique within an epoch (e.g. `G05`).'}
         position: {$ref: '#/components/schemas/Vector'}
         velocity: {$ref: '#/components/schemas/Vector'}
-        range: {type: number, description: 'Biased range (m).'}
+        range: {type: number, description: 'Range (m): biased for `clock_bias`, geometric for the `range` models; required by them.'}
+        direction: {$ref: '#/components/schemas/Vector', description: 'Unit vector from the source to the body; required by the direction models.'}
     Truth:
       description: Simulation truth; ignored by the observer.
       type: object
@@ -423,6 +424,7 @@ components:
         velocity: {$ref: '#/components/schemas/Vector'}
         clock_bias: {type: number}
         clock_drift: {type: number}
+        velocity_bias: {$ref: '#/components/schemas/Vector', description: 'True velocity bias (paper scenarios).'}
     Epoch:
       type: object
       additionalProperties: false
@@ -491,12 +493,14 @@ components:
       properties:
         position: {$ref: '#/components/schemas/Vector'}
         clock_bias: {type: number}
+        velocity_bias: {$ref: '#/components/schemas/Vector', description: 'Initial velocity-bias estimate (m/s) for the *_velocity_bias models; default 0.'}
     DiagnosticsConfig:
       type: object
       additionalProperties: false
       properties:
         uniqueness_every: {type: integer, minimum: 0, description: 'Every this many epochs (default 1; 0 = never).'}
         uniqueness_tolerance: {type: number}
+        excitation_window_s: {type: number, description: 'Window of the persistent-excitation diagnostics (s; default 10).'}
     Refinement:
       description: The second stage (default on with physical tuning, off with the paper's).
       type: object
@@ -513,7 +517,7 @@ components:
       additionalProperties: false
       required: [model, dimension]
       properties:
-        model: {type: string, enum: [clock_bias]}
+        model: {type: string, enum: [clock_bias, direction, direction_velocity_bias, range, range_velocity_bias]}
         dimension: {type: integer, enum: [2, 3]}
         frame: {type: string, enum: [auto, ecef, local], default: auto}
         initial: {$ref: '#/components/schemas/Initial'}
@@ -555,7 +559,7 @@ components:
       required: [id, model, dimension, epochs, last_t, subscribers]
       properties:
         id: {type: string}
-        model: {type: string, enum: [clock_bias]}
+        model: {type: string, enum: [clock_bias, direction, direction_velocity_bias, range, range_velocity_bias]}
         dimension: {type: integer}
         epochs: {type: integer}
         last_t: {type: [number, 'null']}
@@ -639,6 +643,21 @@ components:
         dop: {$ref: '#/components/schemas/Dop'}
         uniqueness: {$ref: '#/components/schemas/Uniqueness'}
         refinement: {$ref: '#/components/schemas/RefinementDiagnostics'}
+        excitation: {$ref: '#/components/schemas/Excitation'}
+    Excitation:
+      description: The paper's persistent-excitation condition of the model and the windowed Riccati observability Grammian (paper §III–§IV lemmas).
+      type: object
+      required: [condition, window_s, window_complete, pe_lambda_min, pe_lambda_max, grammian_lambda_min, grammian_lambda_max, uniformly_observable]
+      properties:
+        condition: {type: string, enum: [directions, velocity, acceleration, c1_c2]}
+        window_s: {type: number}
+        window_complete: {type: boolean}
+        pe_lambda_min: {type: number}
+        pe_lambda_max: {type: number}
+        range_rate_max: {type: number, description: 'C2: largest |dȳ/dt| over the window (m/s; clock bias only).'}
+        grammian_lambda_min: {type: number}
+        grammian_lambda_max: {type: number}
+        uniformly_observable: {type: boolean, description: 'False: the run is not uniformly observable over the window.'}
     Fix:
       type: object
       required: [t, position, clock_bias, stage, satellites_used, residuals, sigma, diagnostics]
@@ -647,6 +666,7 @@ components:
         position: {$ref: '#/components/schemas/Vector'}
         clock_bias: {type: number}
         clock_drift: {type: number}
+        velocity_bias: {$ref: '#/components/schemas/Vector', description: 'Velocity-bias estimate (m/s), *_velocity_bias models.'}
         stage: {type: string, enum: [riccati, refined]}
         covariance:
           type: array

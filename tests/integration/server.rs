@@ -1409,6 +1409,8 @@ mod spec {
         let rare: BTreeSet<String> = [
             "Satellite.velocity",      // echoed configs carry no epochs
             "Fix.satellites_excluded", // needs a faulty satellite (tests/integration/refinement.rs)
+            "Diagnostics.excitation",  // paper models and windows (tests/integration/paper_models.rs)
+            "Fix.velocity_bias",       // *_velocity_bias models (tests/integration/paper_models.rs)
         ]
         .iter()
         .map(|s| s.to_string())
