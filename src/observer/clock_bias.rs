@@ -302,22 +302,7 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
 
     /// Check an epoch without changing anything.
     pub fn validate(&self, epoch: &Epoch<D>) -> Result<(), ModelError> {
-        if !epoch.t_s.is_finite() {
-            return Err(ModelError::BadEpoch { field: "t", problem: "not a finite number" });
-        }
-        if let Some(previous_t_s) = self.last_t_s {
-            if epoch.t_s <= previous_t_s {
-                return Err(ModelError::NonMonotonicTime { t_s: epoch.t_s, previous_t_s });
-            }
-        }
-        if let Some(u) = &epoch.velocity {
-            if !u.iter().all(|v| v.is_finite()) {
-                return Err(ModelError::BadEpoch { field: "velocity", problem: "not finite" });
-            }
-            if u.norm() > MAX_SPEED_M_PER_S {
-                return Err(ModelError::BadEpoch { field: "velocity", problem: "absurd (faster than 100 km/s)" });
-            }
-        }
+        validate_time_and_velocity(epoch.t_s, self.last_t_s, epoch.velocity.as_ref())?;
         if epoch.satellites.is_empty() {
             return Err(ModelError::NoSatellites);
         }
@@ -631,6 +616,32 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             clock_bias_sigma_m: p[(Self::B, Self::B)].max(0.0).sqrt() * l,
         }
     }
+}
+
+/// The checks every model makes of an epoch's time and measured velocity: `t` finite and
+/// strictly after the last epoch, `u` finite and below [`MAX_SPEED_M_PER_S`].
+pub(crate) fn validate_time_and_velocity<const D: usize>(
+    t_s: f64,
+    last_t_s: Option<f64>,
+    velocity: Option<&SVector<f64, D>>,
+) -> Result<(), ModelError> {
+    if !t_s.is_finite() {
+        return Err(ModelError::BadEpoch { field: "t", problem: "not a finite number" });
+    }
+    if let Some(previous_t_s) = last_t_s {
+        if t_s <= previous_t_s {
+            return Err(ModelError::NonMonotonicTime { t_s, previous_t_s });
+        }
+    }
+    if let Some(u) = velocity {
+        if !u.iter().all(|v| v.is_finite()) {
+            return Err(ModelError::BadEpoch { field: "velocity", problem: "not finite" });
+        }
+        if u.norm() > MAX_SPEED_M_PER_S {
+            return Err(ModelError::BadEpoch { field: "velocity", problem: "absurd (faster than 100 km/s)" });
+        }
+    }
+    Ok(())
 }
 
 fn same_ids<const D: usize>(ids: &[String], epoch: &Epoch<D>) -> bool {

@@ -22,7 +22,7 @@
 
 use nalgebra::SVector;
 
-use super::clock_bias::{MAX_COORDINATE_M, MAX_RANGE_M, MAX_SPEED_M_PER_S, ModelError};
+use super::clock_bias::{MAX_COORDINATE_M, MAX_RANGE_M, MAX_SPEED_M_PER_S, ModelError, validate_time_and_velocity};
 use super::engine::{Dynamics, Information, RiccatiEngine};
 use super::linalg::{Matrix, Vector, symmetrize};
 use super::tuning::{MatrixSpec, PaperTuning};
@@ -319,22 +319,7 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionObserver<M, D
 
     /// Check an epoch without changing anything; errors name the field.
     pub fn validate(&self, epoch: &SourceEpoch<D>) -> Result<(), ModelError> {
-        if !epoch.t_s.is_finite() {
-            return Err(ModelError::BadEpoch { field: "t", problem: "not a finite number" });
-        }
-        if let Some(previous_t_s) = self.last_t_s {
-            if epoch.t_s <= previous_t_s {
-                return Err(ModelError::NonMonotonicTime { t_s: epoch.t_s, previous_t_s });
-            }
-        }
-        if let Some(u) = &epoch.velocity {
-            if !u.iter().all(|v| v.is_finite()) {
-                return Err(ModelError::BadEpoch { field: "velocity", problem: "not finite" });
-            }
-            if u.norm() > MAX_SPEED_M_PER_S {
-                return Err(ModelError::BadEpoch { field: "velocity", problem: "absurd (faster than 100 km/s)" });
-            }
-        }
+        validate_time_and_velocity(epoch.t_s, self.last_t_s, epoch.velocity.as_ref())?;
         if epoch.sources.is_empty() {
             return Err(ModelError::NoSatellites);
         }
