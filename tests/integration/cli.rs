@@ -1,33 +1,15 @@
 //! The command line, run as a user runs it: the real binary, JSON lines through pipes,
 //! errors on stderr with a non-zero exit code.
 
-use std::io::Write;
-use std::process::{Command, Output, Stdio};
+use std::process::Output;
 
 use riccati_pnt::wire::{self, Fix, Uniqueness};
 
-use crate::support::{fixture, rms};
-
-fn binary() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_riccati-pnt"))
-}
+use crate::support::{fixture, rms, run_binary};
 
 /// Run with `stdin` piped in; the whole output.
 fn run(args: &[&str], stdin: &[u8]) -> Output {
-    let mut child = binary()
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("the binary starts");
-    // Write from a thread: a large input must not deadlock against a full stdout pipe.
-    let mut pipe = child.stdin.take().unwrap();
-    let input = stdin.to_vec();
-    let writer = std::thread::spawn(move || pipe.write_all(&input));
-    let output = child.wait_with_output().unwrap();
-    writer.join().unwrap().unwrap();
-    output
+    run_binary(args, stdin)
 }
 
 fn stdout_of(output: &Output) -> String {

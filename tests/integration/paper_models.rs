@@ -335,24 +335,7 @@ fn clock_bias_sessions_report_c1_and_c2_when_a_window_is_given() {
 /// CLI error for the wrong measurement kind.
 #[test]
 fn simulate_paper_scenarios_pipe_into_solve() {
-    use std::io::Write;
-    use std::process::{Command, Stdio};
-    let binary = env!("CARGO_BIN_EXE_riccati-pnt");
-    let run = |args: &[&str], stdin: &[u8]| {
-        let mut child = Command::new(binary)
-            .args(args)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let mut pipe = child.stdin.take().unwrap();
-        let input = stdin.to_vec();
-        let writer = std::thread::spawn(move || pipe.write_all(&input));
-        let output = child.wait_with_output().unwrap();
-        writer.join().unwrap().unwrap();
-        output
-    };
+    let run = crate::support::run_binary;
     let list = String::from_utf8(run(&["simulate", "--list"], b"").stdout).unwrap();
     assert!(list.lines().any(|l| l == "paper-1-range-noisy"), "{list}");
     let dir = std::env::temp_dir().join(format!("riccati-pnt-paper-{}", std::process::id()));

@@ -7,7 +7,7 @@
 use riccati_pnt::session::Session;
 use riccati_pnt::wire::{self, SessionConfig};
 
-use crate::support::{fixture, quantile, rms};
+use crate::support::{fixture, quantile, reference_position, rms, snapshot_solutions};
 
 struct Station {
     dir: &'static str,
@@ -36,28 +36,6 @@ pub struct Summary {
     pub gaps_to_snapshot: Vec<f64>,
     /// 3-D scatter of the snapshot solutions about their mean over the last half hour (m).
     pub snapshot_scatter_m: f64,
-}
-
-fn reference_position(dir: &str) -> [f64; 3] {
-    let text = std::fs::read_to_string(fixture(&format!("real/{dir}/reference.json"))).unwrap();
-    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    let p = &v["reference_position_ecef_m"];
-    [p[0].as_f64().unwrap(), p[1].as_f64().unwrap(), p[2].as_f64().unwrap()]
-}
-
-/// The `geo_ls_{x,y,z}` columns of spp_reference.csv, epoch by epoch.
-fn snapshot_solutions(dir: &str) -> Vec<[f64; 3]> {
-    let text = std::fs::read_to_string(fixture(&format!("real/{dir}/spp_reference.csv"))).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
-    let (ix, iy, iz) = (col("geo_ls_x"), col("geo_ls_y"), col("geo_ls_z"));
-    lines
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            [f[ix].parse().unwrap(), f[iy].parse().unwrap(), f[iz].parse().unwrap()]
-        })
-        .collect()
 }
 
 fn distance(a: &[f64], b: &[f64]) -> f64 {

@@ -100,25 +100,12 @@ const DEFAULT_SESSION: &str = r#"{"model": "clock_bias", "dimension": 3}"#;
 const MAX_ERROR_FROM_THIRD_EPOCH_M: f64 = 10.0;
 
 fn reference_position(dir: &str) -> Vector3<f64> {
-    let text = std::fs::read_to_string(path(dir, "reference.json")).unwrap();
-    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    let p = &v["reference_position_ecef_m"];
-    Vector3::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap(), p[2].as_f64().unwrap())
+    Vector3::from(crate::support::reference_position(dir))
 }
 
 /// `geo_ls_{x,y,z}` of spp_reference.csv: the snapshot least-squares solution of epochs.jsonl.
 fn snapshot_positions(dir: &str) -> Vec<Vector3<f64>> {
-    let text = std::fs::read_to_string(path(dir, "spp_reference.csv")).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
-    let (ix, iy, iz) = (col("geo_ls_x"), col("geo_ls_y"), col("geo_ls_z"));
-    lines
-        .map(|l| {
-            let f: Vec<f64> = l.split(',').map(|v| v.parse().unwrap()).collect();
-            Vector3::new(f[ix], f[iy], f[iz])
-        })
-        .collect()
+    crate::support::snapshot_solutions(dir).into_iter().map(Vector3::from).collect()
 }
 
 /// Errors against the reference in the local frame: (3-D, horizontal, |vertical|).

@@ -42,3 +42,47 @@ pub fn quantile(values: &[f64], q: f64) -> f64 {
 pub fn fixture(path: &str) -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures").join(path)
 }
+
+/// Run the real binary with `args` and `stdin` piped in; the whole output.
+pub fn run_binary(args: &[&str], stdin: &[u8]) -> std::process::Output {
+    use std::io::Write;
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_riccati-pnt"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the binary starts");
+    // Write from a thread: a large input must not deadlock against a full stdout pipe.
+    let mut pipe = child.stdin.take().unwrap();
+    let input = stdin.to_vec();
+    let writer = std::thread::spawn(move || pipe.write_all(&input));
+    let output = child.wait_with_output().unwrap();
+    writer.join().unwrap().unwrap();
+    output
+}
+
+/// The station's reference ECEF position (`fixtures/real/DIR/reference.json`, metres).
+pub fn reference_position(dir: &str) -> [f64; 3] {
+    let text = std::fs::read_to_string(fixture(&format!("real/{dir}/reference.json"))).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let p = &v["reference_position_ecef_m"];
+    [p[0].as_f64().unwrap(), p[1].as_f64().unwrap(), p[2].as_f64().unwrap()]
+}
+
+/// The `geo_ls_{x,y,z}` columns of `spp_reference.csv`: the snapshot least-squares solution
+/// of the station's `epochs.jsonl`, epoch by epoch.
+pub fn snapshot_solutions(dir: &str) -> Vec<[f64; 3]> {
+    let text = std::fs::read_to_string(fixture(&format!("real/{dir}/spp_reference.csv"))).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (ix, iy, iz) = (col("geo_ls_x"), col("geo_ls_y"), col("geo_ls_z"));
+    lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            [f[ix].parse().unwrap(), f[iy].parse().unwrap(), f[iz].parse().unwrap()]
+        })
+        .collect()
+}
