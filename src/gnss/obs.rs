@@ -150,6 +150,42 @@ impl Observations {
     }
 }
 
+/// Where a header's list of observation types sits: `per_line` fields per line, the first at
+/// column `first`, one every `step` columns, each read over `width` columns.
+struct TypeColumns {
+    per_line: usize,
+    first: usize,
+    step: usize,
+    width: usize,
+}
+
+/// Read `count` observation types from `line` and its continuation lines labelled `label`.
+fn type_list<'a>(
+    line: &Line<'a>,
+    lines: &mut std::iter::Peekable<impl Iterator<Item = Line<'a>>>,
+    label: &str,
+    count: usize,
+    at: TypeColumns,
+) -> Result<Vec<String>, ParseError> {
+    let mut types: Vec<String> = Vec::with_capacity(count);
+    let mut current = *line;
+    loop {
+        for k in 0..at.per_line {
+            if types.len() < count {
+                let start = at.first + at.step * k;
+                types.push(current.columns(start, start + at.width, "observation type")?.trim().to_string());
+            }
+        }
+        if types.len() >= count {
+            return Ok(types);
+        }
+        current = lines
+            .next()
+            .filter(|l| l.label() == label)
+            .ok_or_else(|| line.error(label, format!("{count} types announced, continuation line missing")))?;
+    }
+}
+
 /// Interpret one header line (also used for header records inside RINEX 2 data).
 fn header_line<'a>(
     line: &Line<'a>,
@@ -176,21 +212,13 @@ fn header_line<'a>(
                 return Err(line.error("# / TYPES OF OBSERV", format!("{count} observation types")));
             }
             let count = count as usize;
-            let mut types: Vec<String> = Vec::with_capacity(count);
-            let mut current = *line;
-            loop {
-                for k in 0..9 {
-                    if types.len() < count {
-                        types.push(current.columns(6 + 6 * k, 12 + 6 * k, "observation type")?.trim().to_string());
-                    }
-                }
-                if types.len() >= count {
-                    break;
-                }
-                current = lines.next().filter(|l| l.label() == "# / TYPES OF OBSERV").ok_or_else(|| {
-                    line.error("# / TYPES OF OBSERV", format!("{count} types announced, continuation line missing"))
-                })?;
-            }
+            let types = type_list(
+                line,
+                lines,
+                "# / TYPES OF OBSERV",
+                count,
+                TypeColumns { per_line: 9, first: 6, step: 6, width: 6 },
+            )?;
             state.v2_count = count;
             for system in System::ALL {
                 state.columns.set(system, &types, state.version);
@@ -205,21 +233,13 @@ fn header_line<'a>(
                 return Err(line.error("SYS / # / OBS TYPES count", format!("{count} observation types")));
             }
             let count = count as usize;
-            let mut types: Vec<String> = Vec::with_capacity(count);
-            let mut current = *line;
-            loop {
-                for k in 0..13 {
-                    if types.len() < count {
-                        types.push(current.columns(7 + 4 * k, 10 + 4 * k, "observation type")?.trim().to_string());
-                    }
-                }
-                if types.len() >= count {
-                    break;
-                }
-                current = lines.next().filter(|l| l.label() == "SYS / # / OBS TYPES").ok_or_else(|| {
-                    line.error("SYS / # / OBS TYPES", format!("{count} types announced, continuation line missing"))
-                })?;
-            }
+            let types = type_list(
+                line,
+                lines,
+                "SYS / # / OBS TYPES",
+                count,
+                TypeColumns { per_line: 13, first: 7, step: 4, width: 3 },
+            )?;
             if let Some(system) = System::from_letter(letter).filter(|_| letter != ' ') {
                 state.columns.set(system, &types, state.version);
                 state.types[Columns::of(system)] = types;
