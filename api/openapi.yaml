@@ -51,6 +51,7 @@ paths:
             schema: {$ref: '#/components/schemas/SessionConfig'}
             examples:
               gnss: {$ref: '#/components/examples/SessionGnss'}
+              gnss_outputs: {$ref: '#/components/examples/SessionGnssOutputs'}
               room: {$ref: '#/components/examples/SessionRoom2d'}
               paper: {$ref: '#/components/examples/SessionPaper'}
       responses:
@@ -512,6 +513,16 @@ components:
         initial_drift_sigma_m_per_s: {type: number}
         gate_sigmas: {type: number}
         disagreement_floor_m: {type: number}
+    Output:
+      description: >-
+        What fixes carry besides the estimate. Both settings need an Earth-fixed frame (model
+        clock_bias, dimension 3, frame ecef or auto; a session asking for them otherwise is a 422
+        naming the field); under frame auto the fields appear once the frame resolves to ECEF.
+      type: object
+      additionalProperties: false
+      properties:
+        reference_position: {$ref: '#/components/schemas/Vector', description: 'A reference point, ECEF metres (3 components, at least 6000 km from the centre): every fix then carries enu_error.'}
+        nmea: {type: boolean, default: false, description: 'Attach NMEA 0183 GGA, RMC and GSA sentences to every fix (Fix.nmea).'}
     SessionConfig:
       type: object
       additionalProperties: false
@@ -524,6 +535,7 @@ components:
         tuning: {$ref: '#/components/schemas/Tuning'}
         diagnostics: {$ref: '#/components/schemas/DiagnosticsConfig'}
         refinement: {$ref: '#/components/schemas/Refinement'}
+        output: {$ref: '#/components/schemas/Output'}
     SessionCreated:
       type: object
       required: [id, token, config]
@@ -594,6 +606,16 @@ components:
         latitude_deg: {type: number}
         longitude_deg: {type: number}
         height_m: {type: number}
+    EnuError:
+      description: Offset of the fix from output.reference_position, in the east-north-up frame at the reference point (WGS-84 normal), metres.
+      type: object
+      required: [east, north, up, horizontal, distance]
+      properties:
+        east: {type: number}
+        north: {type: number}
+        up: {type: number}
+        horizontal: {type: number, description: 'sqrt(east² + north²).'}
+        distance: {type: number, description: 'Straight-line distance to the reference point.'}
     Dop:
       type: object
       required: [gdop, pdop, tdop]
@@ -676,6 +698,15 @@ components:
         residuals: {type: array, items: {$ref: '#/components/schemas/Residual'}}
         sigma: {$ref: '#/components/schemas/Sigma'}
         geodetic: {$ref: '#/components/schemas/Geodetic'}
+        enu_error: {$ref: '#/components/schemas/EnuError'}
+        nmea:
+          description: >-
+            NMEA 0183 sentences of this fix (output.nmea): GGA, RMC, then one GSA per system, each
+            `$…*hh` without its CR LF. Talker GP for GPS-only fixes, GN otherwise; HDOP/PDOP/VDOP
+            are the fix's own; GGA's altitude is the ellipsoidal height (geoid separation 0);
+            RMC's speed and course come from the previous fix (empty on the first).
+          type: array
+          items: {type: string, pattern: '^\$[A-Z]{5},[^*]*\*[0-9A-F]{2}$'}
         diagnostics: {$ref: '#/components/schemas/Diagnostics'}
     FixesReply:
       type: object
@@ -758,6 +789,10 @@ components:
       summary: Six anchors on the walls of a room, 2-D
       x-type: SessionConfig
       value: {"model": "clock_bias", "dimension": 2, "frame": "local", "initial": {"position": [5.0, 4.0]}, "tuning": {"range_sigma_m": 0.05, "initial_position_sigma_m": 100.0, "initial_clock_sigma_m": 10.0}, "refinement": {"enabled": true}}
+    SessionGnssOutputs:
+      summary: A GNSS receiver with the error to a surveyed point and NMEA on every fix
+      x-type: SessionConfig
+      value: {"model": "clock_bias", "dimension": 3, "output": {"reference_position": [1202434.1303, 252632.2212, 6237772.4351], "nmea": true}}
     SessionPaper:
       summary: The paper's raw tuning
       x-type: SessionConfig
@@ -779,8 +814,9 @@ components:
       x-type: FixesReply
       value: {"fixes": [{"t": 0.0, "position": [3.6747, 4.6183], "clock_bias": 3.0027, "clock_drift": 0.0, "stage": "refined", "covariance": [[0.00078, -0.000097], [-0.000097, 0.00094]], "satellites_used": ["A1", "A2", "A3", "A4", "A5", "A6"], "residuals": [{"id": "A1", "innovation": 6.3786, "residual": 0.0564}, {"id": "A2", "innovation": 0.7765, "residual": -0.0269}, {"id": "A3", "innovation": -2.743, "residual": -0.001}, {"id": "A4", "innovation": -2.3423, "residual": 0.0081}, {"id": "A5", "innovation": -0.3928, "residual": 0.0144}, {"id": "A6", "innovation": 3.6755, "residual": -0.0511}], "sigma": {"position": [0.028, 0.0307], "clock_bias": 0.0207, "clock_drift": 1000.0}, "diagnostics": {"p_eigen_min": 7.34e-07, "p_eigen_max": 0.000558, "p_condition": 759.7, "rate_bound": 1.25e-05, "innovation_rms": 3.366, "scale": 11.98, "dop": {"gdop": 0.9275, "pdop": 0.8302, "tdop": 0.4136}, "uniqueness": {"verdict": "unique", "margin": 1.786, "rank": 2, "singular_values": [16.557, 7.491], "minimiser": [0.1963, -0.1886], "observability_sigma_min": 0.087, "criteria_agree": true, "tolerance": 1e-09, "satellites": 6}, "refinement": {"engaged": true, "applied": true, "disagreement_m": 0.0233, "resets": 0, "clock_reacquisitions": 0, "exclusions": 0, "riccati_position": [3.6934, 4.6045], "riccati_clock_bias": 3.0905}}}]}
     FixPage:
+      summary: NYA1's second fix, session with output.reference_position (the station) and output.nmea
       x-type: FixPage
-      value: {"fixes": [{"t": 1398729630.0, "position": [1202433.9, 252632.2, 6237772.3], "clock_bias": -1.33, "stage": "riccati", "satellites_used": ["G05", "G07", "G08", "G13"], "residuals": [{"id": "G05", "innovation": 0.2, "residual": 0.1}, {"id": "G07", "innovation": -0.3, "residual": -0.1}, {"id": "G08", "innovation": 0.1, "residual": 0.0}, {"id": "G13", "innovation": 0.4, "residual": 0.2}], "sigma": {"position": [0.5, 0.6, 1.4], "clock_bias": 1.1}, "geodetic": {"latitude_deg": 78.9297, "longitude_deg": 11.8651, "height_m": 84.2}, "diagnostics": {"p_eigen_min": 1.0e-17, "p_eigen_max": 2.0e-12, "p_condition": 2.0e5, "rate_bound": 1.0e-4, "innovation_rms": 0.28, "scale": 26559700.0, "dop": {"gdop": 2.3, "pdop": 2.0, "tdop": 1.1, "hdop": 1.06, "vdop": 1.72}}}], "more": false, "oldest_t": 1398729600.0}
+      value: {"fixes": [{"t": 1398729630.0, "position": [1202433.8762, 252631.9436, 6237772.1821], "clock_bias": -0.970248, "clock_drift": 0.000795881, "stage": "refined", "covariance": [[0.626897, 0.123285, 0.593129], [0.123285, 0.715433, 0.3244], [0.593129, 0.3244, 4.46476]], "satellites_used": ["G05", "G07", "G08", "G13", "G14", "G15", "G16", "G18", "G20", "G27", "G30"], "residuals": [{"id": "G05", "innovation": -11.6211, "residual": 0.59578}, {"id": "G07", "innovation": -12.5526, "residual": -0.294316}, {"id": "G08", "innovation": -10.6583, "residual": 0.758283}, {"id": "G13", "innovation": -12.9999, "residual": -0.592168}, {"id": "G14", "innovation": -11.4678, "residual": -0.641697}, {"id": "G15", "innovation": -12.2204, "residual": -0.497979}, {"id": "G16", "innovation": -11.133, "residual": -0.0398018}, {"id": "G18", "innovation": -11.7283, "residual": 0.42009}, {"id": "G20", "innovation": -10.6969, "residual": 0.555289}, {"id": "G27", "innovation": -12.4328, "residual": -0.531145}, {"id": "G30", "innovation": -12.2089, "residual": 0.267664}], "sigma": {"position": [0.791768, 0.845833, 2.113], "clock_bias": 1.24774, "clock_drift": 3.21469}, "geodetic": {"latitude_deg": 78.929554421, "longitude_deg": 11.86529334, "height_m": 83.8287}, "enu_error": {"east": -0.219392, "north": 0.251414, "up": -0.307036, "horizontal": 0.33368, "distance": 0.453446}, "nmea": ["$GPGGA,000012.00,7855.77327,N,01151.91760,E,1,11,0.74,83.829,M,0.000,M,,*50", "$GPRMC,000012.00,A,7855.77327,N,01151.91760,E,0.004,308.5,030524,,,A*53", "$GPGSA,A,3,05,07,08,13,14,15,16,18,20,27,30,,1.67,0.74,1.50*06"], "diagnostics": {"p_eigen_min": 1.62721e-16, "p_eigen_max": 9.26041e-12, "p_condition": 56909.6, "rate_bound": 1.4924e-10, "innovation_rms": 11.8153, "scale": 26899382.2321, "dop": {"gdop": 1.86522, "pdop": 1.67372, "tdop": 0.823219, "hdop": 0.743883, "vdop": 1.49933}, "uniqueness": {"verdict": "unique", "margin": 572704.572, "rank": 3, "singular_values": [69836103.8468, 40968136.9963, 14541165.4502], "minimiser": [-0.047381, 8.50187e-05, -0.26227], "observability_sigma_min": 0.0082786, "criteria_agree": true, "tolerance": 1e-09, "satellites": 11}, "refinement": {"engaged": true, "nis": 0.721777, "nis_gate": 37.7517, "applied": true, "disagreement_m": 2.06, "resets": 0, "clock_reacquisitions": 0, "exclusions": 0, "riccati_position": [1202433.5183, 252631.9407, 6237770.1534], "riccati_clock_bias": 6.8641}}}], "more": false, "oldest_t": 1398729600.0}
     CheckQuery:
       x-type: CheckQuery
       value: {"position": [1.0, 2.0, 1.5], "clock_bias": 0.3, "satellites": [{"position": [0.0, 0.0, 3.0]}, {"position": [8.0, 0.0, 2.5]}, {"position": [8.0, 6.0, 0.2]}, {"position": [0.0, 6.0, 2.8]}, {"position": [4.0, 3.0, 3.0], "id": "A5"}, {"position": [0.5, 5.0, 0.1]}]}

@@ -50,6 +50,10 @@ pub enum Command {
         /// Output: json (one fix per line), nmea (GGA, RMC, GSA per fix), csv, geojson.
         #[arg(long, default_value = "json")]
         format: gnss::output::Format,
+        /// A reference point X,Y,Z (ECEF metres): every fix then carries its east/north/up
+        /// error (overrides the session's `output.reference_position`).
+        #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+        reference_position: Option<Vec<f64>>,
     },
     /// Reduce RINEX observation + navigation files to epochs (one JSON object per line): satellite
     /// positions at transmit time, pseudoranges corrected for satellite clock, group delay,
@@ -245,12 +249,12 @@ fn read_all(path: Option<&PathBuf>) -> Result<String> {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Serve(args) => crate::serve(args),
-        Command::Solve { session, epochs, rinex_obs, rinex_nav, reduction, format } => {
+        Command::Solve { session, epochs, rinex_obs, rinex_nav, reduction, format, reference_position } => {
             let input = match (rinex_obs, rinex_nav) {
                 (Some(obs), Some(nav)) => SolveInput::Rinex { obs, nav, reduction },
                 _ => SolveInput::Lines(epochs),
             };
-            solve(&session, input, format)
+            solve(&session, input, format, reference_position)
         }
         Command::Rinex { obs, nav, reduction } => rinex(&obs, &nav, &reduction),
         Command::Simulate { scenario, list, seed, duration_s, rate_hz, sigma_m, clock_bias_m, clock_drift_m_per_s } => {
@@ -302,11 +306,19 @@ enum SolveInput {
     Rinex { obs: PathBuf, nav: PathBuf, reduction: ReductionArgs },
 }
 
-fn solve(session_path: &PathBuf, input: SolveInput, format: gnss::output::Format) -> Result<()> {
+fn solve(
+    session_path: &PathBuf,
+    input: SolveInput,
+    format: gnss::output::Format,
+    reference_position: Option<Vec<f64>>,
+) -> Result<()> {
     let text =
         std::fs::read_to_string(session_path).with_context(|| format!("cannot read {}", session_path.display()))?;
-    let config: SessionConfig =
+    let mut config: SessionConfig =
         wire::decode(&text).map_err(|e| anyhow::anyhow!("invalid session {}: {e}", session_path.display()))?;
+    if reference_position.is_some() {
+        config.output.get_or_insert_with(Default::default).reference_position = reference_position;
+    }
     let mut session = Session::new(config).map_err(|e| anyhow::anyhow!("invalid session: {}", e.field()))?;
     let stdout = std::io::stdout();
     let mut out = BufWriter::new(stdout.lock());

@@ -74,12 +74,76 @@ pub struct Counters {
     pub rejected_batches: u64,
 }
 
+/// The reference point of `output.reference_position`, with the east-north-up rotation at
+/// it, computed once.
+#[derive(Clone, Copy, Debug)]
+struct Reference {
+    ecef: Vector3<f64>,
+    enu: nalgebra::Matrix3<f64>,
+}
+
+impl Reference {
+    /// `enu_error` of an ECEF position: the offset rotated into the reference's local frame.
+    fn error(&self, position: &Vector3<f64>) -> wire::EnuError {
+        let offset = position - self.ecef;
+        let e = self.enu * offset;
+        wire::EnuError { east: e.x, north: e.y, up: e.z, horizontal: e.x.hypot(e.y), distance: offset.norm() }
+    }
+}
+
+/// Radius below which an ECEF reference point is refused: it would lie deep inside the Earth
+/// (the polar radius is 6357 km), which is what latitude/longitude given as ECEF look like.
+const MIN_REFERENCE_RADIUS_M: f64 = 6.0e6;
+
+/// Check `output` against the model, dimension and frame; the reference point, if any.
+fn output_settings(config: &SessionConfig) -> Result<(Option<Reference>, bool), FieldError> {
+    let Some(output) = &config.output else {
+        return Ok((None, false));
+    };
+    let earth_fixed = config.model == wire::Model::ClockBias && config.dimension == 3 && config.frame != Frame::Local;
+    let needs_earth_fixed = |field: &str| {
+        FieldError::new(
+            format!("output.{field}"),
+            "needs an Earth-fixed frame: model clock_bias, dimension 3, frame ecef or auto",
+        )
+    };
+    let reference = match &output.reference_position {
+        None => None,
+        Some(_) if !earth_fixed => return Err(needs_earth_fixed("reference_position")),
+        Some(p) if p.len() != 3 => {
+            return Err(FieldError::new(
+                "output.reference_position",
+                format!("expected 3 components (ECEF x, y, z in metres), got {}", p.len()),
+            ));
+        }
+        Some(p) => {
+            let ecef = Vector3::new(p[0], p[1], p[2]);
+            if !ecef.iter().all(|v| v.is_finite()) || ecef.norm() < MIN_REFERENCE_RADIUS_M {
+                return Err(FieldError::new(
+                    "output.reference_position",
+                    "must be finite ECEF metres at least 6000 km from the Earth's centre (not latitude/longitude)",
+                ));
+            }
+            Some(Reference { ecef, enu: observability::enu_rotation(&observability::ecef_to_geodetic(&ecef)) })
+        }
+    };
+    let nmea = output.nmea.unwrap_or(false);
+    if nmea && !earth_fixed {
+        return Err(needs_earth_fixed("nmea"));
+    }
+    Ok((reference, nmea))
+}
+
 /// One observer session.
 #[derive(Clone, Debug)]
 pub struct Session {
     config: SessionConfig,
     observer: Observer,
     frame: Frame,
+    /// `output.reference_position`.
+    reference: Option<Reference>,
+    /// `output.nmea`.
+    nmea: bool,
     uniqueness_every: u32,
     tolerance: UniquenessTolerance,
     counters: Counters,
@@ -211,7 +275,10 @@ impl Session {
             tolerance.relative = t;
         }
         let window_s = position::excitation_window(&config).map_err(SessionError::InvalidConfig)?;
+        let (reference, nmea) = output_settings(&config).map_err(SessionError::InvalidConfig)?;
         Ok(Self {
+            reference,
+            nmea,
             clock_excitation: position::ClockExcitation::new(&config, window_s),
             frame: config.frame,
             uniqueness_every: config.diagnostics.uniqueness_every.unwrap_or(1),
@@ -253,7 +320,13 @@ impl Session {
         let mut fixes = Vec::with_capacity(epochs.len());
         for (index, epoch) in epochs.iter().enumerate() {
             match work.process_one(epoch, index) {
-                Ok(fix) => fixes.push(fix),
+                Ok(mut fix) => {
+                    if work.nmea && fix.geodetic.is_some() {
+                        let previous = fixes.last().or(work.last_fix.as_ref());
+                        fix.nmea = Some(crate::gnss::output::nmea_sentences(&fix, previous));
+                    }
+                    fixes.push(fix);
+                }
                 Err(e) => {
                     self.counters.rejected_batches += 1;
                     return Err(e);
@@ -272,6 +345,7 @@ impl Session {
             uniqueness_every: self.uniqueness_every,
             epoch_count: self.counters.epochs,
             tolerance: self.tolerance,
+            reference: self.reference,
         }
     }
 
@@ -316,6 +390,7 @@ struct FixContext {
     uniqueness_every: u32,
     epoch_count: u64,
     tolerance: UniquenessTolerance,
+    reference: Option<Reference>,
 }
 
 /// Assemble the wire fix with its diagnostics. The output estimate is the second stage's when
@@ -336,7 +411,7 @@ fn self_fix<const D: usize, const N: usize>(
         None => (fix.position, fix.clock_bias_m),
     };
     let ecef = context.frame == Frame::Ecef && D == 3;
-    let (local, geodetic) = if ecef {
+    let (local, geodetic, enu_error) = if ecef {
         let p3 = Vector3::new(position[0], position[1], position[2]);
         let g = observability::ecef_to_geodetic(&p3);
         let r = observability::enu_rotation(&g);
@@ -344,9 +419,10 @@ fn self_fix<const D: usize, const N: usize>(
         (
             Some(local),
             Some(wire::Geodetic { latitude_deg: g.latitude_deg, longitude_deg: g.longitude_deg, height_m: g.height_m }),
+            context.reference.map(|reference| reference.error(&p3)),
         )
     } else {
-        (None, None)
+        (None, None, None)
     };
     let dop = observability::dop(&position, &positions, local.as_ref()).map(|d| wire::Dop {
         gdop: d.gdop,
@@ -432,6 +508,8 @@ fn self_fix<const D: usize, const N: usize>(
             .collect(),
         sigma,
         geodetic,
+        enu_error,
+        nmea: None,
         diagnostics: wire::Diagnostics {
             dop,
             uniqueness,

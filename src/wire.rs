@@ -422,6 +422,21 @@ pub struct Refinement {
     pub disagreement_floor_m: Option<f64>,
 }
 
+/// What a fix carries besides the estimate (`"output"` of a session). Both settings need an
+/// Earth-fixed frame: the clock-bias model in 3-D with `frame` `ecef` or `auto` (under `auto`
+/// the fields appear once the frame resolves to ECEF).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Output {
+    /// A reference point, ECEF (m): every fix then carries `enu_error`, its east/north/up
+    /// offset from this point in the local frame at the point.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_position: Option<Vec<f64>>,
+    /// Attach NMEA 0183 GGA, RMC and GSA sentences to every fix (`nmea`; default false).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nmea: Option<bool>,
+}
+
 /// A session: which observer, on which data, tuned how.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -445,6 +460,9 @@ pub struct SessionConfig {
     /// The second stage (default: on with physical tuning, off with the paper's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub refinement: Option<Refinement>,
+    /// What fixes carry besides the estimate: error to a reference point, NMEA sentences.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub output: Option<Output>,
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -653,6 +671,22 @@ pub struct Geodetic {
     pub height_m: f64,
 }
 
+/// Offset of a fix from the session's reference point (`output.reference_position`), in
+/// the east-north-up frame at the reference point (WGS-84 normal).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EnuError {
+    /// East (m).
+    pub east: f64,
+    /// North (m).
+    pub north: f64,
+    /// Up (m).
+    pub up: f64,
+    /// Horizontal distance, √(east² + north²) (m).
+    pub horizontal: f64,
+    /// Straight-line distance to the reference point (m).
+    pub distance: f64,
+}
+
 /// One fix.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Fix {
@@ -686,6 +720,13 @@ pub struct Fix {
     /// Geodetic position (Earth-fixed frame only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub geodetic: Option<Geodetic>,
+    /// East/north/up offset from the session's reference point (`output.reference_position`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub enu_error: Option<EnuError>,
+    /// NMEA 0183 sentences of this fix, GGA, RMC then GSA (one per system), each
+    /// `$…*hh` without its CR LF (`output.nmea`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nmea: Option<Vec<String>>,
     /// Diagnostics.
     pub diagnostics: Diagnostics,
 }

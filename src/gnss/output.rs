@@ -25,9 +25,9 @@ pub fn nmea_checksum(body: &str) -> u8 {
     body.bytes().fold(0, |acc, b| acc ^ b)
 }
 
-/// `$body*hh\r\n`.
+/// `$body*hh` (no line terminator: [`nmea`] adds CR LF, the service's `nmea` field has none).
 fn sentence(body: &str) -> String {
-    format!("${body}*{:02X}\r\n", nmea_checksum(body))
+    format!("${body}*{:02X}", nmea_checksum(body))
 }
 
 /// `ddmm.mmmmm,N` / `dddmm.mmmmm,E` (minutes rounded first, so 59.999999' carries into degrees).
@@ -165,21 +165,26 @@ pub fn gsa(fix: &wire::Fix) -> Vec<String> {
         .collect()
 }
 
-/// GGA, RMC and GSA of one fix, in that order (empty for a fix without a geodetic position).
-pub fn nmea(fix: &wire::Fix, previous: Option<&wire::Fix>) -> String {
+/// GGA, RMC and GSA (one per system) of one fix, in that order, without line terminators
+/// (empty for a fix without a geodetic position). `previous` gives RMC its speed and course.
+pub fn nmea_sentences(fix: &wire::Fix, previous: Option<&wire::Fix>) -> Vec<String> {
     let (Some(gga), Some(rmc)) = (gga(fix), rmc(fix, previous)) else {
-        return String::new();
+        return Vec::new();
     };
-    let mut out = gga + &rmc;
-    for s in gsa(fix) {
-        out.push_str(&s);
-    }
+    let mut out = vec![gga, rmc];
+    out.extend(gsa(fix));
     out
 }
 
+/// [`nmea_sentences`] as NMEA 0183 text: each sentence ended by CR LF.
+pub fn nmea(fix: &wire::Fix, previous: Option<&wire::Fix>) -> String {
+    nmea_sentences(fix, previous).iter().map(|s| format!("{s}\r\n")).collect()
+}
+
 /// The CSV header: time (GPS s), ECEF position (m), geodetic (deg, deg, m), clock bias (m)
-/// and drift (m/s), 1-σ of x, y, z, clock bias and drift, satellites used, PDOP, HDOP.
-pub const CSV_HEADER: &str = "t,x,y,z,lat,lon,h,clock_bias,clock_drift,sigma_x,sigma_y,sigma_z,sigma_clock_bias,sigma_clock_drift,satellites_used,pdop,hdop";
+/// and drift (m/s), 1-σ of x, y, z, clock bias and drift, satellites used, PDOP, HDOP, and the
+/// east/north/up error to the session's reference point (m; empty without one).
+pub const CSV_HEADER: &str = "t,x,y,z,lat,lon,h,clock_bias,clock_drift,sigma_x,sigma_y,sigma_z,sigma_clock_bias,sigma_clock_drift,satellites_used,pdop,hdop,east,north,up";
 
 /// One CSV row (no line terminator); absent values are empty fields.
 pub fn csv_row(fix: &wire::Fix) -> String {
@@ -188,8 +193,9 @@ pub fn csv_row(fix: &wire::Fix) -> String {
     let s = |i: usize| opt(fix.sigma.position.get(i).copied(), 4);
     let g = fix.geodetic.as_ref();
     let dop = fix.diagnostics.dop.as_ref();
+    let enu = fix.enu_error.as_ref();
     format!(
-        "{:.3},{},{},{},{},{},{},{:.4},{},{},{},{},{:.4},{},{},{},{}",
+        "{:.3},{},{},{},{},{},{},{:.4},{},{},{},{},{:.4},{},{},{},{},{},{},{}",
         fix.t,
         p(0),
         p(1),
@@ -207,12 +213,15 @@ pub fn csv_row(fix: &wire::Fix) -> String {
         fix.satellites_used.len(),
         opt(dop.map(|d| d.pdop), 3),
         opt(dop.and_then(|d| d.hdop), 3),
+        opt(enu.map(|e| e.east), 4),
+        opt(enu.map(|e| e.north), 4),
+        opt(enu.map(|e| e.up), 4),
     )
 }
 
 /// The fixes as a GeoJSON FeatureCollection: the track (a LineString, when two or more fixes
 /// have a geodetic position) and one Point per fix with its time (GPS s and UTC ISO 8601),
-/// clock, σ, satellites used, DOPs and stage. Fixes without a geodetic position are left out.
+/// clock, σ, satellites used, DOPs, stage and east/north/up error. Fixes without a geodetic position are left out.
 pub fn geojson(fixes: &[wire::Fix]) -> String {
     use serde_json::{Value, json};
     let located: Vec<(&wire::Fix, &wire::Geodetic)> =
@@ -242,6 +251,7 @@ pub fn geojson(fixes: &[wire::Fix]) -> String {
                 "pdop": dop.map(|d| d.pdop),
                 "hdop": dop.and_then(|d| d.hdop),
                 "stage": fix.stage,
+                "enu_error_m": fix.enu_error.as_ref().map(|e| [e.east, e.north, e.up]),
             },
         }));
     }
@@ -283,7 +293,7 @@ mod tests {
         // 78.929554362° = 78° 55.77326'; 11.865294876° = 11° 51.91769'.
         let gga = gga(&fix(1_398_729_600.0, 78.929_554_362, 11.865_294_876)).unwrap();
         let body = "GPGGA,235942.00,7855.77326,N,01151.91769,E,1,04,0.76,83.991,M,0.000,M,,";
-        assert_eq!(gga, format!("${body}*{:02X}\r\n", nmea_checksum(body)));
+        assert_eq!(gga, format!("${body}*{:02X}", nmea_checksum(body)));
         // Southern and western hemispheres; minutes that round up carry into degrees.
         let gga = super::gga(&fix(1_398_729_600.0, -33.999_999_999, -70.5)).unwrap();
         assert!(gga.contains(",3400.00000,S,07030.00000,W,"), "{gga}");
@@ -298,8 +308,8 @@ mod tests {
         let gsa = gsa(&first);
         assert_eq!(gsa.len(), 1);
         assert!(gsa[0].starts_with("$GPGSA,A,3,05,07,13,30,,,,,,,,,1.67,0.76,1.49*"), "{}", gsa[0]);
-        let body = &gsa[0][1..gsa[0].len() - 5];
-        assert_eq!(&gsa[0][gsa[0].len() - 4..gsa[0].len() - 2], format!("{:02X}", nmea_checksum(body)));
+        let body = &gsa[0][1..gsa[0].len() - 3];
+        assert_eq!(&gsa[0][gsa[0].len() - 2..], format!("{:02X}", nmea_checksum(body)));
         // A second fix 30 s later and 15.4 m north: 0.5 m/s ≈ 0.972 knots, course 0°.
         let mut second = fix(796_435_230.0, 35.160_874_654, 139.613_828_298);
         let g = second.geodetic.as_ref().unwrap();
@@ -333,7 +343,11 @@ mod tests {
         let row = csv_row(&fixes[0]);
         assert_eq!(row.split(',').count(), CSV_HEADER.split(',').count());
         assert!(row.starts_with("1398729600.000,1202433.9000,252632.0000,6237772.3000,78.900000000,"), "{row}");
-        assert!(row.ends_with(",4,1.673,0.764"), "{row}");
+        assert!(row.ends_with(",4,1.673,0.764,,,"), "{row}");
+        let mut with_reference = fixes[0].clone();
+        with_reference.enu_error =
+            Some(wire::EnuError { east: 0.5, north: -1.25, up: 2.0, horizontal: 1.346, distance: 2.41 });
+        assert!(csv_row(&with_reference).ends_with(",0.764,0.5000,-1.2500,2.0000"));
         let v: serde_json::Value = serde_json::from_str(&geojson(&fixes)).unwrap();
         assert_eq!(v["type"], "FeatureCollection");
         assert_eq!(v["features"][0]["geometry"]["type"], "LineString");

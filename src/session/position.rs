@@ -162,6 +162,8 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> Run<M, D, N> {
                 clock_drift: None,
             },
             geodetic: None,
+            enu_error: None,
+            nmea: None,
             diagnostics: wire::Diagnostics {
                 excitation: Some(wire::Excitation::from_core(report)),
                 ..conditioning_diagnostics(&cond, innovation_rms, 1.0)

@@ -3,6 +3,7 @@
 //! test, and the command line.
 
 mod cli;
+mod earth_frame;
 mod observer;
 mod paper_form;
 mod paper_models;

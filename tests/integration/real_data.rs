@@ -7,7 +7,7 @@
 use riccati_pnt::session::Session;
 use riccati_pnt::wire::{self, SessionConfig};
 
-use crate::support::{fixture, quantile, reference_position, rms, snapshot_solutions};
+use crate::support::{enu_offset, fixture, quantile, reference_position, rms, snapshot_solutions};
 
 struct Station {
     dir: &'static str,
@@ -42,13 +42,10 @@ fn distance(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt()
 }
 
-/// Horizontal error: the offset minus its component along the local vertical (geocentric
-/// up; the difference from the geodetic normal changes a metre-level error by < 1%).
-fn horizontal(offset: &[f64], reference: &[f64; 3]) -> f64 {
-    let norm = reference.iter().map(|v| v * v).sum::<f64>().sqrt();
-    let up: Vec<f64> = reference.iter().map(|v| v / norm).collect();
-    let vertical: f64 = offset.iter().zip(&up).map(|(a, b)| a * b).sum();
-    (offset.iter().map(|v| v * v).sum::<f64>() - vertical * vertical).max(0.0).sqrt()
+/// Horizontal error: east and north of the point in the reference's local frame.
+fn horizontal(point: &[f64], reference: &[f64; 3]) -> f64 {
+    let [east, north, _] = enu_offset(reference, point);
+    east.hypot(north)
 }
 
 pub fn run(dir: &str, session: &str) -> Summary {
@@ -60,7 +57,6 @@ pub fn run(dir: &str, session: &str) -> Summary {
     let reference = reference_position(dir);
     let snapshots = snapshot_solutions(dir);
     assert_eq!(snapshots.len(), fixes.len());
-    let offset = |p: &[f64]| -> Vec<f64> { p.iter().zip(&reference).map(|(a, b)| a - b).collect() };
     let tail = &snapshots[snapshots.len() / 2..];
     let mean: Vec<f64> = (0..3).map(|j| tail.iter().map(|s| s[j]).sum::<f64>() / tail.len() as f64).collect();
     let snapshot_scatter_m = (tail.iter().map(|s| distance(s, &mean).powi(2)).sum::<f64>() / tail.len() as f64).sqrt();
@@ -68,9 +64,9 @@ pub fn run(dir: &str, session: &str) -> Summary {
         gaps_to_snapshot: fixes.iter().zip(&snapshots).map(|(f, s)| distance(&f.position, s)).collect(),
         snapshot_scatter_m,
         errors_3d: fixes.iter().map(|f| distance(&f.position, &reference)).collect(),
-        errors_horizontal: fixes.iter().map(|f| horizontal(&offset(&f.position), &reference)).collect(),
+        errors_horizontal: fixes.iter().map(|f| horizontal(&f.position, &reference)).collect(),
         snapshot_errors_3d: snapshots.iter().map(|s| distance(s, &reference)).collect(),
-        snapshot_errors_horizontal: snapshots.iter().map(|s| horizontal(&offset(s), &reference)).collect(),
+        snapshot_errors_horizontal: snapshots.iter().map(|s| horizontal(s, &reference)).collect(),
         last_drift_m_per_s: fixes.last().and_then(|f| f.clock_drift),
     }
 }

@@ -7,11 +7,10 @@ use std::process::{Command, Output};
 use nalgebra::Vector3;
 use riccati_pnt::gnss::output::{CSV_HEADER, nmea_checksum};
 use riccati_pnt::gnss::{self, CorrectionPosition, Navigation, Observations, ReductionOptions};
-use riccati_pnt::observability::{ecef_to_geodetic, enu_rotation};
 use riccati_pnt::session::Session;
 use riccati_pnt::wire;
 
-use crate::support::{fixture, quantile, rms};
+use crate::support::{enu_offset, fixture, quantile, rms};
 
 /// Tolerance on satellite positions and corrected ranges against `epochs.jsonl` (m): the brief's 1 cm.
 const MATCH_TOLERANCE_M: f64 = 0.01;
@@ -109,9 +108,7 @@ fn snapshot_positions(dir: &str) -> Vec<Vector3<f64>> {
 }
 
 /// Errors against the reference in the local frame: (3-D, horizontal, |vertical|).
-fn errors(positions: &[Vector3<f64>], reference: &Vector3<f64>) -> [Vec<f64>; 3] {
-    let local = enu_rotation(&ecef_to_geodetic(reference));
-    let enu: Vec<Vector3<f64>> = positions.iter().map(|p| local * (p - reference)).collect();
+fn errors(enu: &[Vector3<f64>]) -> [Vec<f64>; 3] {
     [
         enu.iter().map(|e| e.norm()).collect(),
         enu.iter().map(|e| e.x.hypot(e.y)).collect(),
@@ -128,20 +125,36 @@ fn default_session_from_rinex_is_no_worse_than_the_snapshot_solution() {
     for files in &FILES {
         let reduction = reduced(files, &ReductionOptions::gps());
         let epochs: Vec<wire::Epoch> = reduction.epochs.iter().map(|e| e.to_wire()).collect();
-        let mut session = Session::new(wire::decode(DEFAULT_SESSION).unwrap()).unwrap();
+        // The session reports each fix's east/north/up error to the reference point itself.
+        let reference = crate::support::reference_position(files.dir);
+        let mut config: wire::SessionConfig = wire::decode(DEFAULT_SESSION).unwrap();
+        config.output = Some(wire::Output { reference_position: Some(reference.to_vec()), nmea: None });
+        let mut session = Session::new(config).unwrap();
         let fixes = session.process_batch(&epochs).unwrap();
-        let ours: Vec<Vector3<f64>> = fixes.iter().map(|f| Vector3::from_column_slice(&f.position)).collect();
-        let snapshot = snapshot_positions(files.dir);
+        let ours: Vec<Vector3<f64>> = fixes
+            .iter()
+            .map(|f| {
+                let e = f.enu_error.as_ref().expect("a reference point gives every fix an enu_error");
+                let expected = Vector3::from(enu_offset(&reference, &f.position));
+                let got = Vector3::new(e.east, e.north, e.up);
+                assert!((got - expected).norm() < 1e-6, "{}: enu_error {got:?}, expected {expected:?}", files.dir);
+                assert!((e.horizontal - e.east.hypot(e.north)).abs() < 1e-9);
+                let offset = Vector3::from_column_slice(&f.position) - Vector3::from(reference);
+                assert!((e.distance - offset.norm()).abs() < 1e-6);
+                got
+            })
+            .collect();
+        let snapshot: Vec<Vector3<f64>> =
+            snapshot_positions(files.dir).iter().map(|s| Vector3::from(enu_offset(&reference, s.as_slice()))).collect();
         assert_eq!(ours.len(), snapshot.len());
-        let reference = reference_position(files.dir);
         let half = ours.len() / 2;
-        let (e_ours, e_snap) = (errors(&ours[half..], &reference), errors(&snapshot[half..], &reference));
+        let (e_ours, e_snap) = (errors(&ours[half..]), errors(&snapshot[half..]));
         for (name, e) in [("riccati-pnt", &e_ours), ("snapshot LS", &e_snap)] {
             let row: Vec<String> =
                 e.iter().map(|v| format!("{:.2} / {:.2} / {:.2}", mean(v), rms(v), quantile(v, 0.95))).collect();
             eprintln!("{} {name}: 3-D {} | horizontal {} | vertical {}", files.dir, row[0], row[1], row[2]);
         }
-        let all = errors(&ours, &reference);
+        let all = errors(&ours);
         eprintln!("{} first 3 fixes (3-D): {:.1}, {:.1}, {:.1}", files.dir, all[0][0], all[0][1], all[0][2]);
         assert!(rms(&e_ours[0]) <= rms(&e_snap[0]), "{}: 3-D RMS", files.dir);
         assert!(rms(&e_ours[1]) <= rms(&e_snap[1]), "{}: horizontal RMS", files.dir);

@@ -331,8 +331,14 @@ async fn websocket_subscribers_see_every_fix_and_can_post_batches() {
 #[tokio::test(flavor = "multi_thread")]
 async fn real_station_posted_as_ndjson_like_curl() {
     let server = Server::default().await;
-    let session = std::fs::read_to_string(fixture("sessions/gnss-static.json")).unwrap();
-    let (status, created) = server.post_json("/v1/sessions", None, &session).await;
+    let reference: Value =
+        serde_json::from_str(&std::fs::read_to_string(fixture("real/nya1_2024124/reference.json")).unwrap()).unwrap();
+    let truth: Vec<f64> = serde_json::from_value(reference["reference_position_ecef_m"].clone()).unwrap();
+    // The Earth-frame outputs on: east/north/up error to the station's reference, NMEA.
+    let mut session: Value =
+        serde_json::from_str(&std::fs::read_to_string(fixture("sessions/gnss-static.json")).unwrap()).unwrap();
+    session["output"] = json!({"reference_position": truth, "nmea": true});
+    let (status, created) = server.post_json("/v1/sessions", None, &session.to_string()).await;
     assert_eq!(status, StatusCode::CREATED, "{created}");
     let (id, token) = (created["id"].as_str().unwrap(), created["token"].as_str().unwrap());
     let mut ws = subscribe(&server, id, token).await;
@@ -348,12 +354,19 @@ async fn real_station_posted_as_ndjson_like_curl() {
     assert_eq!(status, StatusCode::OK, "{reply}");
     let fixes: Vec<Fix> = serde_json::from_value(reply["fixes"].clone()).unwrap();
     assert_eq!(fixes.len(), 120);
-    let reference: Value =
-        serde_json::from_str(&std::fs::read_to_string(fixture("real/nya1_2024124/reference.json")).unwrap()).unwrap();
-    let truth: Vec<f64> = serde_json::from_value(reference["reference_position_ecef_m"].clone()).unwrap();
     let error = distance(&fixes.last().unwrap().position, &truth);
     assert!(error < 10.0, "NYA1 final fix {error} m from the reference");
-    assert_eq!(read_fixes(&mut ws, 120).await, fixes, "the stream carries the same fixes");
+    let reference: [f64; 3] = truth.clone().try_into().unwrap();
+    for (k, fix) in fixes.iter().enumerate() {
+        let enu = fix.enu_error.as_ref().expect("enu_error on every fix");
+        let expected = crate::support::enu_offset(&reference, &fix.position);
+        assert!((enu.east - expected[0]).abs() < 1e-6 && (enu.up - expected[2]).abs() < 1e-6, "{enu:?}");
+        assert!((enu.distance - distance(&fix.position, &truth)).abs() < 1e-6);
+        // The same sentences as the library's NMEA writer, the previous fix giving RMC's speed.
+        let previous = k.checked_sub(1).map(|p| &fixes[p]);
+        assert_eq!(fix.nmea.as_deref(), Some(&riccati_pnt::gnss::output::nmea_sentences(fix, previous)[..]));
+    }
+    assert_eq!(read_fixes(&mut ws, 120).await, fixes, "the stream carries the same fixes, NMEA and all");
 
     // A bad line is named by its epoch index and line number.
     let mut lines: Vec<String> = std::fs::read_to_string(fixture("real/nya1_2024124/epochs.jsonl"))
@@ -1058,6 +1071,12 @@ mod spec {
                     return Err(format!("{at}: {value} not in {options:?}"));
                 }
             }
+            if let (Some(pattern), Some(text)) = (schema.get("pattern").and_then(Value::as_str), value.as_str()) {
+                let re = regex::Regex::new(pattern).map_err(|e| format!("{at}: bad pattern {pattern}: {e}"))?;
+                if !re.is_match(text) {
+                    return Err(format!("{at}: {text:?} does not match {pattern}"));
+                }
+            }
             if let Some(types) = schema.get("type") {
                 let types: Vec<&str> = match types {
                     Value::String(t) => vec![t.as_str()],
@@ -1260,6 +1279,12 @@ mod spec {
             let outcome = std::panic::catch_unwind(|| Validator::new().check("Health", &bad, true));
             assert!(outcome.is_err(), "accepted {bad}");
         }
+        // String patterns are checked: an NMEA sentence without its checksum.
+        let mut fix = openapi()["components"]["examples"]["FixPage"]["value"]["fixes"][0].clone();
+        Validator::new().check("Fix", &fix, false);
+        fix["nmea"][0] = json!("$GPGGA,000012.00,7855.77327,N");
+        let outcome = std::panic::catch_unwind(|| Validator::new().check("Fix", &fix, false));
+        assert!(outcome.is_err(), "accepted a sentence without a checksum");
     }
 
     /// The JSON blocks of `api/websocket.md`: (`server` or `client`, value).
@@ -1312,9 +1337,9 @@ mod spec {
         };
 
         // A GNSS session (Earth-fixed: geodetic, HDOP/VDOP) with the second stage, and a paper one.
-        let (epochs, _) = gps_static();
-        let body =
-            json!({"model": "clock_bias", "dimension": 3, "frame": "ecef", "diagnostics": {"uniqueness_every": 1}});
+        let (epochs, truth) = gps_static();
+        let body = json!({"model": "clock_bias", "dimension": 3, "frame": "ecef", "diagnostics": {"uniqueness_every": 1},
+                          "output": {"reference_position": truth[0], "nmea": true}});
         let (status, created) = server.post_json("/v1/sessions", None, &body.to_string()).await;
         assert_eq!(status, StatusCode::CREATED);
         v.check("SessionCreated", &created, true);
@@ -1425,6 +1450,7 @@ mod spec {
             "PaperTuning.",
             "DiagnosticsConfig.",
             "Refinement.",
+            "Output.",
             "CheckQuery.",
             "CheckSatellite.",
         ];

@@ -86,3 +86,28 @@ pub fn snapshot_solutions(dir: &str) -> Vec<[f64; 3]> {
         })
         .collect()
 }
+
+/// East, north, up of `point` relative to `reference` (ECEF, metres), in the frame at the
+/// reference's WGS-84 normal — written here independently of the library's geodesy: the
+/// geodetic latitude by the classical fixed-point iteration on φ = atan2(z, p (1 − e² N/(N+h)))
+/// (the library uses Bowring's parametric-latitude iteration).
+pub fn enu_offset(reference: &[f64; 3], point: &[f64]) -> [f64; 3] {
+    const A: f64 = 6_378_137.0;
+    const F: f64 = 1.0 / 298.257_223_563;
+    let e2 = F * (2.0 - F);
+    let [x, y, z] = *reference;
+    let p = x.hypot(y);
+    let lambda = y.atan2(x);
+    let mut phi = z.atan2(p * (1.0 - e2));
+    for _ in 0..20 {
+        let n = A / (1.0 - e2 * phi.sin().powi(2)).sqrt();
+        let h = p / phi.cos() - n;
+        phi = z.atan2(p * (1.0 - e2 * n / (n + h)));
+    }
+    let d = [point[0] - x, point[1] - y, point[2] - z];
+    let east = [-lambda.sin(), lambda.cos(), 0.0];
+    let north = [-phi.sin() * lambda.cos(), -phi.sin() * lambda.sin(), phi.cos()];
+    let up = [phi.cos() * lambda.cos(), phi.cos() * lambda.sin(), phi.sin()];
+    let dot = |u: [f64; 3]| u[0] * d[0] + u[1] * d[1] + u[2] * d[2];
+    [dot(east), dot(north), dot(up)]
+}
