@@ -3,12 +3,16 @@
 //! conversion to core types checks dimensions by hand.
 //!
 //! Objects: [`Epoch`] (measurements in), [`SessionConfig`] (observer set-up), [`Fix`]
-//! (estimate and diagnostics out), [`CheckQuery`] (stateless uniqueness test), [`ErrorBody`].
+//! (estimate and diagnostics out), [`CheckQuery`] (stateless uniqueness test), [`ErrorBody`];
+//! the service's envelopes around them (session created, fix pages, WebSocket messages) in
+//! [`service`].
 
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
 use crate::observer::{self, MatrixSpec};
+
+pub mod service;
 
 /// A decoding or validation problem, with the path of the offending field.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -16,7 +16,8 @@
 //! - [`auth`] — tokens and where a request carries them.
 //! - [`limits`] — every bound, with its default and why.
 //! - [`metrics`] — `GET /metrics`.
-//! - [`messages`] — the server's JSON envelopes around the wire objects.
+//! - The JSON envelopes around the wire objects (session created, fix pages, WebSocket
+//!   messages) are [`crate::wire::service`]: `wire` is the one place that derives serde.
 //!
 //! The contract: `api/openapi.yaml`, `api/websocket.md`; the user's guide: `docs/service.md`.
 
@@ -24,7 +25,6 @@ pub mod auth;
 pub mod body;
 pub mod error;
 pub mod limits;
-pub mod messages;
 pub mod metrics;
 pub mod registry;
 pub mod routes;

@@ -27,9 +27,9 @@ use tokio_util::sync::CancellationToken;
 use super::auth::{self, Token};
 use super::error::AppError;
 use super::limits::Limits;
-use super::messages::{CountersBody, SessionInfo, SessionSummary};
 use super::metrics::Metrics;
 use crate::session::Session;
+use crate::wire::service::{CountersBody, SessionInfo, SessionSummary};
 use crate::wire::{self, SessionConfig};
 
 /// A fix as it is stored and streamed: serialised once, shared by the history, every

@@ -24,8 +24,8 @@ use super::auth;
 use super::body::{self, BodyLimit};
 use super::error::{AppError, RejectionCode};
 use super::limits::Limits;
-use super::messages::{FixesQuery, Health, SessionCreated, SessionList};
 use super::stream;
+use crate::wire::service::{FixesQuery, Health, SessionCreated, SessionList};
 use crate::wire::{self, CheckQuery, Epoch, SessionConfig};
 
 /// Every route the service serves, as (method, path) in axum's `{param}` syntax — the same

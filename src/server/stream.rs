@@ -24,10 +24,10 @@ use super::AppState;
 use super::auth;
 use super::body;
 use super::error::AppError;
-use super::messages::ServerMessage;
 use super::registry::{SessionEntry, StreamedFix};
 use super::routes::{check_batch, json_list};
 use crate::wire::Batch;
+use crate::wire::service::ServerMessage;
 
 /// Close code for a server going down (RFC 6455 §7.4.1 "going away").
 const CLOSE_GOING_AWAY: u16 = 1001;

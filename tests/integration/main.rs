@@ -14,4 +14,5 @@ mod rinex;
 mod server;
 mod statistics;
 mod support;
+mod tidy;
 mod uniqueness;

@@ -964,7 +964,7 @@ async fn sessions_run_in_parallel_and_posts_to_one_session_serialise() {
 mod spec {
     use std::collections::{BTreeMap, BTreeSet};
 
-    use riccati_pnt::server::messages::{
+    use riccati_pnt::wire::service::{
         FixPage, FixesReply, Health, ServerMessage, SessionCreated, SessionInfo, SessionList,
     };
     use riccati_pnt::wire::{Batch, CheckQuery, ErrorBody, SessionConfig, Uniqueness};

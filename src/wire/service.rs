@@ -1,12 +1,13 @@
-//! The server's own JSON envelopes around the wire objects: what `POST /v1/sessions` answers,
+//! The service's JSON envelopes around the wire objects: what `POST /v1/sessions` answers,
 //! the session summary, the fix pages and the WebSocket messages. The objects inside them
 //! (session, epoch, fix, error) are [`crate::wire`]'s; these only wrap them, and
 //! `api/openapi.yaml` / `api/websocket.md` describe exactly these types (a test decodes every
-//! example there with them).
+//! example there with them). Here, not in `server/`, because `wire` is the one place that
+//! derives serde (DESIGN.md §"Architecture").
 
 use serde::{Deserialize, Serialize};
 
-use crate::wire::{ErrorDetail, Fix, SessionConfig};
+use super::{ErrorDetail, Fix, SessionConfig};
 
 /// `201` reply of `POST /v1/sessions`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -63,7 +64,7 @@ pub struct SessionSummary {
     /// Session id.
     pub id: String,
     /// The model.
-    pub model: crate::wire::Model,
+    pub model: super::Model,
     /// 2 or 3.
     pub dimension: usize,
     /// Epochs applied.
@@ -151,8 +152,8 @@ pub enum ServerMessage {
 }
 
 /// A message a client sends on `GET .../stream`: a batch, same as the body of
-/// `POST .../measurements` ([`crate::wire::Batch`]).
-pub type ClientMessage = crate::wire::Batch;
+/// `POST .../measurements` ([`super::Batch`]).
+pub type ClientMessage = super::Batch;
 
 /// Query of `GET .../fixes`: `?after=<t>&limit=<n>`.
 #[derive(Clone, Debug, Default, PartialEq, Deserialize)]
