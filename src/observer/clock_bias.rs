@@ -185,7 +185,10 @@ struct PaperBookkeeping {
 /// * **P(0).** The same `J` applied to `diag(σ_x² I, σ_b²)`, plus the spread of `s` itself
 ///   under that uncertainty, `σ_s = ½(√D σ_x² + σ_b²)`, so that `P(0)` is positive definite
 ///   even at a start where `x̂ = c` and `b̂ = 0`.
-#[derive(Clone, Debug)]
+///
+/// `Clone` is written out so that `clone_from` reuses the scratch and bookkeeping buffers: the
+/// supervised estimator snapshots the first stage every epoch without allocating.
+#[derive(Debug)]
 pub struct ClockBiasObserver<const D: usize, const N: usize> {
     engine: RiccatiEngine<N>,
     parameterisation: Parameterisation,
@@ -201,6 +204,42 @@ pub struct ClockBiasObserver<const D: usize, const N: usize> {
     rows: Vec<Vector<N>>,
     outputs: Vec<f64>,
     last_v: Matrix<N>,
+}
+
+impl<const D: usize, const N: usize> Clone for ClockBiasObserver<D, N> {
+    fn clone(&self) -> Self {
+        let Self { engine, parameterisation, origin, reference, scale_m, last_t_s, paper, rows, outputs, last_v } =
+            self;
+        Self {
+            engine: engine.clone(),
+            parameterisation: parameterisation.clone(),
+            origin: *origin,
+            reference: *reference,
+            scale_m: *scale_m,
+            last_t_s: *last_t_s,
+            paper: paper.clone(),
+            rows: rows.clone(),
+            outputs: outputs.clone(),
+            last_v: *last_v,
+        }
+    }
+
+    /// Field by field (the destructuring keeps it complete), `Vec`s and `String`s reusing
+    /// their allocations.
+    fn clone_from(&mut self, source: &Self) {
+        let Self { engine, parameterisation, origin, reference, scale_m, last_t_s, paper, rows, outputs, last_v } =
+            source;
+        self.engine.clone_from(engine);
+        self.parameterisation.clone_from(parameterisation);
+        self.origin = *origin;
+        self.reference = *reference;
+        self.scale_m = *scale_m;
+        self.last_t_s = *last_t_s;
+        self.paper.ids.clone_from(&paper.ids);
+        self.rows.clone_from(rows);
+        self.outputs.clone_from(outputs);
+        self.last_v = *last_v;
+    }
 }
 
 /// The 3-D clock-bias observer.

@@ -10,6 +10,9 @@ use super::refine::{FirstStage, LocalFilter, RefineTuning, RefinedFix};
 pub struct SupervisedClockBias<const D: usize, const N: usize> {
     first: ClockBiasObserver<D, N>,
     second: Option<LocalFilter<D, N>>,
+    /// The first stage as it was before the current epoch (with a second stage only), kept
+    /// from epoch to epoch so that taking it costs no allocation once warm.
+    before: Option<ClockBiasObserver<D, N>>,
 }
 
 impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
@@ -19,7 +22,9 @@ impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
         parameterisation: Parameterisation,
         refine: Option<RefineTuning>,
     ) -> Result<Self, ModelError> {
-        Ok(Self { first: ClockBiasObserver::new(initial, parameterisation)?, second: refine.map(LocalFilter::new) })
+        let first = ClockBiasObserver::new(initial, parameterisation)?;
+        let before = refine.is_some().then(|| first.clone());
+        Ok(Self { first, second: refine.map(LocalFilter::new), before })
     }
 
     /// The first stage.
@@ -38,13 +43,15 @@ impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
     /// When the second stage excludes faulty satellites, the first stage's epoch is redone
     /// without them, so a fault drags neither stage.
     pub fn process(&mut self, epoch: &Epoch<D>) -> Result<(ClockBiasFix<D>, Option<RefinedFix<D>>), ModelError> {
-        let before = self.second.is_some().then(|| self.first.clone());
+        if let Some(before) = self.before.as_mut() {
+            before.clone_from(&self.first);
+        }
         let fix = self.first.process(epoch)?;
         let Some(second) = self.second.as_mut() else { return Ok((fix, None)) };
-        let residuals: Vec<f64> = fix.satellites.iter().map(|s| s.residual_m).collect();
-        let mean = residuals.iter().sum::<f64>() / residuals.len().max(1) as f64;
+        let count = fix.satellites.len().max(1) as f64;
+        let mean = fix.satellites.iter().map(|s| s.residual_m).sum::<f64>() / count;
         let residual_spread_m =
-            (residuals.iter().map(|r| (r - mean) * (r - mean)).sum::<f64>() / residuals.len().max(1) as f64).sqrt();
+            (fix.satellites.iter().map(|s| (s.residual_m - mean).powi(2)).sum::<f64>() / count).sqrt();
         let first = FirstStage {
             position: fix.position,
             clock_bias_m: fix.clock_bias_m,
@@ -52,7 +59,7 @@ impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
             residual_spread_m,
         };
         let refined = second.process(epoch, &first)?;
-        if let (Some(r), Some(before)) = (&refined, before)
+        if let (Some(r), Some(before)) = (&refined, self.before.as_ref())
             && !r.excluded.is_empty()
         {
             let mut kept = epoch.clone();
@@ -63,7 +70,7 @@ impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
                 .filter(|(i, _)| !r.excluded.contains(i))
                 .map(|(_, s)| s.clone())
                 .collect();
-            let mut redo = before;
+            let mut redo = before.clone();
             // A first stage that cannot take the reduced set (the paper form needs a fixed one)
             // keeps its epoch with every satellite.
             let Ok(mut redone) = redo.process(&kept) else { return Ok((fix, refined)) };
