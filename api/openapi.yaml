@@ -517,11 +517,12 @@ components:
       description: >-
         What fixes carry besides the estimate. Both settings need an Earth-fixed frame (model
         clock_bias, dimension 3, frame ecef or auto; a session asking for them otherwise is a 422
-        naming the field); under frame auto the fields appear once the frame resolves to ECEF.
+        naming the field); under frame auto, an epoch whose sources make the frame local (within
+        10 000 km of the origin) is refused with a 422 at epochs[i].satellites.
       type: object
       additionalProperties: false
       properties:
-        reference_position: {$ref: '#/components/schemas/Vector', description: 'A reference point, ECEF metres (3 components, at least 6000 km from the centre): every fix then carries enu_error.'}
+        reference_position: {$ref: '#/components/schemas/Vector', description: 'A reference point, ECEF metres (3 components, 6000 to 50 000 km from the centre): every fix then carries enu_error.'}
         nmea: {type: boolean, default: false, description: 'Attach NMEA 0183 GGA, RMC and GSA sentences to every fix (Fix.nmea).'}
     SessionConfig:
       type: object

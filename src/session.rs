@@ -92,8 +92,12 @@ impl Reference {
 }
 
 /// Radius below which an ECEF reference point is refused: it would lie deep inside the Earth
-/// (the polar radius is 6357 km), which is what latitude/longitude given as ECEF look like.
+/// (the lowest surface is ~6351 km from the centre), which is what latitude/longitude/height
+/// or kilometres given as ECEF metres look like.
 const MIN_REFERENCE_RADIUS_M: f64 = 6.0e6;
+/// Radius above which it is refused: beyond geostationary orbit (42 164 km), which is what
+/// millimetres or centimetres given as metres look like.
+const MAX_REFERENCE_RADIUS_M: f64 = 5.0e7;
 
 /// Check `output` against the model, dimension and frame; the reference point, if any.
 fn output_settings(config: &SessionConfig) -> Result<(Option<Reference>, bool), FieldError> {
@@ -118,10 +122,13 @@ fn output_settings(config: &SessionConfig) -> Result<(Option<Reference>, bool), 
         }
         Some(p) => {
             let ecef = Vector3::new(p[0], p[1], p[2]);
-            if !ecef.iter().all(|v| v.is_finite()) || ecef.norm() < MIN_REFERENCE_RADIUS_M {
+            if !ecef.iter().all(|v| v.is_finite())
+                || !(MIN_REFERENCE_RADIUS_M..=MAX_REFERENCE_RADIUS_M).contains(&ecef.norm())
+            {
                 return Err(FieldError::new(
                     "output.reference_position",
-                    "must be finite ECEF metres at least 6000 km from the Earth's centre (not latitude/longitude)",
+                    "must be ECEF metres, 6000 to 50 000 km from the Earth's centre (not latitude/longitude, \
+                     not kilometres or millimetres)",
                 ));
             }
             Some(Reference { ecef, enu: observability::enu_rotation(&observability::ecef_to_geodetic(&ecef)) })
@@ -369,6 +376,17 @@ impl Session {
                 if self.frame == Frame::Auto {
                     let far = core.satellites.iter().all(|s| s.position.norm() > AUTO_ECEF_MIN_SOURCE_RADIUS_M);
                     self.frame = if far { Frame::Ecef } else { Frame::Local };
+                    if !far && (self.reference.is_some() || self.nmea) {
+                        return Err(SessionError::InvalidEpoch {
+                            code: "invalid_value",
+                            error: FieldError::new(
+                                format!("epochs[{index}].satellites"),
+                                "sources within 10 000 km of the origin make the frame local, but the session's \
+                                 output (reference_position, nmea) needs an Earth-fixed one: create the session \
+                                 with frame ecef and ECEF sources, or without output",
+                            ),
+                        });
+                    }
                 }
                 let (fix, refined) = o.process(&core).map_err(|e| model_error(index, e))?;
                 context.frame = self.frame;

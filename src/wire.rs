@@ -428,7 +428,7 @@ pub struct Refinement {
 
 /// What a fix carries besides the estimate (`"output"` of a session). Both settings need an
 /// Earth-fixed frame: the clock-bias model in 3-D with `frame` `ecef` or `auto` (under `auto`
-/// the fields appear once the frame resolves to ECEF).
+/// an epoch whose sources make the frame local is refused, naming its satellites).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct Output {

@@ -1,13 +1,26 @@
 //! Fixes out as text: NMEA 0183 (GGA, RMC, GSA), CSV and GeoJSON. Pure functions from
-//! [`wire::Fix`] to strings; the CLI writes them.
+//! [`wire::Fix`] to strings; the CLI and the session (`output.nmea`) use them.
 //!
-//! - NMEA 0183 v4.10 (§"GGA", "RMC", "GSA"): sentences `$<talker><type>,…*hh\r\n`, the
-//!   checksum the XOR of every byte between `$` and `*`. The talker is `GP` when only GPS
-//!   satellites were used, `GN` otherwise (then one GSA per system, with the 4.10 system
-//!   id). Time is UTC: the fix's `t` is GPS seconds since 1980-01-06, less GPS − UTC
-//!   ([`gps_minus_utc_s`]). HDOP/PDOP/VDOP are the fix's own DOPs. There is no geoid model
-//!   here: GGA's altitude field carries the ellipsoidal height and the geoid separation is 0,
-//!   so altitude + separation is the ellipsoidal height, as GGA defines it.
+//! - NMEA 0183 v4.10 (§"GGA", "RMC", "GSA"): sentences `$<talker><type>,…*hh`, the checksum
+//!   the XOR of every byte between `$` and `*`; [`nmea`] ends each with CR LF.
+//!   - Talker: `GP` (GPS, with SBAS), `GL` (GLONASS), `GA` (Galileo), `GB` (BeiDou) when every
+//!     satellite used is of that system, `GN` otherwise.
+//!   - GSA: one sentence per system and per 12 satellites, each with the 4.10 system id
+//!     (1 GPS, 2 GLONASS, 3 Galileo, 4 BeiDou) and NMEA satellite numbers (GPS 1–32, SBAS
+//!     PRN − 87 = 33–64 with GPS's system id (RINEX `S20` is PRN 120), GLONASS slot + 64 =
+//!     65–96, Galileo 1–36, BeiDou 1–63). Systems NMEA 4.10 does not number (QZSS, NavIC) count in GGA but are
+//!     not listed.
+//!   - A fix from fewer satellites than a DOP needs (the observer propagating through an
+//!     outage) is an estimate, flagged so: GGA quality 6 (estimated / dead reckoning), RMC
+//!     status V with mode E, GSA mode 1. Otherwise quality 1, status A, mode A, GSA mode 3.
+//!   - RMC's 4.10 navigational status field is V ("not provided").
+//!   - Time is UTC ([`GpsTime::to_utc`]: the fix's `t` is GPS seconds since 1980-01-06,
+//!     less GPS − UTC, rounded to the centisecond before it is split, a leap second printed
+//!     as second 60); a `t` with no sensible calendar leaves the time and date fields empty.
+//!   - HDOP/PDOP/VDOP are the fix's own DOPs. There is no geoid model here: GGA's altitude
+//!     field carries the ellipsoidal height and the geoid separation is 0, so altitude +
+//!     separation is the ellipsoidal height, as GGA defines it (mean-sea-level heights are
+//!     30–100 m off it).
 //! - CSV: one header line ([`CSV_HEADER`]) then one row per fix.
 //! - GeoJSON (RFC 7946): a FeatureCollection with the track as one LineString and a Point
 //!   per fix, coordinates `[longitude, latitude, height]` (WGS-84).
@@ -39,48 +52,77 @@ fn angle(value_deg: f64, degree_digits: usize, positive: char, negative: char) -
     format!("{:0dw$}{:08.5},{hemisphere}", degrees as u32, minutes, dw = degree_digits)
 }
 
-/// UTC `hhmmss.ss` and `ddmmyy` of a GPS-seconds time.
+/// UTC `hhmmss.ss` and `ddmmyy` of a GPS-seconds time (both empty without a calendar).
 fn utc_fields(t_gps_s: f64) -> (String, String) {
-    let (y, mo, d, h, mi, s) = GpsTime::from_seconds(t_gps_s).to_utc_calendar();
-    // Round to the centisecond before splitting, so 59.999 s does not print as "60.00".
-    let centis = (s * 100.0).round() as u32;
-    let (h, mi, centis) = if centis >= 6000 { (h, mi, 5999) } else { (h, mi, centis) };
-    (format!("{h:02}{mi:02}{:02}.{:02}", centis / 100, centis % 100), format!("{d:02}{mo:02}{:02}", y.rem_euclid(100)))
+    match GpsTime::from_seconds(t_gps_s).to_utc(2) {
+        Some(u) => (
+            format!("{:02}{:02}{}", u.hour, u.minute, u.seconds_text()),
+            format!("{:02}{:02}{:02}", u.day, u.month, u.year.rem_euclid(100)),
+        ),
+        None => (String::new(), String::new()),
+    }
 }
 
 fn dop_field(value: Option<f64>) -> String {
     value.map(|v| format!("{v:.2}")).unwrap_or_default()
 }
 
-/// The NMEA system id (NMEA 4.10 GSA field 18) and PRN of a satellite id (`G05` → (1, 5)).
-fn system_and_prn(id: &str) -> Option<(u8, u32)> {
+/// NMEA 4.10 system ids (GSA field 18).
+const SYSTEM_GPS: u8 = 1;
+const SYSTEM_GLONASS: u8 = 2;
+const SYSTEM_GALILEO: u8 = 3;
+const SYSTEM_BEIDOU: u8 = 4;
+
+/// The NMEA system id and satellite number of a satellite id (`G05` → (1, 5), `R07` → (2, 71),
+/// SBAS `S20` (PRN 120) → (1, 33)); `None` for systems or numbers NMEA 4.10 does not cover.
+fn nmea_satellite(id: &str) -> Option<(u8, u32)> {
     let mut chars = id.chars();
-    let system = match chars.next()? {
-        'G' => 1,
-        'R' => 2,
-        'E' => 3,
-        'C' => 4,
-        _ => return None,
-    };
-    Some((system, chars.as_str().parse().ok()?))
+    let system = chars.next()?;
+    let prn: u32 = chars.as_str().trim().parse().ok()?;
+    match (system, prn) {
+        ('G', 1..=32) => Some((SYSTEM_GPS, prn)),
+        // RINEX numbers SBAS by PRN − 100 (S20 = PRN 120); NMEA by PRN − 87 (33–64).
+        ('S', 20..=51) => Some((SYSTEM_GPS, prn + 13)),
+        ('R', 1..=32) => Some((SYSTEM_GLONASS, prn + 64)),
+        ('E', 1..=36) => Some((SYSTEM_GALILEO, prn)),
+        ('C', 1..=63) => Some((SYSTEM_BEIDOU, prn)),
+        _ => None,
+    }
 }
 
-/// The talker of a fix: `GP` if every satellite used is GPS, `GN` otherwise.
+/// The talker of a fix: the one system's (`GP`, `GL`, `GA`, `GB`) when every satellite used
+/// is of it, `GN` otherwise.
 fn talker(fix: &wire::Fix) -> &'static str {
-    if fix.satellites_used.iter().all(|id| id.starts_with('G')) { "GP" } else { "GN" }
+    let system = |id: &String| match id.chars().next() {
+        Some('G' | 'S') => "GP",
+        Some('R') => "GL",
+        Some('E') => "GA",
+        Some('C') => "GB",
+        _ => "GN",
+    };
+    let mut systems = fix.satellites_used.iter().map(system);
+    let first = systems.next().unwrap_or("GP");
+    if systems.all(|s| s == first) { first } else { "GN" }
 }
 
-/// GGA: time, position, fix quality 1 (autonomous GNSS), satellites used, HDOP, altitude.
-/// `None` when the fix has no geodetic position (a local frame).
+/// Whether the fix is an estimate (the observer propagating with fewer satellites than a
+/// position solution needs, so no DOP) rather than a GNSS fix.
+fn is_estimate(fix: &wire::Fix) -> bool {
+    fix.diagnostics.dop.is_none() || fix.satellites_used.len() < 4
+}
+
+/// GGA: time, position, fix quality (1 autonomous GNSS, 6 estimated), satellites used, HDOP,
+/// altitude. `None` when the fix has no geodetic position (a local frame).
 pub fn gga(fix: &wire::Fix) -> Option<String> {
     let g = fix.geodetic.as_ref()?;
     let (time, _) = utc_fields(fix.t);
     let hdop = dop_field(fix.diagnostics.dop.as_ref().and_then(|d| d.hdop));
     let body = format!(
-        "{}GGA,{time},{},{},1,{:02},{hdop},{:.3},M,0.000,M,,",
+        "{}GGA,{time},{},{},{},{:02},{hdop},{:.3},M,0.000,M,,",
         talker(fix),
         angle(g.latitude_deg, 2, 'N', 'S'),
         angle(g.longitude_deg, 3, 'E', 'W'),
+        if is_estimate(fix) { 6 } else { 1 },
         fix.satellites_used.len().min(99),
         g.height_m,
     );
@@ -109,8 +151,9 @@ fn speed_and_course(previous: Option<&wire::Fix>, fix: &wire::Fix) -> Option<(f6
     Some((speed_knots, if course >= 359.95 { 0.0 } else { course }))
 }
 
-/// RMC: time, status A, position, speed and course over ground (from `previous`, blank
-/// without it), UTC date, no magnetic variation, mode A (autonomous).
+/// RMC: time, status (A valid, V for an estimate), position, speed and course over ground
+/// (from `previous`, blank without it), UTC date, no magnetic variation, mode (A autonomous,
+/// E estimated), navigational status V (not provided).
 pub fn rmc(fix: &wire::Fix, previous: Option<&wire::Fix>) -> Option<String> {
     let g = fix.geodetic.as_ref()?;
     let (time, date) = utc_fields(fix.t);
@@ -118,8 +161,9 @@ pub fn rmc(fix: &wire::Fix, previous: Option<&wire::Fix>) -> Option<String> {
         Some((s, c)) => (format!("{s:.3}"), format!("{c:.1}")),
         None => (String::new(), String::new()),
     };
+    let (status, mode) = if is_estimate(fix) { ('V', 'E') } else { ('A', 'A') };
     let body = format!(
-        "{}RMC,{time},A,{},{},{speed},{course},{date},,,A",
+        "{}RMC,{time},{status},{},{},{speed},{course},{date},,,{mode},V",
         talker(fix),
         angle(g.latitude_deg, 2, 'N', 'S'),
         angle(g.longitude_deg, 3, 'E', 'W'),
@@ -127,8 +171,8 @@ pub fn rmc(fix: &wire::Fix, previous: Option<&wire::Fix>) -> Option<String> {
     Some(sentence(&body))
 }
 
-/// GSA: mode A (automatic), 3-D fix, up to 12 PRNs used, PDOP, HDOP, VDOP. With the `GN`
-/// talker one sentence per system, each ending with the NMEA 4.10 system id.
+/// GSA: mode A (automatic), fix mode (3 3-D, 1 for an estimate), up to 12 satellite
+/// numbers, PDOP, HDOP, VDOP, system id: one sentence per system and per 12 satellites.
 pub fn gsa(fix: &wire::Fix) -> Vec<String> {
     let dop = fix.diagnostics.dop.as_ref();
     let dops = format!(
@@ -137,31 +181,27 @@ pub fn gsa(fix: &wire::Fix) -> Vec<String> {
         dop_field(dop.and_then(|d| d.hdop)),
         dop_field(dop.and_then(|d| d.vdop))
     );
-    let ids: Vec<(u8, u32)> = fix.satellites_used.iter().filter_map(|id| system_and_prn(id)).collect();
+    let mut satellites: Vec<(u8, u32)> = fix.satellites_used.iter().filter_map(|id| nmea_satellite(id)).collect();
+    satellites.sort_unstable();
     let talker = talker(fix);
-    let mut systems: Vec<u8> = ids.iter().map(|(s, _)| *s).collect();
-    systems.sort_unstable();
-    systems.dedup();
-    if systems.is_empty() {
-        systems.push(1);
+    let mode = if is_estimate(fix) { 1 } else { 3 };
+    let sentence_of = |system: u8, numbers: &[(u8, u32)]| {
+        let mut body = format!("{talker}GSA,A,{mode}");
+        for k in 0..12 {
+            body.push(',');
+            if let Some((_, n)) = numbers.get(k) {
+                let _ = write!(body, "{n:02}");
+            }
+        }
+        let _ = write!(body, ",{dops},{system}");
+        sentence(&body)
+    };
+    if satellites.is_empty() {
+        return vec![sentence_of(SYSTEM_GPS, &[])];
     }
-    systems
-        .iter()
-        .map(|system| {
-            let mut body = format!("{talker}GSA,A,3");
-            let prns: Vec<u32> = ids.iter().filter(|(s, _)| s == system).map(|(_, p)| *p).take(12).collect();
-            for k in 0..12 {
-                body.push(',');
-                if let Some(p) = prns.get(k) {
-                    let _ = write!(body, "{p:02}");
-                }
-            }
-            let _ = write!(body, ",{dops}");
-            if talker == "GN" {
-                let _ = write!(body, ",{system}");
-            }
-            sentence(&body)
-        })
+    satellites
+        .chunk_by(|a, b| a.0 == b.0)
+        .flat_map(|of_system| of_system.chunks(12).map(|numbers| sentence_of(numbers[0].0, numbers)))
         .collect()
 }
 
@@ -236,14 +276,13 @@ pub fn geojson(fixes: &[wire::Fix]) -> String {
         }));
     }
     for (fix, g) in &located {
-        let (y, mo, d, h, mi, s) = GpsTime::from_seconds(fix.t).to_utc_calendar();
         let dop = fix.diagnostics.dop.as_ref();
         features.push(json!({
             "type": "Feature",
             "geometry": {"type": "Point", "coordinates": coordinates(g)},
             "properties": {
                 "t": fix.t,
-                "utc": format!("{y:04}-{mo:02}-{d:02}T{h:02}:{mi:02}:{s:06.3}Z"),
+                "utc": GpsTime::from_seconds(fix.t).to_utc(3).map(|u| u.iso8601()),
                 "clock_bias_m": fix.clock_bias,
                 "clock_drift_m_per_s": fix.clock_drift,
                 "sigma_position_m": fix.sigma.position,
@@ -304,10 +343,10 @@ mod tests {
         let first = fix(796_435_200.0, 35.160_874_654, 139.613_828_298);
         let rmc = rmc(&first, None).unwrap();
         // 2005-04-02 00:00:00 GPS = 2005-04-01 23:59:47 UTC (13 leap seconds).
-        assert!(rmc.starts_with("$GPRMC,235947.00,A,3509.65248,N,13936.82970,E,,,010405,,,A*"), "{rmc}");
+        assert!(rmc.starts_with("$GPRMC,235947.00,A,3509.65248,N,13936.82970,E,,,010405,,,A,V*"), "{rmc}");
         let gsa = gsa(&first);
         assert_eq!(gsa.len(), 1);
-        assert!(gsa[0].starts_with("$GPGSA,A,3,05,07,13,30,,,,,,,,,1.67,0.76,1.49*"), "{}", gsa[0]);
+        assert!(gsa[0].starts_with("$GPGSA,A,3,05,07,13,30,,,,,,,,,1.67,0.76,1.49,1*"), "{}", gsa[0]);
         let body = &gsa[0][1..gsa[0].len() - 3];
         assert_eq!(&gsa[0][gsa[0].len() - 2..], format!("{:02X}", nmea_checksum(body)));
         // A second fix 30 s later and 15.4 m north: 0.5 m/s ≈ 0.972 knots, course 0°.
@@ -335,6 +374,58 @@ mod tests {
         assert_eq!(gsa.len(), 3);
         assert!(gsa[1].starts_with("$GNGSA,A,3,11,12,") && gsa[1].contains(",3*"), "{}", gsa[1]);
         assert!(super::gga(&f).unwrap().starts_with("$GNGGA,"));
+    }
+
+    #[test]
+    fn gsa_numbers_satellites_the_nmea_way_twelve_to_a_sentence() {
+        let mut f = fix(1_398_729_600.0, 78.9, 11.9);
+        // 14 GPS satellites: two GSA sentences, 12 + 2; GGA counts all 14.
+        f.satellites_used = (1..=14).map(|p| format!("G{p:02}")).collect();
+        let gsa = gsa(&f);
+        assert_eq!(gsa.len(), 2, "{gsa:?}");
+        assert!(gsa[0].starts_with("$GPGSA,A,3,01,02,03,04,05,06,07,08,09,10,11,12,1.67,"), "{}", gsa[0]);
+        assert!(gsa[1].starts_with("$GPGSA,A,3,13,14,,,,,,,,,,,1.67,"), "{}", gsa[1]);
+        assert!(super::gga(&f).unwrap().contains(",1,14,0.76,"));
+        // GLONASS slots are 65-96, SBAS PRN 120 is 33 (GPS system id), QZSS is not listed.
+        f.satellites_used = vec!["G05".into(), "S20".into(), "R01".into(), "R24".into(), "J02".into()];
+        let gsa = super::gsa(&f);
+        assert_eq!(gsa.len(), 2, "{gsa:?}");
+        assert!(gsa[0].starts_with("$GNGSA,A,3,05,33,,") && gsa[0].contains(",1*"), "{}", gsa[0]);
+        assert!(gsa[1].starts_with("$GNGSA,A,3,65,88,,") && gsa[1].contains(",2*"), "{}", gsa[1]);
+        // One system other than GPS: its own talker.
+        f.satellites_used = vec!["E11".into(), "E12".into(), "E19".into(), "E24".into()];
+        assert!(super::gga(&f).unwrap().starts_with("$GAGGA,"));
+        f.satellites_used = vec!["C19".into(), "C20".into(), "C21".into(), "C22".into()];
+        assert!(super::rmc(&f, None).unwrap().starts_with("$GBRMC,"));
+    }
+
+    #[test]
+    fn a_fix_without_enough_satellites_is_flagged_as_an_estimate() {
+        let mut f = fix(1_398_729_600.0, 78.9, 11.9);
+        f.satellites_used.truncate(2);
+        f.diagnostics.dop = None;
+        let gga = gga(&f).unwrap();
+        assert!(gga.contains(",E,6,02,,"), "{gga}");
+        let rmc = rmc(&f, None).unwrap();
+        assert!(rmc.contains(",V,7854.00000,N,") && rmc.contains(",,,E,V*"), "{rmc}");
+        assert!(gsa(&f)[0].starts_with("$GPGSA,A,1,05,07,,"), "{:?}", gsa(&f));
+    }
+
+    #[test]
+    fn times_round_before_splitting_and_leap_seconds_print_60() {
+        // GPS 2017-01-01 00:00:17 is the leap second UTC 2016-12-31 23:59:60.
+        let leap = GpsTime::from_calendar(2017, 1, 1, 0, 0, 17.0).seconds();
+        assert_eq!(utc_fields(leap), ("235960.00".to_string(), "311216".to_string()));
+        assert_eq!(utc_fields(leap + 1.0), ("000000.00".to_string(), "010117".to_string()));
+        // 23:59:59.996 UTC rounds to the next day, not to "235960.00".
+        let late = GpsTime::from_calendar(2024, 5, 3, 0, 0, 17.996).seconds();
+        assert_eq!(utc_fields(late), ("000000.00".to_string(), "030524".to_string()));
+        // A time with no calendar: empty fields, no panic.
+        assert_eq!(utc_fields(-1e300), (String::new(), String::new()));
+        assert!(gga(&fix(f64::MAX, 78.9, 11.9)).unwrap().starts_with("$GPGGA,,7854"));
+        let later = GpsTime::from_calendar(2024, 5, 3, 0, 0, 17.9996).seconds();
+        let v: serde_json::Value = serde_json::from_str(&geojson(&[fix(later, 78.9, 11.9)])).unwrap();
+        assert_eq!(v["features"][0]["properties"]["utc"], "2024-05-03T00:00:00.000Z");
     }
 
     #[test]

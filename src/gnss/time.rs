@@ -133,9 +133,83 @@ impl GpsTime {
         (y, m, d, (in_day / 3600) as u32, ((in_day % 3600) / 60) as u32, (in_day % 60) as f64 + self.fraction)
     }
 
-    /// UTC as a calendar date and time, applying [`gps_minus_utc_s`].
-    pub fn to_utc_calendar(self) -> (i64, u32, u32, u32, u32, f64) {
-        self.plus_seconds(-f64::from(gps_minus_utc_s(self))).calendar()
+    /// UTC rounded to `decimals` (0 to 6) decimal places of a second, for labelling output:
+    /// rounded first, so 59.9996 s carries into the next minute instead of printing 60, and
+    /// a leap second (IERS Bulletin C) printed as second 60 of its UTC day — the instant is
+    /// the GPS second just before a new [`gps_minus_utc_s`] offset starts. `None` for times
+    /// more than ~3000 years from the GPS origin (no calendar worth printing; and the sums
+    /// here stay far from `i64` overflow).
+    pub fn to_utc(self, decimals: u32) -> Option<UtcStamp> {
+        const MAX_ABS_S: i64 = 100_000_000_000;
+        if !(-MAX_ABS_S..=MAX_ABS_S).contains(&self.whole) || !self.fraction.is_finite() {
+            return None;
+        }
+        let units = 10i64.pow(decimals.min(6));
+        let total = self.whole * units + (self.fraction * units as f64).round() as i64;
+        let rounded = Self { whole: total.div_euclid(units), fraction: 0.0 };
+        let offset = gps_minus_utc_s(rounded);
+        let next = gps_minus_utc_s(rounded.plus_seconds(1.0));
+        // In the inserted second the UTC clock reads 23:59:60: the date and minute of the
+        // second before it (`rounded − next` is 23:59:59), the second itself 60.
+        let leap = next > offset;
+        let (year, month, day, hour, minute, second) =
+            rounded.plus_seconds(-f64::from(if leap { next } else { offset })).calendar();
+        Some(UtcStamp {
+            year,
+            month,
+            day,
+            hour,
+            minute,
+            second: if leap { 60 } else { second as u32 },
+            subsecond: total.rem_euclid(units) as u32,
+            decimals: decimals.min(6),
+        })
+    }
+}
+
+/// A UTC calendar instant for output ([`GpsTime::to_utc`]): whole seconds (60 in a leap
+/// second) and `subsecond` in units of 10^−`decimals` s.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct UtcStamp {
+    /// Year.
+    pub year: i64,
+    /// Month, 1–12.
+    pub month: u32,
+    /// Day of the month, 1–31.
+    pub day: u32,
+    /// Hour, 0–23.
+    pub hour: u32,
+    /// Minute, 0–59.
+    pub minute: u32,
+    /// Second, 0–60.
+    pub second: u32,
+    /// The fraction of the second in units of 10^−`decimals` s.
+    pub subsecond: u32,
+    /// Decimal places of `subsecond`.
+    pub decimals: u32,
+}
+
+impl UtcStamp {
+    /// `ss.sss…` with `decimals` places (`ss` without a point for 0).
+    pub fn seconds_text(&self) -> String {
+        if self.decimals == 0 {
+            format!("{:02}", self.second)
+        } else {
+            format!("{:02}.{:0w$}", self.second, self.subsecond, w = self.decimals as usize)
+        }
+    }
+
+    /// ISO 8601 / RFC 3339, `2024-05-02T23:59:42.000Z`.
+    pub fn iso8601(&self) -> String {
+        format!(
+            "{:04}-{:02}-{:02}T{:02}:{:02}:{}Z",
+            self.year,
+            self.month,
+            self.day,
+            self.hour,
+            self.minute,
+            self.seconds_text()
+        )
     }
 }
 
@@ -191,6 +265,31 @@ mod tests {
     }
 
     #[test]
+    fn utc_rounds_before_splitting_and_shows_leap_seconds_as_60() {
+        let utc = |y, mo, d, h, mi, s: f64, decimals| {
+            GpsTime::from_calendar(y, mo, d, h, mi, s).to_utc(decimals).unwrap().iso8601()
+        };
+        // 2024: GPS − UTC = 18 s.
+        assert_eq!(utc(2024, 5, 3, 0, 0, 0.0, 3), "2024-05-02T23:59:42.000Z");
+        // 59.9996 s UTC rounds into the next minute, day and year, never to "60".
+        assert_eq!(utc(2024, 5, 3, 0, 0, 17.9996, 3), "2024-05-03T00:00:00.000Z");
+        assert_eq!(utc(2025, 1, 1, 0, 0, 17.996, 2), "2025-01-01T00:00:00.00Z");
+        assert_eq!(utc(2024, 5, 3, 0, 0, 17.9994, 3), "2024-05-02T23:59:59.999Z");
+        // The leap second at the end of 2016 (GPS − UTC 17 → 18 s): GPS 2017-01-01
+        // 00:00:16, :17 and :18 are UTC 23:59:59, 23:59:60 and 00:00:00.
+        assert_eq!(utc(2017, 1, 1, 0, 0, 16.0, 0), "2016-12-31T23:59:59Z");
+        assert_eq!(utc(2017, 1, 1, 0, 0, 17.0, 0), "2016-12-31T23:59:60Z");
+        assert_eq!(utc(2017, 1, 1, 0, 0, 17.5, 1), "2016-12-31T23:59:60.5Z");
+        assert_eq!(utc(2017, 1, 1, 0, 0, 18.0, 0), "2017-01-01T00:00:00Z");
+        // And mid-2015 (16 → 17 s).
+        assert_eq!(utc(2015, 7, 1, 0, 0, 16.0, 0), "2015-06-30T23:59:60Z");
+        assert_eq!(utc(2015, 7, 1, 0, 0, 17.0, 0), "2015-07-01T00:00:00Z");
+        // Absurd times have no calendar.
+        assert!(GpsTime::from_seconds(-1e300).to_utc(2).is_none());
+        assert!(GpsTime::from_seconds(1e20).to_utc(2).is_none());
+    }
+
+    #[test]
     fn differences_are_exact_far_from_the_origin() {
         let t = GpsTime::from_calendar(2024, 5, 3, 0, 0, 0.0);
         let tx = t.plus_seconds(-0.072_662_123_456);
@@ -213,6 +312,7 @@ mod tests {
         assert_eq!(gps_minus_utc_s(GpsTime::from_calendar(2016, 12, 31, 23, 59, 59.0)), 17);
         // 2017-01-01 00:00:00 UTC is 00:00:18 GPS.
         assert_eq!(gps_minus_utc_s(GpsTime::from_calendar(2017, 1, 1, 0, 0, 18.0)), 18);
-        assert_eq!(GpsTime::from_calendar(2024, 5, 3, 0, 0, 0.0).to_utc_calendar(), (2024, 5, 2, 23, 59, 42.0));
+        let utc = GpsTime::from_calendar(2024, 5, 3, 0, 0, 0.0).to_utc(0).unwrap();
+        assert_eq!((utc.year, utc.month, utc.day, utc.hour, utc.minute, utc.second), (2024, 5, 2, 23, 59, 42));
     }
 }

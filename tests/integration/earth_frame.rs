@@ -49,6 +49,12 @@ fn output_settings_that_cannot_apply_are_refused_with_their_path() {
         refused(r#"{"model": "clock_bias", "dimension": 3, "output": {"reference_position": [78.93, 11.87, 84.0]}}"#);
     assert_eq!(path, "output.reference_position");
     assert!(message.contains("latitude"), "{message}");
+    // Millimetres where metres belong (NYA1's position × 1000).
+    let (path, message) = refused(
+        r#"{"model": "clock_bias", "dimension": 3, "output": {"reference_position": [1202434130.3, 252632221.2, 6237772435.1]}}"#,
+    );
+    assert_eq!(path, "output.reference_position");
+    assert!(message.contains("millimetres"), "{message}");
     // Unknown settings are named too.
     let e = wire::decode::<wire::SessionConfig>(r#"{"model": "clock_bias", "dimension": 3, "output": {"nmae": true}}"#)
         .unwrap_err();
@@ -89,16 +95,20 @@ fn enu_error_to_a_point_one_kilometre_east_of_the_receiver() {
         assert!((e.east + 1000.0).abs() < 5.0 * sigma, "east {} (σ {sigma})", e.east);
         assert!(e.north.abs() < 5.0 * sigma && (e.up + 0.08).abs() < 5.0 * sigma, "{e:?} (σ {sigma})");
     }
-    // A local (room) constellation under frame auto: no Earth frame, so neither field.
+    // A local (room) constellation under frame auto cannot give Earth-frame outputs: the
+    // epoch that would make the frame local is refused, naming its satellites, and nothing
+    // changes; the same session without `output` runs.
     let room = ScenarioConfig { duration_s: 2.0, ..ScenarioConfig::default_for("room-static").unwrap() };
     let epochs: Vec<Epoch> =
         generate_3d("room-static", &room).unwrap().iter().map(|e| Epoch::from_core(&e.epoch, None)).collect();
-    let fixes = session(
-        r#"{"model": "clock_bias", "dimension": 3, "output": {"reference_position": [6378137, 0, 0], "nmea": true}}"#,
-    )
-    .process_batch(&epochs)
-    .unwrap();
-    assert!(fixes.iter().all(|f| f.enu_error.is_none() && f.nmea.is_none() && f.geodetic.is_none()));
+    for output in [r#"{"reference_position": [6378137, 0, 0]}"#, r#"{"nmea": true}"#] {
+        let mut s = session(&format!(r#"{{"model": "clock_bias", "dimension": 3, "output": {output}}}"#));
+        let e = s.process_batch(&epochs).unwrap_err();
+        assert_eq!((e.code(), e.field().path.as_str()), ("invalid_value", "epochs[0].satellites"), "{e}");
+        assert!(e.field().message.contains("frame ecef"), "{e}");
+        assert_eq!(s.counters().epochs, 0);
+    }
+    assert!(session(r#"{"model": "clock_bias", "dimension": 3}"#).process_batch(&epochs).is_ok());
 }
 
 /// `$body*hh` with the checksum checked here: the body's fields.
