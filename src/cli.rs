@@ -38,10 +38,11 @@ pub enum Command {
         /// Epochs, one JSON object per line; stdin if absent (and no --rinex-obs).
         #[arg(conflicts_with = "rinex_obs")]
         epochs: Option<PathBuf>,
-        /// A RINEX observation file (2.10-4.xx) instead of epochs; needs --rinex-nav.
+        /// A RINEX observation file (2.10-4.xx, or Compact RINEX 1.0/3.0; gzipped or not) instead
+        /// of epochs; needs --rinex-nav.
         #[arg(long, requires = "rinex_nav")]
         rinex_obs: Option<PathBuf>,
-        /// The RINEX navigation file (broadcast ephemerides) for --rinex-obs.
+        /// The RINEX navigation file (broadcast ephemerides; gzipped or not) for --rinex-obs.
         #[arg(long, requires = "rinex_obs")]
         rinex_nav: Option<PathBuf>,
         /// How RINEX files are reduced to epochs.
@@ -59,10 +60,10 @@ pub enum Command {
     /// positions at transmit time, pseudoranges corrected for satellite clock, group delay,
     /// ionosphere and troposphere.
     Rinex {
-        /// RINEX observation file (2.10-4.xx).
+        /// RINEX observation file (2.10-4.xx, or Compact RINEX 1.0/3.0; gzipped or not).
         #[arg(long)]
         obs: PathBuf,
-        /// RINEX navigation file (GPS; Galileo and BeiDou in RINEX 3/4).
+        /// RINEX navigation file (GPS; Galileo and BeiDou in RINEX 3/4; gzipped or not).
         #[arg(long)]
         nav: PathBuf,
         /// How the files are reduced.

@@ -10,7 +10,8 @@
 //! ```
 //!
 //! - [`obs`]: RINEX 2.10/2.11/3.0x/4.00 observation files (first-frequency code of GPS,
-//!   Galileo, BeiDou; epoch flags; RINEX 2 multi-line satellite lists).
+//!   Galileo, BeiDou; epoch flags; RINEX 2 multi-line satellite lists), also as Compact RINEX.
+//! - [`crinex`]: Compact RINEX 1.0/3.0 (Hatanaka) decompression, as CRX2RNX does it.
 //! - [`nav`]: RINEX 2/3/4 navigation files (GPS LNAV, Galileo I/NAV and F/NAV, BeiDou D1/D2;
 //!   Klobuchar coefficients).
 //! - [`ephemeris`]: IS-GPS-200 Table 20-IV orbits and §20.3.3.3.3.1 clocks.
@@ -20,8 +21,9 @@
 //! - [`output`]: NMEA GGA/RMC/GSA, CSV and GeoJSON from `wire::Fix`.
 //! - [`time`]: GPS time as whole + fractional seconds, weeks, leap seconds.
 //!
-//! Parsing is from `&str`; only the `from_path` helpers open files. Malformed input is an
-//! error naming the line and the field ([`ParseError`]), never a panic.
+//! Parsing is from `&str`; only the `from_path` helpers open files, and they read gzip-compressed
+//! files (`.gz`, recognised by their first two bytes, RFC 1952) as well as plain ones.
+//! Malformed input is an error naming the line and the field ([`ParseError`]), never a panic.
 //!
 //! **Why a parser of our own, not the `rinex` crate.** The maintained RINEX crate is
 //! `rinex` 0.24 (nav-solutions, formerly rtk-rs/georust). It does build offline from
@@ -36,6 +38,7 @@
 //! RINEX 2.11, 3.05 and 4.00 specifications and checked on both fixture files.
 
 pub mod atmosphere;
+pub mod crinex;
 pub mod ephemeris;
 pub mod fields;
 pub mod nav;
@@ -55,6 +58,7 @@ pub use reduce::{
 pub use system::{SatId, System, parse_systems};
 pub use time::GpsTime;
 
+use std::io::Read;
 use std::path::Path;
 
 /// A RINEX file could not be read or parsed.
@@ -72,17 +76,46 @@ pub enum GnssError {
         /// The operating system's message.
         message: String,
     },
+    /// The file starts as gzip but its stream is corrupt or truncated.
+    #[error("{path}: corrupt gzip stream: {message}")]
+    Gzip {
+        /// The file.
+        path: String,
+        /// What the decoder found.
+        message: String,
+    },
 }
 
+/// The first two bytes of every gzip member (RFC 1952 §2.3.1: ID1 = 31, ID2 = 139).
+const GZIP_MAGIC: [u8; 2] = [0x1f, 0x8b];
+
+/// The first two bytes of a Unix `compress` (`.Z`, LZW) file, still common in older archives.
+const UNIX_COMPRESS_MAGIC: [u8; 2] = [0x1f, 0x9d];
+
+/// A file's text: gunzipped if it is gzip (every member, as `gunzip` does), as is otherwise.
 fn read(path: &Path) -> Result<String, GnssError> {
-    let bytes =
-        std::fs::read(path).map_err(|e| GnssError::Io { path: path.display().to_string(), message: e.to_string() })?;
+    let name = || path.display().to_string();
+    let mut bytes = std::fs::read(path).map_err(|e| GnssError::Io { path: name(), message: e.to_string() })?;
+    if bytes.starts_with(&UNIX_COMPRESS_MAGIC) {
+        return Err(GnssError::Io {
+            path: name(),
+            message: "Unix compress (.Z) files are not read: uncompress it (gzip -d reads .Z too)".into(),
+        });
+    }
+    if bytes.starts_with(&GZIP_MAGIC) {
+        let mut text = Vec::new();
+        flate2::read::MultiGzDecoder::new(bytes.as_slice())
+            .read_to_end(&mut text)
+            .map_err(|e| GnssError::Gzip { path: name(), message: e.to_string() })?;
+        bytes = text;
+    }
     // RINEX is ASCII; a stray non-UTF-8 byte in a comment should not make the file unreadable.
     Ok(String::from_utf8_lossy(&bytes).into_owned())
 }
 
 impl Observations {
-    /// Read and parse an observation file; errors name the file.
+    /// Read and parse an observation file (RINEX or Compact RINEX, either of them gzipped);
+    /// errors name the file.
     pub fn from_path(path: impl AsRef<Path>) -> Result<Self, GnssError> {
         let path = path.as_ref();
         Self::parse(&read(path)?).map_err(|e| GnssError::Parse(e.in_file(path.display().to_string())))
@@ -90,7 +123,7 @@ impl Observations {
 }
 
 impl Navigation {
-    /// Read and parse a navigation file; errors name the file.
+    /// Read and parse a navigation file (gzipped or not); errors name the file.
     pub fn from_path(path: impl AsRef<Path>) -> Result<Self, GnssError> {
         let path = path.as_ref();
         Self::parse(&read(path)?).map_err(|e| GnssError::Parse(e.in_file(path.display().to_string())))

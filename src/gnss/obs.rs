@@ -9,8 +9,12 @@
 //! `> yyyy mm dd hh mm ss.sssssss f nnn`, one line per satellite `A1,I2.2,m(F14.3,I1,I1)`).
 //! Event flags 2–5 (special records follow) and 6 (cycle-slip records) carry no
 //! observations and are skipped; flag 1 (power failure before the epoch) is kept.
-//! Compact RINEX (Hatanaka) must be decompressed first (`crx2rnx`).
+//! Compact RINEX 1.0/3.0 (Hatanaka) files, recognised by their first line
+//! (`CRINEX VERS   / TYPE`), are decompressed first ([`crinex`]); line numbers
+//! (in errors and [`ObsEpoch::line`]) are then those of the compressed file, and an error's
+//! problem also names the line of the decompressed text.
 
+use super::crinex;
 use super::fields::{self, Line, ParseError};
 use super::system::{SatId, System};
 use super::time::{BDT_MINUS_GPS_S, GpsTime};
@@ -48,7 +52,7 @@ pub struct Pseudorange {
 pub struct ObsEpoch {
     /// Receive time as tagged by the receiver clock, in GPS time.
     pub time: GpsTime,
-    /// The epoch record's line.
+    /// The epoch record's line (in a Compact RINEX file, the line of the compressed file).
     pub line: usize,
     /// Event flag (0 OK, 1 power failure between the previous epoch and this one).
     pub flag: u8,
@@ -106,15 +110,24 @@ struct State {
 }
 
 impl Observations {
-    /// Parse a RINEX 2.10/2.11, 3.0x or 4.00 observation file.
+    /// Parse a RINEX 2.10/2.11, 3.0x or 4.00 observation file, or the Compact RINEX 1.0/3.0
+    /// file of one.
     pub fn parse(text: &str) -> Result<Self, ParseError> {
+        if fields::lines(text).next().is_some_and(|first| first.label() == crinex::CRINEX_LABEL) {
+            let rinex = crinex::decompress_mapped(text)?;
+            let mut obs = Self::parse_rinex(&rinex.text).map_err(|e| rinex.locate(e))?;
+            for epoch in &mut obs.epochs {
+                epoch.line = rinex.source_line(epoch.line);
+            }
+            return Ok(obs);
+        }
+        Self::parse_rinex(text)
+    }
+
+    /// Parse RINEX observation text (not compressed).
+    fn parse_rinex(text: &str) -> Result<Self, ParseError> {
         let mut lines = fields::lines(text).peekable();
         let first = lines.next().ok_or_else(|| ParseError::new(0, "RINEX VERSION / TYPE", "empty file"))?;
-        if first.label() == "CRINEX VERS   / TYPE" {
-            return Err(
-                first.error("CRINEX VERS / TYPE", "Compact RINEX (Hatanaka) is not supported: decompress with crx2rnx")
-            );
-        }
         if first.label() != "RINEX VERSION / TYPE" {
             return Err(
                 first.error("RINEX VERSION / TYPE", "the first line must be the RINEX VERSION / TYPE header line")
@@ -490,7 +503,74 @@ R04  21857928.258
             ]
         );
         assert_eq!(code_preference(System::BeiDou, 3.01)[0], "C1I");
-        let crinex = "1.0                 COMPACT RINEX FORMAT                    CRINEX VERS   / TYPE\n";
-        assert!(Observations::parse(crinex).unwrap_err().problem.contains("crx2rnx"));
+    }
+
+    const RINEX3: &str = "     3.04           OBSERVATION DATA    M                   RINEX VERSION / TYPE
+G    2 C1C L1C                                              SYS / # / OBS TYPES
+E    2 L1X C1X                                              SYS / # / OBS TYPES
+C    2 C2I C7I                                              SYS / # / OBS TYPES
+R    1 C1C                                                  SYS / # / OBS TYPES
+  2024     5     3     0     0    0.0000000     BDT         TIME OF FIRST OBS
+                                                            END OF HEADER
+> 2024 05 03 00 00  0.0000000  0  4
+G05  21834790.641   114742641.63918
+E11  99999999.999    23000000.500
+C01  38000000.250    38000000.000
+R04  21857928.258
+> 2024 05 03 00 00 30.0000000  0  3
+G05  21834795.312   114742666.18418
+C01  38000001.750    38000001.500
+E11                  23000003.125
+";
+
+    /// `RINEX3` through RNX2CRX 4.1.0 (E11 moves behind C01 and keeps its arc; R04 leaves).
+    const COMPACT3: &str = "3.0                 COMPACT RINEX FORMAT                    CRINEX VERS   / TYPE
+RNX2CRX ver.4.1.0                       13-Dec-26 13:17     CRINEX PROG / DATE
+     3.04           OBSERVATION DATA    M                   RINEX VERSION / TYPE
+G    2 C1C L1C                                              SYS / # / OBS TYPES
+E    2 L1X C1X                                              SYS / # / OBS TYPES
+C    2 C2I C7I                                              SYS / # / OBS TYPES
+R    1 C1C                                                  SYS / # / OBS TYPES
+  2024     5     3     0     0    0.0000000     BDT         TIME OF FIRST OBS
+                                                            END OF HEADER
+> 2024 05 03 00 00  0.0000000  0  4      G05E11C01R04
+
+3&21834790641 3&114742641639 &&18
+3&99999999999 3&23000000500 &&&&
+3&38000000250 3&38000000000 &&&&
+3&21857928258 &&
+                   3              3         C0 E1 &&&
+
+4671 24545
+1500 1500
+ 2625
+";
+
+    /// Compact RINEX gives the observations of the RINEX it compresses; lines (of epochs and
+    /// errors) are those of the compressed file.
+    #[test]
+    fn compact_rinex_parses_as_the_rinex_it_compresses() {
+        let plain = Observations::parse(RINEX3).unwrap();
+        let compact = Observations::parse(COMPACT3).unwrap();
+        assert_eq!(compact.epochs.iter().map(|e| e.line).collect::<Vec<_>>(), [10, 16]);
+        assert_eq!(plain.epochs.iter().map(|e| e.line).collect::<Vec<_>>(), [8, 13]);
+        let without_lines = |obs: &Observations| {
+            let mut obs = obs.clone();
+            obs.epochs.iter_mut().for_each(|e| e.line = 0);
+            obs
+        };
+        assert_eq!(without_lines(&compact), without_lines(&plain));
+        let e11 = SatId { system: System::Galileo, prn: 11 };
+        assert_eq!(
+            compact.epochs[1].pseudoranges[..2],
+            [Pseudorange { sat: sat(5), range_m: 21_834_795.312 }, Pseudorange { sat: e11, range_m: 23_000_003.125 }]
+        );
+        // An error in the decompressed text names the compressed line, and the other one.
+        let err = Observations::parse(&COMPACT3.replace("> 2024 05 03", "> 2024 13 03")).unwrap_err();
+        assert_eq!((err.line, err.field.as_str()), (10, "epoch month"), "{err}");
+        assert!(err.problem.contains("(line 8 of the decompressed RINEX text)"), "{err}");
+        // An error in the compressed text itself.
+        let err = Observations::parse(&COMPACT3.replace(" 2625", " 26x5")).unwrap_err();
+        assert_eq!((err.line, err.field.as_str()), (20, "observation 2 of E11"), "{err}");
     }
 }

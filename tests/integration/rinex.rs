@@ -1,12 +1,13 @@
 //! RINEX in: the reduction of both fixture stations' RINEX files reproduces their
 //! `epochs.jsonl` satellite by satellite, the default session on the reduced epochs is as
-//! accurate as on the provided ones, and the `rinex` / `solve --rinex-*` command lines work.
+//! accurate as on the provided ones, and the `rinex` / `solve --rinex-*` command lines work;
+//! Compact RINEX and gzip are read as the files they compress.
 
 use std::process::{Command, Output};
 
 use nalgebra::Vector3;
 use riccati_pnt::gnss::output::{CSV_HEADER, nmea_checksum};
-use riccati_pnt::gnss::{self, CorrectionPosition, Navigation, Observations, ReductionOptions};
+use riccati_pnt::gnss::{self, CorrectionPosition, GnssError, Navigation, Observations, ReductionOptions, crinex};
 use riccati_pnt::session::Session;
 use riccati_pnt::wire;
 
@@ -363,4 +364,195 @@ fn solve_from_a_malformed_rinex_file_names_file_line_and_field() {
     // --rinex-obs without --rinex-nav, and with an epochs file, are usage errors.
     assert!(!run(&["solve", "--session", &session, "--rinex-obs", &obs]).status.success());
     assert!(!run(&["rinex", "--obs", &obs, "--nav", &obs, "--systems", "R"]).status.success());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Compact RINEX (Hatanaka) and gzip
+
+/// Each station's observation file as Compact RINEX, made with RNX2CRX 4.1.0
+/// (fixtures/real/README.md): NYA1's (CRINEX 3.0) gzipped, 0759's (CRINEX 1.0) plain.
+const COMPACT_OBS: [&str; 2] = ["NYA100NOR_S_20241240000_01H_30S_MO_first1h.crx.gz", "07590920.05d"];
+
+/// A file's text, gunzipped here with flate2 if it is gzip (independently of the library's reader).
+fn text_of(path: &std::path::Path) -> String {
+    use std::io::Read;
+    let bytes = std::fs::read(path).unwrap();
+    if path.extension().is_some_and(|e| e == "gz") {
+        let mut text = String::new();
+        flate2::read::GzDecoder::new(bytes.as_slice()).read_to_string(&mut text).unwrap();
+        text
+    } else {
+        String::from_utf8(bytes).unwrap()
+    }
+}
+
+/// `Ok` if the two texts are equal, else the first line where they differ.
+fn same_text(ours: &str, theirs: &str) -> Result<(), String> {
+    match ours.lines().zip(theirs.lines()).enumerate().find(|(_, (a, b))| a != b) {
+        Some((i, (a, b))) => Err(format!("line {}:\n ours   {a:?}\n theirs {b:?}", i + 1)),
+        None if ours != theirs => {
+            Err(format!("{} vs {} lines (or line ends)", ours.lines().count(), theirs.lines().count()))
+        }
+        None => Ok(()),
+    }
+}
+
+/// The real CRX2RNX (4.1.0) restores both fixtures to their original RINEX files byte for byte
+/// (trailing blanks included; checksums in fixtures/real/README.md), so the original is what
+/// CRX2RNX wrote, and ours must equal it exactly.
+#[test]
+fn compact_rinex_fixtures_decompress_to_what_crx2rnx_wrote() {
+    for (files, compact) in FILES.iter().zip(COMPACT_OBS) {
+        let crx = text_of(&path(files.dir, compact));
+        let ours = crinex::decompress(&crx).unwrap_or_else(|e| panic!("{compact}: {e}"));
+        let crx2rnx = std::fs::read_to_string(path(files.dir, files.obs)).unwrap();
+        same_text(&ours, &crx2rnx).unwrap_or_else(|e| panic!("{compact}: {e}"));
+        eprintln!("{compact}: {} bytes -> {} bytes, identical to CRX2RNX", crx.len(), ours.len());
+    }
+}
+
+fn without_lines(mut reduction: gnss::Reduction) -> gnss::Reduction {
+    reduction.epochs.iter_mut().for_each(|e| e.line = 0);
+    reduction.dropped.iter_mut().for_each(|d| d.line = 0);
+    reduction
+}
+
+/// Through `Observations::from_path` (gzip, then Compact RINEX), both stations give the plain
+/// files' observations and reduce to the same epochs: the same satellites, bit for bit the same
+/// positions and ranges. Epoch lines are those of the compressed file.
+#[test]
+fn compact_rinex_fixtures_reduce_to_the_same_epochs_as_the_plain_files() {
+    let all_systems = ReductionOptions { systems: gnss::System::ALL.to_vec(), ..ReductionOptions::gps() };
+    for (files, compact) in FILES.iter().zip(COMPACT_OBS) {
+        let plain = Observations::from_path(path(files.dir, files.obs)).unwrap();
+        let ours = Observations::from_path(path(files.dir, compact)).unwrap();
+        assert_eq!(ours.epochs.len(), plain.epochs.len(), "{compact}");
+        assert_eq!(
+            (ours.version, &ours.marker, ours.approx_position_m),
+            (plain.version, &plain.marker, plain.approx_position_m)
+        );
+        for (a, b) in ours.epochs.iter().zip(&plain.epochs) {
+            assert_eq!(
+                (a.time, a.flag, &a.pseudoranges),
+                (b.time, b.flag, &b.pseudoranges),
+                "{compact} line {}",
+                a.line
+            );
+        }
+        // Epoch lines: the compressed file's epoch records, in order ('&'/'>' starts the first).
+        let crx = text_of(&path(files.dir, compact));
+        let first = crx.lines().nth(ours.epochs[0].line - 1).unwrap();
+        assert!(first.starts_with(['&', '>']), "{compact}: line {}: {first:?}", ours.epochs[0].line);
+        assert!(ours.epochs.windows(2).all(|w| w[0].line < w[1].line));
+        let nav = Navigation::from_path(path(files.dir, files.nav)).unwrap();
+        for options in [ReductionOptions::gps(), all_systems.clone()] {
+            let (a, b) = (gnss::reduce(&ours, &nav, &options), gnss::reduce(&plain, &nav, &options));
+            let wire = |r: &gnss::Reduction| {
+                r.epochs.iter().map(|e| serde_json::to_string(&e.to_wire()).unwrap()).collect::<Vec<_>>()
+            };
+            assert_eq!(wire(&a), wire(&b), "{compact}: {:?}", options.systems);
+            assert!(!a.epochs.is_empty());
+            assert_eq!(without_lines(a), without_lines(b), "{compact}: {:?}", options.systems);
+        }
+    }
+}
+
+#[test]
+fn rinex_command_reads_compact_and_gzipped_files_as_the_plain_ones() {
+    let dir = std::env::temp_dir().join(format!("riccati-pnt-crinex-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (files, compact) in FILES.iter().zip(COMPACT_OBS) {
+        let nav = path(files.dir, files.nav).display().to_string();
+        // The navigation file gzipped too.
+        let nav_gz = dir.join(format!("{}.gz", files.nav));
+        let mut encoder = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+        std::io::Write::write_all(&mut encoder, &std::fs::read(&nav).unwrap()).unwrap();
+        std::fs::write(&nav_gz, encoder.finish().unwrap()).unwrap();
+        let plain =
+            stdout_of(&run(&["rinex", "--obs", &path(files.dir, files.obs).display().to_string(), "--nav", &nav]));
+        let obs = path(files.dir, compact).display().to_string();
+        assert_eq!(stdout_of(&run(&["rinex", "--obs", &obs, "--nav", &nav])), plain, "{compact}");
+        assert_eq!(stdout_of(&run(&["rinex", "--obs", &obs, "--nav", &nav_gz.display().to_string()])), plain);
+        assert_eq!(plain.lines().count(), 120);
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A corrupt or truncated gzip stream is an error naming the file, in the library and the CLI.
+#[test]
+fn a_corrupt_gzip_file_is_an_error_naming_it() {
+    let dir = std::env::temp_dir().join(format!("riccati-pnt-gzip-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let gz = std::fs::read(path(FILES[0].dir, COMPACT_OBS[0])).unwrap();
+    let mut flipped = gz.clone();
+    let middle = flipped.len() / 2;
+    flipped[middle] ^= 0x55;
+    for (name, bytes) in [("truncated.crx.gz", &gz[..gz.len() / 2]), ("flipped.crx.gz", &flipped[..])] {
+        let bad = dir.join(name);
+        std::fs::write(&bad, bytes).unwrap();
+        match Observations::from_path(&bad) {
+            Err(e @ GnssError::Gzip { .. }) => {
+                assert!(e.to_string().starts_with(&format!("{}: corrupt gzip stream: ", bad.display())), "{e}")
+            }
+            other => panic!("{name}: {other:?}"),
+        }
+        let nav = path(FILES[0].dir, FILES[0].nav).display().to_string();
+        let output = run(&["rinex", "--obs", &bad.display().to_string(), "--nav", &nav]);
+        assert!(!output.status.success());
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(stderr.contains(name) && stderr.contains("corrupt gzip stream"), "{stderr}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Truncations and byte corruptions of both Compact RINEX fixtures: decompression returns Ok or
+/// Err without a panic; a truncated file is an error or gives a prefix of the whole text (the
+/// epochs before the cut); whatever decompresses parses (Ok or Err) without a panic.
+#[test]
+fn truncated_and_corrupted_compact_rinex_never_panics() {
+    const TRUNCATIONS: usize = 200;
+    const CORRUPTIONS: usize = 200;
+    /// What a corrupted byte becomes, three times in four (else any byte).
+    const NOISE: &[u8] = b"&> -019\n\x1aG";
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = move |n: usize| {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state % n as u64) as usize
+    };
+    for (files, compact) in FILES.iter().zip(COMPACT_OBS) {
+        let crx = text_of(&path(files.dir, compact));
+        let whole = crinex::decompress(&crx).unwrap();
+        let line_ends: Vec<usize> = crx.match_indices('\n').map(|(i, _)| i + 1).collect();
+        let (mut ok, mut err) = (0, 0);
+        for k in 0..TRUNCATIONS {
+            // Every other cut at the end of a line, where a shorter file may be whole.
+            let cut = if k % 2 == 0 { next(crx.len()) } else { line_ends[next(line_ends.len())] };
+            match crinex::decompress(&crx[..cut]) {
+                Ok(text) => {
+                    assert!(whole.starts_with(&text), "{compact}: cut at {cut} is not a prefix");
+                    ok += 1;
+                }
+                Err(e) => {
+                    assert!(e.line > 0 && e.line <= crx[..cut].lines().count().max(1), "{compact}: cut at {cut}: {e}");
+                    err += 1;
+                }
+            }
+        }
+        for _ in 0..CORRUPTIONS {
+            let mut bytes = crx.as_bytes().to_vec();
+            for _ in 0..1 + next(3) {
+                let at = next(bytes.len());
+                bytes[at] = if next(4) == 0 { next(256) as u8 } else { NOISE[next(NOISE.len())] };
+            }
+            let text = String::from_utf8_lossy(&bytes);
+            if let Ok(rinex) = crinex::decompress(&text) {
+                let _ = Observations::parse(&rinex);
+            }
+            let _ = Observations::parse(&text);
+        }
+        eprintln!("{compact}: {TRUNCATIONS} truncations: {ok} Ok (prefixes), {err} Err; {CORRUPTIONS} corruptions");
+        assert!(ok > 0 && err > 0, "{compact}: {ok} Ok, {err} Err");
+    }
 }
