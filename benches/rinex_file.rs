@@ -8,10 +8,18 @@
 //!   (`{"model":"clock_bias","dimension":3}`, cold start) to its `wire::Fix`, as
 //!   `riccati-pnt solve --rinex-obs … --rinex-nav …` does.
 //!
-//! Throughput is in epochs, so criterion reports epochs/s; µs per epoch is its inverse. The
-//! files are read into memory once, outside the timing.
+//! * `rinex_file/solve_crx_gz/nya1_2024124` — `solve` from the files as IGS publishes them:
+//!   the gzipped Compact RINEX observation file read from disk (page cache), gunzipped,
+//!   decompressed, parsed, reduced and solved;
+//! * `compact_rinex/decompress/nya1_2024124` — the Hatanaka decompression alone (bytes of
+//!   RINEX text out per second).
+//!
+//! Throughput is in epochs (bytes for `compact_rinex`), so criterion reports epochs/s; µs per
+//! epoch is its inverse. Except in `solve_crx_gz`, the files are read into memory once,
+//! outside the timing.
 
 use std::hint::black_box;
+use std::io::Read;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 
@@ -55,8 +63,36 @@ fn bench(c: &mut Criterion) {
             b.iter(|| black_box(solve(black_box(o), black_box(n))))
         });
     }
+    let (dir, _, nav_file) = STATIONS[0];
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/real").join(dir);
+    let crx_gz = root.join(COMPRESSED_NYA1);
+    let nav = read(dir, nav_file);
+    group.bench_function(BenchmarkId::new("solve_crx_gz", dir), |b| {
+        b.iter(|| {
+            let obs = Observations::from_path(black_box(&crx_gz)).expect("fixture reads");
+            let nav = Navigation::parse(black_box(&nav)).expect("fixture parses");
+            let epochs: Vec<wire::Epoch> =
+                gnss::reduce(&obs, &nav, &ReductionOptions::gps()).epochs.iter().map(|e| e.to_wire()).collect();
+            let config: wire::SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
+            let mut session = Session::new(config).unwrap();
+            black_box(epochs.iter().map(|e| session.process_batch(std::slice::from_ref(e)).unwrap().remove(0)).count())
+        })
+    });
+    group.finish();
+
+    let mut group = c.benchmark_group("compact_rinex");
+    let mut crx = String::new();
+    flate2::read::GzDecoder::new(std::fs::File::open(&crx_gz).unwrap()).read_to_string(&mut crx).unwrap();
+    let rinex_bytes = gnss::crinex::decompress(&crx).expect("fixture decompresses").len();
+    group.throughput(Throughput::Bytes(rinex_bytes as u64));
+    group.bench_function(BenchmarkId::new("decompress", dir), |b| {
+        b.iter(|| black_box(gnss::crinex::decompress(black_box(&crx)).unwrap().len()))
+    });
     group.finish();
 }
+
+/// NYA1's observation file as IGS distributes it: Compact RINEX, gzipped.
+const COMPRESSED_NYA1: &str = "NYA100NOR_S_20241240000_01H_30S_MO_first1h.crx.gz";
 
 criterion_group!(benches, bench);
 criterion_main!(benches);
