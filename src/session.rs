@@ -91,6 +91,26 @@ impl Reference {
     }
 }
 
+/// The EGM96 undulation at the last place it was computed: ~1 ms to compute, so reused while
+/// the fixes stay within [`observability::GEOID_RECOMPUTE_DISTANCE_M`] of that place.
+#[derive(Clone, Copy, Debug, Default)]
+struct GeoidCache {
+    at: Option<Vector3<f64>>,
+    undulation_m: f64,
+}
+
+impl GeoidCache {
+    /// N at `position` (ECEF) with geodetic coordinates `g`.
+    fn undulation(&mut self, position: &Vector3<f64>, g: &observability::Geodetic) -> Option<f64> {
+        let near = |at: &Vector3<f64>| (at - position).norm() < observability::GEOID_RECOMPUTE_DISTANCE_M;
+        if !self.at.as_ref().is_some_and(near) {
+            self.undulation_m = observability::geoid_undulation_m(g.latitude_deg, g.longitude_deg)?;
+            self.at = Some(*position);
+        }
+        Some(self.undulation_m)
+    }
+}
+
 /// Radius below which an ECEF reference point is refused: it would lie deep inside the Earth
 /// (the lowest surface is ~6351 km from the centre), which is what latitude/longitude/height
 /// or kilometres given as ECEF metres look like.
@@ -151,6 +171,8 @@ pub struct Session {
     reference: Option<Reference>,
     /// `output.nmea`.
     nmea: bool,
+    /// The geoid under the latest Earth-fixed fixes.
+    geoid: GeoidCache,
     uniqueness_every: u32,
     tolerance: UniquenessTolerance,
     counters: Counters,
@@ -286,6 +308,7 @@ impl Session {
         Ok(Self {
             reference,
             nmea,
+            geoid: GeoidCache::default(),
             clock_excitation: position::ClockExcitation::new(&config, window_s),
             frame: config.frame,
             uniqueness_every: config.diagnostics.uniqueness_every.unwrap_or(1),
@@ -367,7 +390,7 @@ impl Session {
                 let core = epoch.to_core::<2>().map_err(convert)?;
                 let (fix, refined) = o.process(&core).map_err(|e| model_error(index, e))?;
                 context.frame = Frame::Local;
-                let mut fix = self_fix(o, &core, fix, refined, context);
+                let mut fix = self_fix(o, &core, fix, refined, context, &mut self.geoid);
                 fix.diagnostics.excitation = self.clock_excitation.observe2(&core, o.first_stage().scale_m());
                 fix
             }
@@ -390,7 +413,7 @@ impl Session {
                 }
                 let (fix, refined) = o.process(&core).map_err(|e| model_error(index, e))?;
                 context.frame = self.frame;
-                let mut fix = self_fix(o, &core, fix, refined, context);
+                let mut fix = self_fix(o, &core, fix, refined, context, &mut self.geoid);
                 fix.diagnostics.excitation = self.clock_excitation.observe3(&core, o.first_stage().scale_m());
                 fix
             }
@@ -420,6 +443,7 @@ fn self_fix<const D: usize, const N: usize>(
     fix: crate::observer::ClockBiasFix<D>,
     refined: Option<RefinedFix<D>>,
     context: FixContext,
+    geoid: &mut GeoidCache,
 ) -> wire::Fix {
     let first = observer.first_stage();
     let cond = conditioning(first.engine().covariance(), first.last_process_weight());
@@ -434,9 +458,16 @@ fn self_fix<const D: usize, const N: usize>(
         let g = observability::ecef_to_geodetic(&p3);
         let r = observability::enu_rotation(&g);
         let local = SMatrix::<f64, D, D>::from_fn(|i, j| r[(i, j)]);
+        let undulation = geoid.undulation(&p3, &g);
         (
             Some(local),
-            Some(wire::Geodetic { latitude_deg: g.latitude_deg, longitude_deg: g.longitude_deg, height_m: g.height_m }),
+            Some(wire::Geodetic {
+                latitude_deg: g.latitude_deg,
+                longitude_deg: g.longitude_deg,
+                height_m: g.height_m,
+                geoid_undulation_m: undulation,
+                height_msl_m: undulation.map(|n| g.height_m - n),
+            }),
             context.reference.map(|reference| reference.error(&p3)),
         )
     } else {

@@ -673,6 +673,12 @@ pub struct Geodetic {
     pub longitude_deg: f64,
     /// Ellipsoidal height (m).
     pub height_m: f64,
+    /// EGM96 geoid undulation N at the fix (m of the geoid above the ellipsoid).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub geoid_undulation_m: Option<f64>,
+    /// Height above mean sea level (EGM96), `height_m − geoid_undulation_m` (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub height_msl_m: Option<f64>,
 }
 
 /// Offset of a fix from the session's reference point (`output.reference_position`), in

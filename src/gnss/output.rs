@@ -17,10 +17,10 @@
 //!   - Time is UTC ([`GpsTime::to_utc`]: the fix's `t` is GPS seconds since 1980-01-06,
 //!     less GPS − UTC, rounded to the centisecond before it is split, a leap second printed
 //!     as second 60); a `t` with no sensible calendar leaves the time and date fields empty.
-//!   - HDOP/PDOP/VDOP are the fix's own DOPs. There is no geoid model here: GGA's altitude
-//!     field carries the ellipsoidal height and the geoid separation is 0, so altitude +
-//!     separation is the ellipsoidal height, as GGA defines it (mean-sea-level heights are
-//!     30–100 m off it).
+//!   - HDOP/PDOP/VDOP are the fix's own DOPs. GGA's altitude is above mean sea level and its
+//!     geoid separation the EGM96 undulation (the fix's `geodetic.height_msl_m` and
+//!     `geoid_undulation_m`), so that altitude + separation is the ellipsoidal height, as GGA
+//!     defines it; a fix without them gives the ellipsoidal height and separation 0.
 //! - CSV: one header line ([`CSV_HEADER`]) then one row per fix.
 //! - GeoJSON (RFC 7946): a FeatureCollection with the track as one LineString and a Point
 //!   per fix, coordinates `[longitude, latitude, height]` (WGS-84).
@@ -112,19 +112,27 @@ fn is_estimate(fix: &wire::Fix) -> bool {
 }
 
 /// GGA: time, position, fix quality (1 autonomous GNSS, 6 estimated), satellites used, HDOP,
-/// altitude. `None` when the fix has no geodetic position (a local frame).
+/// altitude above mean sea level and geoid separation (EGM96). `None` when the fix has no
+/// geodetic position (a local frame).
 pub fn gga(fix: &wire::Fix) -> Option<String> {
     let g = fix.geodetic.as_ref()?;
     let (time, _) = utc_fields(fix.t);
     let hdop = dop_field(fix.diagnostics.dop.as_ref().and_then(|d| d.hdop));
+    // Altitude above mean sea level and the geoid separation, so that their sum is the
+    // ellipsoidal height; without a geoid, the ellipsoidal height and 0.
+    let (altitude, separation) = match (g.height_msl_m, g.geoid_undulation_m) {
+        (Some(msl), Some(n)) => (msl, n),
+        _ => (g.height_m, 0.0),
+    };
     let body = format!(
-        "{}GGA,{time},{},{},{},{:02},{hdop},{:.3},M,0.000,M,,",
+        "{}GGA,{time},{},{},{},{:02},{hdop},{:.3},M,{:.3},M,,",
         talker(fix),
         angle(g.latitude_deg, 2, 'N', 'S'),
         angle(g.longitude_deg, 3, 'E', 'W'),
         if is_estimate(fix) { 6 } else { 1 },
         fix.satellites_used.len().min(99),
-        g.height_m,
+        altitude,
+        separation,
     );
     Some(sentence(&body))
 }
@@ -223,8 +231,9 @@ pub fn nmea(fix: &wire::Fix, previous: Option<&wire::Fix>) -> String {
 
 /// The CSV header: time (GPS s), ECEF position (m), geodetic (deg, deg, m), clock bias (m)
 /// and drift (m/s), 1-σ of x, y, z, clock bias and drift, satellites used, PDOP, HDOP, and the
-/// east/north/up error to the session's reference point (m; empty without one).
-pub const CSV_HEADER: &str = "t,x,y,z,lat,lon,h,clock_bias,clock_drift,sigma_x,sigma_y,sigma_z,sigma_clock_bias,sigma_clock_drift,satellites_used,pdop,hdop,east,north,up";
+/// east/north/up error to the session's reference point (m; empty without one), and the
+/// height above mean sea level (EGM96, m).
+pub const CSV_HEADER: &str = "t,x,y,z,lat,lon,h,clock_bias,clock_drift,sigma_x,sigma_y,sigma_z,sigma_clock_bias,sigma_clock_drift,satellites_used,pdop,hdop,east,north,up,h_msl";
 
 /// One CSV row (no line terminator); absent values are empty fields.
 pub fn csv_row(fix: &wire::Fix) -> String {
@@ -235,7 +244,7 @@ pub fn csv_row(fix: &wire::Fix) -> String {
     let dop = fix.diagnostics.dop.as_ref();
     let enu = fix.enu_error.as_ref();
     format!(
-        "{:.3},{},{},{},{},{},{},{:.4},{},{},{},{},{:.4},{},{},{},{},{},{},{}",
+        "{:.3},{},{},{},{},{},{},{:.4},{},{},{},{},{:.4},{},{},{},{},{},{},{},{}",
         fix.t,
         p(0),
         p(1),
@@ -256,12 +265,14 @@ pub fn csv_row(fix: &wire::Fix) -> String {
         opt(enu.map(|e| e.east), 4),
         opt(enu.map(|e| e.north), 4),
         opt(enu.map(|e| e.up), 4),
+        opt(g.and_then(|g| g.height_msl_m), 4),
     )
 }
 
 /// The fixes as a GeoJSON FeatureCollection: the track (a LineString, when two or more fixes
 /// have a geodetic position) and one Point per fix with its time (GPS s and UTC ISO 8601),
-/// clock, σ, satellites used, DOPs, stage and east/north/up error. Fixes without a geodetic position are left out.
+/// clock, σ, satellites used, DOPs, stage, east/north/up error and height above mean sea
+/// level. Fixes without a geodetic position are left out.
 pub fn geojson(fixes: &[wire::Fix]) -> String {
     use serde_json::{Value, json};
     let located: Vec<(&wire::Fix, &wire::Geodetic)> =
@@ -291,6 +302,7 @@ pub fn geojson(fixes: &[wire::Fix]) -> String {
                 "hdop": dop.and_then(|d| d.hdop),
                 "stage": fix.stage,
                 "enu_error_m": fix.enu_error.as_ref().map(|e| [e.east, e.north, e.up]),
+                "height_msl_m": g.height_msl_m,
             },
         }));
     }
@@ -377,6 +389,16 @@ mod tests {
     }
 
     #[test]
+    fn gga_altitude_is_above_mean_sea_level_with_the_geoid_separation() {
+        let mut f = fix(1_398_729_600.0, 78.929_554_362, 11.865_294_876);
+        let g = f.geodetic.as_mut().unwrap();
+        (g.geoid_undulation_m, g.height_msl_m) = (Some(36.623), Some(83.991 - 36.623));
+        let gga = gga(&f).unwrap();
+        assert!(gga.contains(",1,04,0.76,47.368,M,36.623,M,,*"), "{gga}");
+        assert!(csv_row(&f).ends_with(",47.3680"), "{}", csv_row(&f));
+    }
+
+    #[test]
     fn gsa_numbers_satellites_the_nmea_way_twelve_to_a_sentence() {
         let mut f = fix(1_398_729_600.0, 78.9, 11.9);
         // 14 GPS satellites: two GSA sentences, 12 + 2; GGA counts all 14.
@@ -434,11 +456,11 @@ mod tests {
         let row = csv_row(&fixes[0]);
         assert_eq!(row.split(',').count(), CSV_HEADER.split(',').count());
         assert!(row.starts_with("1398729600.000,1202433.9000,252632.0000,6237772.3000,78.900000000,"), "{row}");
-        assert!(row.ends_with(",4,1.673,0.764,,,"), "{row}");
+        assert!(row.ends_with(",4,1.673,0.764,,,,"), "{row}");
         let mut with_reference = fixes[0].clone();
         with_reference.enu_error =
             Some(wire::EnuError { east: 0.5, north: -1.25, up: 2.0, horizontal: 1.346, distance: 2.41 });
-        assert!(csv_row(&with_reference).ends_with(",0.764,0.5000,-1.2500,2.0000"));
+        assert!(csv_row(&with_reference).ends_with(",0.764,0.5000,-1.2500,2.0000,"));
         let v: serde_json::Value = serde_json::from_str(&geojson(&fixes)).unwrap();
         assert_eq!(v["type"], "FeatureCollection");
         assert_eq!(v["features"][0]["geometry"]["type"], "LineString");

@@ -1,6 +1,6 @@
 //! WGS-84 geodesy: ECEF ⇄ geodetic coordinates, the local east-north-up
-//! frame, and elevation/azimuth of a satellite, for reporting fixes and
-//! HDOP/VDOP in an Earth frame.
+//! frame, elevation/azimuth of a satellite, and the EGM96 geoid (heights above
+//! mean sea level), for reporting fixes and HDOP/VDOP in an Earth frame.
 //!
 //! Owns the WGS-84 constants and the conversions. Pure math; non-finite input
 //! gives non-finite output, never a panic.
@@ -77,6 +77,24 @@ pub fn ecef_to_geodetic(ecef: &Vector3<f64>) -> Geodetic {
     Geodetic { latitude_deg: phi.to_degrees().copysign(ecef.z), longitude_deg: longitude.to_degrees(), height_m }
 }
 
+/// The EGM96 geoid undulation `N` at a point (metres of the geoid above the WGS-84
+/// ellipsoid): the height above mean sea level is `h − N`. Spherical-harmonic synthesis to
+/// degree and order 360 from NGA's EGM96 coefficients (the `egm96` crate, coefficients
+/// embedded, no grid): within a few millimetres of NGA's published check values (tests), ~1 ms
+/// per call, so callers cache it (the session recomputes after
+/// [`GEOID_RECOMPUTE_DISTANCE_M`] of movement). `None` for non-finite input.
+pub fn geoid_undulation_m(latitude_deg: f64, longitude_deg: f64) -> Option<f64> {
+    if !(latitude_deg.is_finite() && longitude_deg.is_finite()) {
+        return None;
+    }
+    let n = egm96::egm96_compute_altitude_offset(latitude_deg.clamp(-90.0, 90.0), longitude_deg);
+    n.is_finite().then_some(n)
+}
+
+/// Horizontal movement after which a cached geoid undulation is recomputed (m): EGM96 slopes
+/// stay below ~2e-4 (0.2 m/km) almost everywhere, so the cache errs by ≲ 0.1 m.
+pub const GEOID_RECOMPUTE_DISTANCE_M: f64 = 500.0;
+
 /// Geodetic to ECEF, metres.
 pub fn geodetic_to_ecef(g: &Geodetic) -> Vector3<f64> {
     let (sin_phi, cos_phi) = g.latitude_deg.to_radians().sin_cos();
@@ -152,6 +170,30 @@ mod tests {
     /// Distance between two geodetic points, metres, via ECEF.
     fn distance_m(a: &Geodetic, b: &Geodetic) -> f64 {
         (geodetic_to_ecef(a) - geodetic_to_ecef(b)).norm()
+    }
+
+    #[test]
+    fn geoid_matches_ngas_published_check_values() {
+        // NGA's EGM96 test points for its interpolation program F477 (file outintpt.dat):
+        // latitude, longitude (degrees east), undulation (m).
+        let checks = [
+            (38.628_155, 269.779_155, -31.628),
+            (-14.621_217, 305.021_114, -2.969),
+            (46.874_319, 102.448_729, -43.575),
+            (-23.617_446, 133.874_712, 15.871),
+            (38.625_473, 359.999_500, 50.066),
+            (-0.466_744, 0.002_300, 17.329),
+        ];
+        for (lat, lon, expected) in checks {
+            let n = geoid_undulation_m(lat, lon).unwrap();
+            assert!((n - expected).abs() < 0.01, "({lat}, {lon}): {n} m, NGA {expected} m");
+            // Longitude in (−180, 180] gives the same.
+            let wrapped = geoid_undulation_m(lat, if lon > 180.0 { lon - 360.0 } else { lon }).unwrap();
+            assert!((wrapped - n).abs() < 1e-9);
+        }
+        assert_eq!(geoid_undulation_m(f64::NAN, 0.0), None);
+        assert_eq!(geoid_undulation_m(0.0, f64::INFINITY), None);
+        assert!(geoid_undulation_m(90.0, 0.0).is_some() && geoid_undulation_m(-95.0, 0.0).is_some());
     }
 
     #[test]

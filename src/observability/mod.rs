@@ -19,6 +19,7 @@ pub mod uniqueness;
 
 pub use dop::{Dop, dop};
 pub use geodesy::{
-    Geodetic, WGS84_A_M, WGS84_F, ecef_to_enu, ecef_to_geodetic, elevation_azimuth_deg, enu_rotation, geodetic_to_ecef,
+    GEOID_RECOMPUTE_DISTANCE_M, Geodetic, WGS84_A_M, WGS84_F, ecef_to_enu, ecef_to_geodetic, elevation_azimuth_deg,
+    enu_rotation, geodetic_to_ecef, geoid_undulation_m,
 };
 pub use uniqueness::{UniquenessReport, UniquenessTolerance, Verdict, uniqueness};

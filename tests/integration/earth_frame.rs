@@ -141,7 +141,13 @@ fn check_sentences(fix: &Fix, previous: Option<&Fix>) {
     assert_eq!(gga[6], "1");
     assert_eq!(gga[7].parse::<usize>().unwrap(), fix.satellites_used.len());
     assert_eq!(gga[8], format!("{:.2}", dop.hdop.unwrap()));
-    assert!((gga[9].parse::<f64>().unwrap() - g.height_m).abs() < 1e-3);
+    // Altitude above mean sea level plus geoid separation is the ellipsoidal height; the
+    // session's cached EGM96 undulation is the one at this fix to 0.1 m.
+    let (altitude, separation) = (gga[9].parse::<f64>().unwrap(), gga[11].parse::<f64>().unwrap());
+    assert!((altitude + separation - g.height_m).abs() < 2e-3, "{gga:?}");
+    let n = riccati_pnt::observability::geoid_undulation_m(g.latitude_deg, g.longitude_deg).unwrap();
+    assert!((separation - n).abs() < 0.1, "separation {separation} m, EGM96 here {n} m");
+    assert_eq!(g.geoid_undulation_m.map(|u| format!("{u:.3}")), Some(gga[11].to_string()));
 
     let rmc = fields(&sentences[1]);
     assert_eq!((rmc[0], rmc[2], rmc[1]), ("GPRMC", "A", gga[1]));
