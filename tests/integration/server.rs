@@ -334,10 +334,11 @@ async fn real_station_posted_as_ndjson_like_curl() {
     let reference: Value =
         serde_json::from_str(&std::fs::read_to_string(fixture("real/nya1_2024124/reference.json")).unwrap()).unwrap();
     let truth: Vec<f64> = serde_json::from_value(reference["reference_position_ecef_m"].clone()).unwrap();
-    // The Earth-frame outputs on: east/north/up error to the station's reference, NMEA.
-    let mut session: Value =
-        serde_json::from_str(&std::fs::read_to_string(fixture("sessions/gnss-static.json")).unwrap()).unwrap();
-    session["output"] = json!({"reference_position": truth, "nmea": true});
+    // The Earth-frame outputs on (docs/service.md's session): east/north/up error to the
+    // station's reference, NMEA.
+    let session: Value =
+        serde_json::from_str(&std::fs::read_to_string(fixture("sessions/gnss-nya1-outputs.json")).unwrap()).unwrap();
+    assert_eq!(session["output"]["reference_position"], json!(truth));
     let (status, created) = server.post_json("/v1/sessions", None, &session.to_string()).await;
     assert_eq!(status, StatusCode::CREATED, "{created}");
     let (id, token) = (created["id"].as_str().unwrap(), created["token"].as_str().unwrap());
