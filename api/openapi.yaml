@@ -704,10 +704,14 @@ components:
         enu_error: {$ref: '#/components/schemas/EnuError'}
         nmea:
           description: >-
-            NMEA 0183 sentences of this fix (output.nmea): GGA, RMC, then one GSA per system, each
-            `$…*hh` without its CR LF. Talker GP for GPS-only fixes, GN otherwise; HDOP/PDOP/VDOP
-            are the fix's own; GGA's altitude is the ellipsoidal height (geoid separation 0);
-            RMC's speed and course come from the previous fix (empty on the first).
+            NMEA 0183 4.10 sentences of this fix (output.nmea): GGA, RMC, then GSA, one per system
+            and per 12 satellites (with the system id; NMEA satellite numbers), each `$…*hh`
+            without its CR LF. Talker GP/GL/GA/GB when every satellite used is of one system, GN
+            otherwise; HDOP/PDOP/VDOP are the fix's own; GGA's altitude is above mean sea level
+            with the EGM96 geoid separation (geodetic.height_msl_m, geoid_undulation_m); a fix on
+            fewer than 4 satellites is flagged as an estimate (GGA quality 6, RMC status V mode
+            E, GSA mode 1); time is UTC, a leap second as second 60; RMC's speed and course come
+            from the previous fix (empty on the first).
           type: array
           items: {type: string, pattern: '^\$[A-Z]{5},[^*]*\*[0-9A-F]{2}$'}
         diagnostics: {$ref: '#/components/schemas/Diagnostics'}

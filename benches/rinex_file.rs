@@ -40,11 +40,19 @@ fn read(dir: &str, file: &str) -> String {
 fn reduce(obs: &str, nav: &str) -> Vec<wire::Epoch> {
     let obs = Observations::parse(obs).expect("fixture parses");
     let nav = Navigation::parse(nav).expect("fixture parses");
-    gnss::reduce(&obs, &nav, &ReductionOptions::gps()).epochs.iter().map(|e| e.to_wire()).collect()
+    reduce_parsed(&obs, &nav)
+}
+
+fn reduce_parsed(obs: &Observations, nav: &Navigation) -> Vec<wire::Epoch> {
+    gnss::reduce(obs, nav, &ReductionOptions::gps()).epochs.iter().map(|e| e.to_wire()).collect()
 }
 
 fn solve(obs: &str, nav: &str) -> Vec<wire::Fix> {
-    let epochs = reduce(obs, nav);
+    solve_epochs(&reduce(obs, nav))
+}
+
+/// Every epoch through the default session, one at a time, as `solve` does.
+fn solve_epochs(epochs: &[wire::Epoch]) -> Vec<wire::Fix> {
     let config: wire::SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
     let mut session = Session::new(config).unwrap();
     epochs.iter().map(|e| session.process_batch(std::slice::from_ref(e)).unwrap().remove(0)).collect()
@@ -67,15 +75,13 @@ fn bench(c: &mut Criterion) {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/real").join(dir);
     let crx_gz = root.join(COMPRESSED_NYA1);
     let nav = read(dir, nav_file);
+    let epochs = reduce(&read(dir, STATIONS[0].1), &nav).len();
+    group.throughput(Throughput::Elements(epochs as u64));
     group.bench_function(BenchmarkId::new("solve_crx_gz", dir), |b| {
         b.iter(|| {
             let obs = Observations::from_path(black_box(&crx_gz)).expect("fixture reads");
             let nav = Navigation::parse(black_box(&nav)).expect("fixture parses");
-            let epochs: Vec<wire::Epoch> =
-                gnss::reduce(&obs, &nav, &ReductionOptions::gps()).epochs.iter().map(|e| e.to_wire()).collect();
-            let config: wire::SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
-            let mut session = Session::new(config).unwrap();
-            black_box(epochs.iter().map(|e| session.process_batch(std::slice::from_ref(e)).unwrap().remove(0)).count())
+            black_box(solve_epochs(&reduce_parsed(&obs, &nav)).len())
         })
     });
     group.finish();

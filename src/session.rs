@@ -147,8 +147,12 @@ fn output_settings(config: &SessionConfig) -> Result<(Option<Reference>, bool), 
             {
                 return Err(FieldError::new(
                     "output.reference_position",
-                    "must be ECEF metres, 6000 to 50 000 km from the Earth's centre (not latitude/longitude, \
-                     not kilometres or millimetres)",
+                    format!(
+                        "must be ECEF metres, {:.0} to {:.0} km from the Earth's centre (not latitude/longitude, \
+                         not kilometres or millimetres)",
+                        MIN_REFERENCE_RADIUS_M / 1e3,
+                        MAX_REFERENCE_RADIUS_M / 1e3
+                    ),
                 ));
             }
             Some(Reference { ecef, enu: observability::enu_rotation(&observability::ecef_to_geodetic(&ecef)) })
@@ -351,7 +355,10 @@ impl Session {
         for (index, epoch) in epochs.iter().enumerate() {
             match work.process_one(epoch, index) {
                 Ok(mut fix) => {
-                    if work.nmea && fix.geodetic.is_some() {
+                    // Every fix has a geodetic position when `nmea` is on (`output_settings` and
+                    // the frame-auto refusal see to it).
+                    debug_assert!(!work.nmea || fix.geodetic.is_some());
+                    if work.nmea {
                         let previous = fixes.last().or(work.last_fix.as_ref());
                         fix.nmea = Some(crate::gnss::output::nmea_sentences(&fix, previous));
                     }
@@ -404,9 +411,12 @@ impl Session {
                             code: "invalid_value",
                             error: FieldError::new(
                                 format!("epochs[{index}].satellites"),
-                                "sources within 10 000 km of the origin make the frame local, but the session's \
-                                 output (reference_position, nmea) needs an Earth-fixed one: create the session \
-                                 with frame ecef and ECEF sources, or without output",
+                                format!(
+                                    "sources within {:.0} km of the origin make the frame local, but the \
+                                     session's output (reference_position, nmea) needs an Earth-fixed one: create \
+                                     the session with frame ecef and ECEF sources, or without output",
+                                    AUTO_ECEF_MIN_SOURCE_RADIUS_M / 1e3
+                                ),
                             ),
                         });
                     }

@@ -428,7 +428,7 @@ pub struct Refinement {
 
 /// What a fix carries besides the estimate (`"output"` of a session). Both settings need an
 /// Earth-fixed frame: the clock-bias model in 3-D with `frame` `ecef` or `auto` (under `auto`
-/// an epoch whose sources make the frame local is refused, naming its satellites).
+/// an epoch whose sources make the frame local is refused, at `epochs[i].satellites`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct Output {
@@ -733,8 +733,8 @@ pub struct Fix {
     /// East/north/up offset from the session's reference point (`output.reference_position`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub enu_error: Option<EnuError>,
-    /// NMEA 0183 sentences of this fix, GGA, RMC then GSA (one per system), each
-    /// `$…*hh` without its CR LF (`output.nmea`).
+    /// NMEA 0183 sentences of this fix, GGA, RMC then GSA (one per system and per 12
+    /// satellites), each `$…*hh` without its CR LF (`output.nmea`; `gnss::output`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nmea: Option<Vec<String>>,
     /// Diagnostics.

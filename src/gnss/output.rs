@@ -526,7 +526,11 @@ impl FixWriter {
     pub fn push(&mut self, fix: wire::Fix) -> String {
         let text = match self.format {
             Format::Json => serde_json::to_string(&fix).map(|s| s + "\n").unwrap_or_default(),
-            Format::Nmea => nmea(&fix, self.previous.as_ref()),
+            // The session's own sentences when it made them (`output.nmea`), else from here.
+            Format::Nmea => match &fix.nmea {
+                Some(sentences) => sentences.iter().map(|s| format!("{s}\r\n")).collect(),
+                None => nmea(&fix, self.previous.as_ref()),
+            },
             Format::Csv => csv_row(&fix) + "\n",
             Format::GeoJson => {
                 self.collected.push(fix.clone());

@@ -91,7 +91,7 @@ pub fn geoid_undulation_m(latitude_deg: f64, longitude_deg: f64) -> Option<f64> 
     n.is_finite().then_some(n)
 }
 
-/// Horizontal movement after which a cached geoid undulation is recomputed (m): EGM96 slopes
+/// Movement (ECEF distance) after which a cached geoid undulation is recomputed (m): EGM96 slopes
 /// stay below ~2e-4 (0.2 m/km) almost everywhere, so the cache errs by ≲ 0.1 m.
 pub const GEOID_RECOMPUTE_DISTANCE_M: f64 = 500.0;
 

@@ -187,7 +187,8 @@ struct PaperBookkeeping {
 ///   even at a start where `x̂ = c` and `b̂ = 0`.
 ///
 /// `Clone` is written out so that `clone_from` reuses the scratch and bookkeeping buffers: the
-/// supervised estimator snapshots the first stage every epoch without allocating.
+/// supervised estimator snapshots the first stage every epoch without allocating within a
+/// batch (a session copies the whole estimator once per batch, for atomicity).
 #[derive(Debug)]
 pub struct ClockBiasObserver<const D: usize, const N: usize> {
     engine: RiccatiEngine<N>,
@@ -235,7 +236,8 @@ impl<const D: usize, const N: usize> Clone for ClockBiasObserver<D, N> {
         self.reference = *reference;
         self.scale_m = *scale_m;
         self.last_t_s = *last_t_s;
-        self.paper.ids.clone_from(&paper.ids);
+        let PaperBookkeeping { ids } = paper;
+        self.paper.ids.clone_from(ids);
         self.rows.clone_from(rows);
         self.outputs.clone_from(outputs);
         self.last_v = *last_v;

@@ -11,7 +11,8 @@ pub struct SupervisedClockBias<const D: usize, const N: usize> {
     first: ClockBiasObserver<D, N>,
     second: Option<LocalFilter<D, N>>,
     /// The first stage as it was before the current epoch (with a second stage only), kept
-    /// from epoch to epoch so that taking it costs no allocation once warm.
+    /// from epoch to epoch so that taking it costs no allocation once warm (within a batch:
+    /// the session's per-batch copy clones it too).
     before: Option<ClockBiasObserver<D, N>>,
 }
 

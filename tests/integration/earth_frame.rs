@@ -191,10 +191,7 @@ fn nmea_on_every_fix_of_a_real_station_whatever_the_batching() {
     }
     assert_eq!(pieces, whole);
     // The same sentences as the command line's `--format nmea`.
-    let dir = std::env::temp_dir().join(format!("riccati-pnt-nmea-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let session_path = dir.join("session.json");
-    std::fs::write(&session_path, r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
+    let session_path = fixture("sessions/gnss-default.json");
     let epochs_path = fixture("real/nya1_2024124/epochs.jsonl");
     let out = run_binary(
         &["solve", "--session", session_path.to_str().unwrap(), "--format", "nmea", epochs_path.to_str().unwrap()],
@@ -203,17 +200,13 @@ fn nmea_on_every_fix_of_a_real_station_whatever_the_batching() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let from_fields: String = whole.iter().flat_map(|f| f.nmea.as_ref().unwrap()).map(|s| format!("{s}\r\n")).collect();
     assert_eq!(String::from_utf8(out.stdout).unwrap(), from_fields);
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 /// `solve --reference-position` adds the east/north/up columns to the CSV.
 #[test]
 fn solve_reference_position_fills_the_csv_east_north_up_columns() {
     let reference = reference_position("nya1_2024124");
-    let dir = std::env::temp_dir().join(format!("riccati-pnt-enu-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let session_path = dir.join("session.json");
-    std::fs::write(&session_path, r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
+    let session_path = fixture("sessions/gnss-default.json");
     let epochs_path = fixture("real/nya1_2024124/epochs.jsonl");
     let reference_arg = format!("{},{},{}", reference[0], reference[1], reference[2]);
     let args = [
@@ -246,5 +239,4 @@ fn solve_reference_position_fills_the_csv_east_north_up_columns() {
     let out = run_binary(&["solve", "--session", session_path.to_str().unwrap(), "--reference-position", "1,2,3"], b"");
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("output.reference_position"));
-    std::fs::remove_dir_all(&dir).ok();
 }

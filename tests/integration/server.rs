@@ -331,9 +331,8 @@ async fn websocket_subscribers_see_every_fix_and_can_post_batches() {
 #[tokio::test(flavor = "multi_thread")]
 async fn real_station_posted_as_ndjson_like_curl() {
     let server = Server::default().await;
-    let reference: Value =
-        serde_json::from_str(&std::fs::read_to_string(fixture("real/nya1_2024124/reference.json")).unwrap()).unwrap();
-    let truth: Vec<f64> = serde_json::from_value(reference["reference_position_ecef_m"].clone()).unwrap();
+    let reference = crate::support::reference_position("nya1_2024124");
+    let truth = reference.to_vec();
     // The Earth-frame outputs on (docs/service.md's session): east/north/up error to the
     // station's reference, NMEA.
     let session: Value =
@@ -357,7 +356,6 @@ async fn real_station_posted_as_ndjson_like_curl() {
     assert_eq!(fixes.len(), 120);
     let error = distance(&fixes.last().unwrap().position, &truth);
     assert!(error < 10.0, "NYA1 final fix {error} m from the reference");
-    let reference: [f64; 3] = truth.clone().try_into().unwrap();
     for (k, fix) in fixes.iter().enumerate() {
         let enu = fix.enu_error.as_ref().expect("enu_error on every fix");
         let expected = crate::support::enu_offset(&reference, &fix.position);

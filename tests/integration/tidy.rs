@@ -41,7 +41,7 @@ fn offending(dirs: &[&str], forbidden: &[&str]) -> Vec<String> {
     let mut out = Vec::new();
     for dir in dirs {
         let root = src().join(dir);
-        let files = if root.is_dir() { rust_files(&root) } else { vec![root.with_extension("rs")] };
+        let files = if root.is_dir() { rust_files(&root) } else { vec![root] };
         for file in files {
             for (n, line) in code_lines(&file) {
                 if forbidden.iter().any(|f| line.contains(f)) {
