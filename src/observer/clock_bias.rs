@@ -192,7 +192,9 @@ struct PaperBookkeeping {
 #[derive(Debug)]
 pub struct ClockBiasObserver<const D: usize, const N: usize> {
     engine: RiccatiEngine<N>,
-    parameterisation: Parameterisation,
+    /// Shared, never changed after construction: copies of the observer (the supervised
+    /// estimator's snapshot, a session's per-batch copy) and each epoch share it.
+    parameterisation: std::sync::Arc<Parameterisation>,
     /// Origin `o` of the working coordinates (absolute).
     origin: SVector<f64, D>,
     /// Reference point `c`, relative to the origin.
@@ -213,7 +215,7 @@ impl<const D: usize, const N: usize> Clone for ClockBiasObserver<D, N> {
             self;
         Self {
             engine: engine.clone(),
-            parameterisation: parameterisation.clone(),
+            parameterisation: std::sync::Arc::clone(parameterisation),
             origin: *origin,
             reference: *reference,
             scale_m: *scale_m,
@@ -231,7 +233,7 @@ impl<const D: usize, const N: usize> Clone for ClockBiasObserver<D, N> {
         let Self { engine, parameterisation, origin, reference, scale_m, last_t_s, paper, rows, outputs, last_v } =
             source;
         self.engine.clone_from(engine);
-        self.parameterisation.clone_from(parameterisation);
+        self.parameterisation = std::sync::Arc::clone(parameterisation);
         self.origin = *origin;
         self.reference = *reference;
         self.scale_m = *scale_m;
@@ -281,7 +283,7 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         let engine = RiccatiEngine::new(x0, p0, k)?;
         Ok(Self {
             engine,
-            parameterisation,
+            parameterisation: std::sync::Arc::new(parameterisation),
             origin,
             reference,
             scale_m: None,
@@ -369,7 +371,7 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
                 return Err(ModelError::DuplicateSatellite { index, first, id: sat.id.clone() });
             }
         }
-        if let Parameterisation::Paper(t) = &self.parameterisation {
+        if let Parameterisation::Paper(t) = &*self.parameterisation {
             let l = epoch.satellites.len();
             if let Some(alpha) = &t.alpha {
                 if alpha.len() != l {
@@ -404,9 +406,10 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             self.first_epoch(epoch)?;
         }
         let dt_s = self.last_t_s.map(|t| epoch.t_s - t).unwrap_or(0.0);
-        match self.parameterisation.clone() {
-            Parameterisation::Paper(t) => self.paper_epoch(epoch, &t, dt_s)?,
-            Parameterisation::Physical(t) => self.physical_epoch(epoch, &t, dt_s, first)?,
+        let parameterisation = std::sync::Arc::clone(&self.parameterisation);
+        match &*parameterisation {
+            Parameterisation::Paper(t) => self.paper_epoch(epoch, t, dt_s)?,
+            Parameterisation::Physical(t) => self.physical_epoch(epoch, t, dt_s, first)?,
         }
         self.last_t_s = Some(epoch.t_s);
         Ok(self.fix(epoch, &prior_position, prior_bias))
@@ -416,7 +419,7 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
     fn first_epoch(&mut self, epoch: &Epoch<D>) -> Result<(), ModelError> {
         let position = self.position();
         let bias = self.clock_bias_m();
-        match &self.parameterisation {
+        match &*self.parameterisation {
             Parameterisation::Paper(_) => {
                 self.scale_m = Some(1.0);
                 let c = self.paper_reference(epoch);
@@ -441,7 +444,7 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
     /// `c = Σ αᵢ zᵢ` (paper form).
     fn paper_reference(&self, epoch: &Epoch<D>) -> SVector<f64, D> {
         let l = epoch.satellites.len() as f64;
-        let alpha = match &self.parameterisation {
+        let alpha = match &*self.parameterisation {
             Parameterisation::Paper(PaperTuning { alpha: Some(a), .. }) => Some(a),
             _ => None,
         };

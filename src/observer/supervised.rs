@@ -9,11 +9,10 @@ use super::refine::{FirstStage, LocalFilter, RefineTuning, RefinedFix};
 #[derive(Clone, Debug)]
 pub struct SupervisedClockBias<const D: usize, const N: usize> {
     first: ClockBiasObserver<D, N>,
-    second: Option<LocalFilter<D, N>>,
-    /// The first stage as it was before the current epoch (with a second stage only), kept
-    /// from epoch to epoch so that taking it costs no allocation once warm (within a batch:
-    /// the session's per-batch copy clones it too).
-    before: Option<ClockBiasObserver<D, N>>,
+    /// The second stage, with the first stage as it was before the current epoch: kept from
+    /// epoch to epoch so that taking it costs no allocation once warm (within a batch: the
+    /// session's per-batch copy clones it too).
+    second: Option<(LocalFilter<D, N>, ClockBiasObserver<D, N>)>,
 }
 
 impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
@@ -24,8 +23,8 @@ impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
         refine: Option<RefineTuning>,
     ) -> Result<Self, ModelError> {
         let first = ClockBiasObserver::new(initial, parameterisation)?;
-        let before = refine.is_some().then(|| first.clone());
-        Ok(Self { first, second: refine.map(LocalFilter::new), before })
+        let second = refine.map(|tuning| (LocalFilter::new(tuning), first.clone()));
+        Ok(Self { first, second })
     }
 
     /// The first stage.
@@ -35,7 +34,7 @@ impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
 
     /// The second stage, if configured.
     pub fn second_stage(&self) -> Option<&LocalFilter<D, N>> {
-        self.second.as_ref()
+        self.second.as_ref().map(|(second, _)| second)
     }
 
     /// One epoch through both stages. The first stage's fix always; the second's when it is
@@ -44,11 +43,11 @@ impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
     /// When the second stage excludes faulty satellites, the first stage's epoch is redone
     /// without them, so a fault drags neither stage.
     pub fn process(&mut self, epoch: &Epoch<D>) -> Result<(ClockBiasFix<D>, Option<RefinedFix<D>>), ModelError> {
-        if let Some(before) = self.before.as_mut() {
+        if let Some((_, before)) = self.second.as_mut() {
             before.clone_from(&self.first);
         }
         let fix = self.first.process(epoch)?;
-        let Some(second) = self.second.as_mut() else { return Ok((fix, None)) };
+        let Some((second, before)) = self.second.as_mut() else { return Ok((fix, None)) };
         let count = fix.satellites.len().max(1) as f64;
         let mean = fix.satellites.iter().map(|s| s.residual_m).sum::<f64>() / count;
         let residual_spread_m =
@@ -60,7 +59,7 @@ impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
             residual_spread_m,
         };
         let refined = second.process(epoch, &first)?;
-        if let (Some(r), Some(before)) = (&refined, self.before.as_ref())
+        if let Some(r) = &refined
             && !r.excluded.is_empty()
         {
             let mut kept = epoch.clone();
