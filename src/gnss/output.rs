@@ -139,7 +139,9 @@ pub fn gga(fix: &wire::Fix) -> Option<String> {
 
 /// Speed over ground (knots) and course (degrees true) from the previous fix to this one,
 /// both geodetic; `None` without a previous fix or with a non-positive interval.
-fn speed_and_course(previous: Option<&wire::Fix>, fix: &wire::Fix) -> Option<(f64, f64)> {
+/// The course is `None` when the horizontal movement is within the two fixes' combined 1-σ
+/// (a direction of noise is no course).
+fn speed_and_course(previous: Option<&wire::Fix>, fix: &wire::Fix) -> Option<(f64, Option<f64>)> {
     let previous = previous?;
     let dt = fix.t - previous.t;
     let g = fix.geodetic.as_ref()?;
@@ -154,19 +156,22 @@ fn speed_and_course(previous: Option<&wire::Fix>, fix: &wire::Fix) -> Option<(f6
         height_m: g.height_m,
     };
     let enu = crate::observability::enu_rotation(&geodetic) * (here - there);
-    let speed_knots = enu.x.hypot(enu.y) / dt / METRES_PER_SECOND_PER_KNOT;
+    let moved = enu.x.hypot(enu.y);
+    let noise = fix.sigma.position.iter().chain(&previous.sigma.position).map(|s| s * s).sum::<f64>().sqrt();
     let course = enu.x.atan2(enu.y).to_degrees().rem_euclid(360.0);
-    Some((speed_knots, if course >= 359.95 { 0.0 } else { course }))
+    let course = (moved > noise).then_some(if course >= 359.95 { 0.0 } else { course });
+    Some((moved / dt / METRES_PER_SECOND_PER_KNOT, course))
 }
 
 /// RMC: time, status (A valid, V for an estimate), position, speed and course over ground
-/// (from `previous`, blank without it), UTC date, no magnetic variation, mode (A autonomous,
+/// (from `previous`, blank without it; the course blank too when the movement is within the
+/// fixes' noise), UTC date, no magnetic variation, mode (A autonomous,
 /// E estimated), navigational status V (not provided).
 pub fn rmc(fix: &wire::Fix, previous: Option<&wire::Fix>) -> Option<String> {
     let g = fix.geodetic.as_ref()?;
     let (time, date) = utc_fields(fix.t);
     let (speed, course) = match speed_and_course(previous, fix) {
-        Some((s, c)) => (format!("{s:.3}"), format!("{c:.1}")),
+        Some((s, c)) => (format!("{s:.3}"), c.map(|c| format!("{c:.1}")).unwrap_or_default()),
         None => (String::new(), String::new()),
     };
     let (status, mode) = if is_estimate(fix) { ('V', 'E') } else { ('A', 'A') };
@@ -376,6 +381,12 @@ mod tests {
         }
         let rmc = super::rmc(&second, Some(&first)).unwrap();
         assert!(rmc.contains(",0.972,0.0,020405,"), "{rmc}");
+        // Half a metre in 30 s, within the fixes' σ (1.9 m combined): a speed, no course.
+        let mut still = fix(796_435_230.0, 35.160_874_654, 139.613_828_298);
+        for (k, p) in still.position.iter_mut().enumerate() {
+            *p += 0.5 * north[k];
+        }
+        assert!(super::rmc(&still, Some(&first)).unwrap().contains(",0.032,,020405,"));
     }
 
     #[test]
