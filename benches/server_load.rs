@@ -5,6 +5,8 @@
 //!   1000-epoch batch (JSON), static GNSS receiver, 7–9 satellites, uniqueness test every 10th
 //!   epoch: decode, per-session queue, observer on the blocking pool, fixes serialised once,
 //!   reply. Throughput in epochs/s.
+//! * `post_outputs/1000` — `post/1000` with the Earth-frame outputs on (`"output":
+//!   {"reference_position": …, "nmea": true}`): what east/north/up and NMEA cost per fix.
 //! * `post_parallel/2x10` — two sessions posting 10-epoch batches at once (both cores).
 //! * `stream/1000` — one WebSocket subscriber: from the start of a 1000-epoch POST until the
 //!   subscriber has received all 1000 `fix` messages. Throughput in fixes/s end to end.
@@ -37,6 +39,8 @@ struct Bench {
     http: reqwest::Client,
     base: String,
     pool: Vec<Epoch>,
+    /// The simulated receiver's position (ECEF, m).
+    truth: Vec<f64>,
 }
 
 /// A session and where its next epoch comes from.
@@ -54,14 +58,24 @@ impl Bench {
         let base = format!("http://{}", running.local_addr());
         let cfg =
             ScenarioConfig { duration_s: (POOL - 1) as f64, ..ScenarioConfig::default_for("gps-static").unwrap() };
-        let pool = generate_3d("gps-static", &cfg).unwrap().iter().map(|e| Epoch::from_core(&e.epoch, None)).collect();
-        Self { runtime, running, http: reqwest::Client::new(), base, pool }
+        let run = generate_3d("gps-static", &cfg).unwrap();
+        let pool = run.iter().map(|e| Epoch::from_core(&e.epoch, None)).collect();
+        let truth = run[0].truth.position.as_slice().to_vec();
+        Self { runtime, running, http: reqwest::Client::new(), base, pool, truth }
     }
 
     async fn create(&self) -> Feed {
-        let session = json!({"model": "clock_bias", "dimension": 3, "frame": "ecef",
+        self.create_with(None).await
+    }
+
+    /// A session, with `output` if given.
+    async fn create_with(&self, output: Option<Value>) -> Feed {
+        let mut session = json!({"model": "clock_bias", "dimension": 3, "frame": "ecef",
             "tuning": {"range_sigma_m": 1.0, "position_random_walk_m2_per_s": 0.0},
             "diagnostics": {"uniqueness_every": 10}});
+        if let Some(output) = output {
+            session["output"] = output;
+        }
         let request = self.http.post(format!("{}/v1/sessions", self.base)).json(&session);
         let reply: Value = tokio::time::timeout(STEP, async { request.send().await?.json().await })
             .await
@@ -99,10 +113,10 @@ impl Bench {
         tokio::time::timeout(STEP, response.bytes()).await.expect("reply in time").expect("reply read").len()
     }
 
-    /// Time `iters` posts of `n`-epoch batches on one session.
-    fn posts(&self, iters: u64, n: usize) -> Duration {
+    /// Time `iters` posts of `n`-epoch batches on one session (with `output`, if given).
+    fn posts(&self, iters: u64, n: usize, output: Option<Value>) -> Duration {
         self.runtime.block_on(async {
-            let mut feed = self.create().await;
+            let mut feed = self.create_with(output).await;
             let bodies: Vec<String> = (0..iters).map(|_| self.body(&mut feed, n)).collect();
             let started = Instant::now();
             for body in bodies {
@@ -118,10 +132,18 @@ fn benches(c: &mut Criterion) {
 
     let mut group = c.benchmark_group("post");
     group.throughput(Throughput::Elements(10));
-    group.bench_function("10", |b| b.iter_custom(|iters| bench.posts(iters, 10)));
+    group.bench_function("10", |b| b.iter_custom(|iters| bench.posts(iters, 10, None)));
     group.throughput(Throughput::Elements(1000));
     group.sample_size(10);
-    group.bench_function("1000", |b| b.iter_custom(|iters| bench.posts(iters, 1000)));
+    group.bench_function("1000", |b| b.iter_custom(|iters| bench.posts(iters, 1000, None)));
+    group.finish();
+
+    let mut group = c.benchmark_group("post_outputs");
+    group.throughput(Throughput::Elements(1000));
+    group.sample_size(10);
+    // The scenario's receiver position (ECEF) as the reference point.
+    let output = json!({"reference_position": bench.truth, "nmea": true});
+    group.bench_function("1000", |b| b.iter_custom(|iters| bench.posts(iters, 1000, Some(output.clone()))));
     group.finish();
 
     let mut group = c.benchmark_group("post_parallel");
