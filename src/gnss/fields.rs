@@ -126,6 +126,20 @@ pub fn lines(text: &str) -> impl Iterator<Item = Line<'_>> {
     text.lines().enumerate().map(|(i, text)| Line { text, number: i + 1 })
 }
 
+/// The first line of a RINEX file, `RINEX VERSION / TYPE`, and its version (F9.2), checked to
+/// be one this crate reads (2.10–4.xx); the caller checks the file type (column 21).
+pub fn version_line<'a>(lines: &mut impl Iterator<Item = Line<'a>>) -> Result<(Line<'a>, f64), ParseError> {
+    let first = lines.next().ok_or_else(|| ParseError::new(0, "RINEX VERSION / TYPE", "empty file"))?;
+    if first.label() != "RINEX VERSION / TYPE" {
+        return Err(first.error("RINEX VERSION / TYPE", "the first line must be the RINEX VERSION / TYPE header line"));
+    }
+    let version = first.float_required(0, 9, "RINEX version")?;
+    if !(2.0..5.0).contains(&version) {
+        return Err(first.error("RINEX version", format!("version {version} is not supported (2.10-4.xx)")));
+    }
+    Ok((first, version))
+}
+
 /// Calendar fields checked for range (RINEX epochs): month 1–12, day 1–31, hour 0–23,
 /// minute 0–59, second in [0, 61) (a leap-second epoch in UTC-tagged files).
 pub fn check_calendar(

@@ -132,20 +132,11 @@ impl Navigation {
     /// Parse a RINEX 2.10/2.11, 3.0x or 4.00 navigation file.
     pub fn parse(text: &str) -> Result<Self, ParseError> {
         let mut lines = fields::lines(text).peekable();
-        let first = lines.next().ok_or_else(|| ParseError::new(0, "RINEX VERSION / TYPE", "empty file"))?;
-        if first.label() != "RINEX VERSION / TYPE" {
-            return Err(
-                first.error("RINEX VERSION / TYPE", "the first line must be the RINEX VERSION / TYPE header line")
-            );
-        }
-        let version = first.float_required(0, 9, "RINEX version")?;
+        let (first, version) = fields::version_line(&mut lines)?;
+        // RINEX 2 GPS navigation files are type "N" (GLONASS ones are "G").
         let kind = first.columns(20, 21, "file type")?;
         if kind != "N" {
             return Err(first.error("file type", format!("{kind:?} is not a navigation file (\"N\")")));
-        }
-        // RINEX 2 GPS navigation files are type "N" (GLONASS ones are "G").
-        if !(2.0..5.0).contains(&version) {
-            return Err(first.error("RINEX version", format!("version {version} is not supported (2.10-4.xx)")));
         }
         let mut nav = Navigation { version, klobuchar: None, leap_seconds: None, ephemerides: Vec::new() };
         let (mut alpha, mut beta) = (None, None);
@@ -276,14 +267,28 @@ fn parse_v2_records<'a>(lines: &mut impl Iterator<Item = Line<'a>>, nav: &mut Na
             yy
         };
         let toc = calendar(&line, year, [(5, 8), (8, 11), (11, 14), (14, 17)], (17, 22))?;
-        let mut values: Values = [0.0; 31];
-        for k in 0..3 {
-            values[k] = line.float_required(22 + 19 * k, 41 + 19 * k, VALUE_NAMES[k])?;
-        }
-        orbit_lines(lines, &mut values, 3, &line)?;
-        nav.ephemerides.push(ephemeris(sat, toc, &values, &line)?);
+        nav.ephemerides.push(record_values(sat, toc, line, 22, lines, 3)?);
     }
     Ok(())
+}
+
+/// The rest of a record after its epoch: af0–af2 as `3D19.12` from column `clock_start` of
+/// the first line, then the orbit lines (indented by `indent`), as an ephemeris.
+fn record_values<'a>(
+    sat: SatId,
+    toc: GpsTime,
+    line: Line<'a>,
+    clock_start: usize,
+    lines: &mut impl Iterator<Item = Line<'a>>,
+    indent: usize,
+) -> Result<Ephemeris, ParseError> {
+    let mut values: Values = [0.0; 31];
+    for k in 0..3 {
+        let start = clock_start + 19 * k;
+        values[k] = line.float_required(start, start + 19, VALUE_NAMES[k])?;
+    }
+    orbit_lines(lines, &mut values, indent, &line)?;
+    ephemeris(sat, toc, &values, &line)
 }
 
 /// `A1,I2.2,1X,I4,5(1X,I2.2)` then af0–af2 as `3D19.12` (RINEX 3.05 table A6).
@@ -299,12 +304,7 @@ fn v3_record<'a>(
     };
     let year = line.int_required(3, 8, "epoch year")?;
     let toc = calendar(&line, year, [(8, 11), (11, 14), (14, 17), (17, 20)], (20, 23))?;
-    let mut values: Values = [0.0; 31];
-    for k in 0..3 {
-        values[k] = line.float_required(23 + 19 * k, 42 + 19 * k, VALUE_NAMES[k])?;
-    }
-    orbit_lines(lines, &mut values, 4, &line)?;
-    nav.ephemerides.push(ephemeris(sat, toc, &values, &line)?);
+    nav.ephemerides.push(record_values(sat, toc, line, 23, lines, 4)?);
     Ok(())
 }
 

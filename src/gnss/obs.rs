@@ -127,16 +127,7 @@ impl Observations {
     /// Parse RINEX observation text (not compressed).
     fn parse_rinex(text: &str) -> Result<Self, ParseError> {
         let mut lines = fields::lines(text).peekable();
-        let first = lines.next().ok_or_else(|| ParseError::new(0, "RINEX VERSION / TYPE", "empty file"))?;
-        if first.label() != "RINEX VERSION / TYPE" {
-            return Err(
-                first.error("RINEX VERSION / TYPE", "the first line must be the RINEX VERSION / TYPE header line")
-            );
-        }
-        let version = first.float_required(0, 9, "RINEX version")?;
-        if !(2.0..5.0).contains(&version) {
-            return Err(first.error("RINEX version", format!("version {version} is not supported (2.10-4.xx)")));
-        }
+        let (first, version) = fields::version_line(&mut lines)?;
         let kind = first.columns(20, 21, "file type")?;
         if kind != "O" {
             return Err(first.error("file type", format!("{kind:?} is not an observation file (\"O\")")));
