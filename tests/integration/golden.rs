@@ -1,0 +1,194 @@
+//! Golden fix streams: every fix of both real stations (from their epochs and from RINEX),
+//! every synthetic scenario and every paper scenario, through the session types users run,
+//! hashed (FNV-1a 64 of the JSON text of each fix) and compared with `fixtures/golden/fixes.tsv`.
+//!
+//! It proves that a restructuring changes nothing users see, to the last bit. When a change
+//! *means* to change fixes, re-bless and say why in the commit:
+//!
+//! ```text
+//! RICCATI_PNT_BLESS_GOLDEN=1 cargo test --release golden
+//! ```
+
+use riccati_pnt::gnss;
+use riccati_pnt::session::Session;
+use riccati_pnt::sim::paper::{PaperRunConfig, PaperScenario, generate_paper, paper_scenario_names};
+use riccati_pnt::sim::{ScenarioConfig, generate_2d, generate_3d, scenario_names};
+use riccati_pnt::wire::{self, Epoch, Fix};
+
+use crate::support::fixture;
+
+const GOLDEN: &str = "golden/fixes.tsv";
+const BLESS_ENV: &str = "RICCATI_PNT_BLESS_GOLDEN";
+
+/// FNV-1a, 64 bits: small, stable across platforms and releases, enough to tell streams apart.
+fn fnv1a(hash: &mut u64, bytes: &[u8]) {
+    for b in bytes {
+        *hash ^= u64::from(*b);
+        *hash = hash.wrapping_mul(0x0100_0000_01b3);
+    }
+}
+
+fn digest(fixes: &[Fix]) -> u64 {
+    let mut hash = 0xcbf2_9ce4_8422_2325;
+    for fix in fixes {
+        fnv1a(&mut hash, serde_json::to_string(fix).unwrap().as_bytes());
+        fnv1a(&mut hash, b"\n");
+    }
+    hash
+}
+
+/// The fixes of `epochs` through a session of `config`, in batches of `batch` epochs, up to
+/// the first refused batch; the refusal (code and path) is part of the stream.
+fn run(config: &str, epochs: &[Epoch], batch: usize) -> Stream {
+    let mut session = Session::new(wire::decode(config).unwrap()).unwrap();
+    let mut stream = Stream::default();
+    for chunk in epochs.chunks(batch) {
+        match session.process_batch(chunk) {
+            Ok(fixes) => stream.fixes.extend(fixes),
+            Err(e) => {
+                stream.refusal = Some(format!("{} at {}", e.code(), e.field().path));
+                break;
+            }
+        }
+    }
+    stream
+}
+
+/// What a case produced.
+#[derive(Default)]
+struct Stream {
+    fixes: Vec<Fix>,
+    refusal: Option<String>,
+}
+
+fn station_epochs(dir: &str) -> Vec<Epoch> {
+    let text = std::fs::read_to_string(fixture(&format!("real/{dir}/epochs.jsonl"))).unwrap();
+    text.lines().map(|l| wire::decode(l).unwrap()).collect()
+}
+
+fn rinex_epochs(obs: &str, nav: &str) -> Vec<Epoch> {
+    let observations = gnss::Observations::from_path(fixture(obs)).unwrap();
+    let navigation = gnss::Navigation::from_path(fixture(nav)).unwrap();
+    gnss::reduce(&observations, &navigation, &gnss::ReductionOptions::gps())
+        .epochs
+        .iter()
+        .map(|e| e.to_wire())
+        .collect()
+}
+
+fn scenario_epochs(name: &str) -> Vec<Epoch> {
+    let mut cfg = ScenarioConfig::default_for(name).unwrap();
+    cfg.duration_s = cfg.duration_s.min(300.0);
+    match riccati_pnt::sim::dimension_of(name) {
+        Some(2) => generate_2d(name, &cfg).unwrap().iter().map(|e| Epoch::from_core(&e.epoch, None)).collect(),
+        _ => generate_3d(name, &cfg).unwrap().iter().map(|e| Epoch::from_core(&e.epoch, None)).collect(),
+    }
+}
+
+fn paper_epochs(name: &str) -> Vec<Epoch> {
+    let cfg = PaperRunConfig { duration_s: 5.0, rate_hz: 200.0, ..PaperRunConfig::PAPER };
+    generate_paper(&PaperScenario::from_name(name).unwrap(), &cfg)
+        .unwrap()
+        .iter()
+        .map(|e| Epoch::from_sources(&e.epoch, None))
+        .collect()
+}
+
+fn session_fixture(name: &str) -> String {
+    std::fs::read_to_string(fixture(&format!("sessions/{name}"))).unwrap()
+}
+
+/// (case name, fixes) of every case.
+fn cases() -> Vec<(String, Stream)> {
+    let default3 = r#"{"model": "clock_bias", "dimension": 3}"#.to_string();
+    let default2 = r#"{"model": "clock_bias", "dimension": 2}"#.to_string();
+    let pure = r#"{"model": "clock_bias", "dimension": 3, "refinement": {"enabled": false}}"#.to_string();
+    let hold = r#"{"model": "clock_bias", "dimension": 3, "tuning": {"form": "hold"}}"#.to_string();
+    let excitation =
+        r#"{"model": "clock_bias", "dimension": 3, "diagnostics": {"excitation_window_s": 30, "uniqueness_every": 3}}"#
+            .to_string();
+    let mut out = Vec::new();
+    for dir in ["nya1_2024124", "gsi0759_2005092"] {
+        let epochs = station_epochs(dir);
+        for (label, config) in [
+            ("default", default3.clone()),
+            ("static", session_fixture("gnss-static.json")),
+            ("pure", pure.clone()),
+            ("hold", hold.clone()),
+        ] {
+            out.push((format!("{dir}/epochs/{label}"), run(&config, &epochs, epochs.len())));
+        }
+        out.push((format!("{dir}/epochs/default/batches-of-7"), run(&default3, &epochs, 7)));
+    }
+    let nya1 = rinex_epochs(
+        "real/nya1_2024124/NYA100NOR_S_20241240000_01H_30S_MO_first1h.rnx",
+        "real/nya1_2024124/NYA100NOR_S_20241240000_01D_GN.rnx",
+    );
+    out.push(("nya1/rinex/outputs".into(), run(&session_fixture("gnss-nya1-outputs.json"), &nya1, 10)));
+    out.push(("nya1/rinex/default".into(), run(&default3, &nya1, nya1.len())));
+    let gsi = rinex_epochs("real/gsi0759_2005092/07590920.05o", "real/gsi0759_2005092/07590920.05n");
+    out.push(("0759/rinex/default".into(), run(&default3, &gsi, gsi.len())));
+    for name in scenario_names() {
+        let epochs = scenario_epochs(name);
+        let configs: Vec<(&str, String)> = match riccati_pnt::sim::dimension_of(name) {
+            Some(2) => vec![("default", default2.clone()), ("room-2d", session_fixture("room-2d.json"))],
+            _ if name.starts_with("gps") => {
+                vec![("default", default3.clone()), ("excitation", excitation.clone()), ("pure", pure.clone())]
+            }
+            _ => vec![
+                ("default", default3.clone()),
+                (
+                    "local",
+                    r#"{"model": "clock_bias", "dimension": 3, "frame": "local", "tuning": {"range_sigma_m": 0.05}}"#
+                        .into(),
+                ),
+                ("paper-room", session_fixture("paper-room.json")),
+            ],
+        };
+        for (label, config) in configs {
+            out.push((format!("sim/{name}/{label}"), run(&config, &epochs, 50)));
+        }
+    }
+    let paper_tuning = r#""tuning": {"paper": {"k": 1, "p0": 100, "q": 1.5, "v": 0.1}}"#;
+    for name in paper_scenario_names() {
+        let epochs = paper_epochs(&name);
+        let base = if name.contains("-direction") { "direction" } else { "range" };
+        for model in [base.to_string(), format!("{base}_velocity_bias")] {
+            let config = format!(
+                r#"{{"model": "{model}", "dimension": 3, "initial": {{"position": [4, 6, 12]}}, {paper_tuning}}}"#
+            );
+            out.push((format!("paper/{name}/{model}"), run(&config, &epochs, 100)));
+        }
+    }
+    out
+}
+
+#[test]
+fn fixes_are_bit_identical_to_the_golden_streams() {
+    let computed: Vec<String> = cases()
+        .iter()
+        .map(|(name, s)| {
+            let refusal = s.refusal.as_deref().unwrap_or("-");
+            format!("{name}\t{}\t{:016x}\t{refusal}", s.fixes.len(), digest(&s.fixes))
+        })
+        .collect();
+    let path = fixture(GOLDEN);
+    if std::env::var_os(BLESS_ENV).is_some() {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(&path, computed.join("\n") + "\n").unwrap();
+        return;
+    }
+    let golden =
+        std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e} (bless with {BLESS_ENV}=1)", path.display()));
+    let golden: Vec<&str> = golden.lines().collect();
+    let differing: Vec<String> =
+        computed.iter().filter(|line| !golden.contains(&line.as_str())).map(|line| format!("  now {line}")).collect();
+    assert!(
+        differing.is_empty() && golden.len() == computed.len(),
+        "fix streams differ from {} ({} golden lines, {} computed):\n{}",
+        path.display(),
+        golden.len(),
+        computed.len(),
+        differing.join("\n")
+    );
+}
