@@ -1,4 +1,5 @@
 //! riccati-pnt
+pub mod geodesy;
 pub mod gnss;
 pub mod observability;
 pub mod observer;

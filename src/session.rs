@@ -6,6 +6,7 @@
 
 use nalgebra::{SMatrix, SVector, Vector3};
 
+use crate::geodesy;
 use crate::observability::{self, UniquenessTolerance, conditioning::conditioning};
 use crate::observer::refine::{RefineTuning, RefinedFix};
 use crate::observer::supervised::SupervisedClockBias;
@@ -92,7 +93,7 @@ impl Reference {
 }
 
 /// The EGM96 undulation at the last place it was computed: ~1 ms to compute, so reused while
-/// the fixes stay within [`observability::GEOID_RECOMPUTE_DISTANCE_M`] of that place.
+/// the fixes stay within [`geodesy::GEOID_RECOMPUTE_DISTANCE_M`] of that place.
 #[derive(Clone, Copy, Debug, Default)]
 struct GeoidCache {
     at: Option<Vector3<f64>>,
@@ -101,10 +102,10 @@ struct GeoidCache {
 
 impl GeoidCache {
     /// N at `position` (ECEF) with geodetic coordinates `g`.
-    fn undulation(&mut self, position: &Vector3<f64>, g: &observability::Geodetic) -> Option<f64> {
-        let near = |at: &Vector3<f64>| (at - position).norm() < observability::GEOID_RECOMPUTE_DISTANCE_M;
+    fn undulation(&mut self, position: &Vector3<f64>, g: &geodesy::Geodetic) -> Option<f64> {
+        let near = |at: &Vector3<f64>| (at - position).norm() < geodesy::GEOID_RECOMPUTE_DISTANCE_M;
         if !self.at.as_ref().is_some_and(near) {
-            self.undulation_m = observability::geoid_undulation_m(g.latitude_deg, g.longitude_deg)?;
+            self.undulation_m = geodesy::geoid_undulation_m(g.latitude_deg, g.longitude_deg)?;
             self.at = Some(*position);
         }
         Some(self.undulation_m)
@@ -155,7 +156,7 @@ fn output_settings(config: &SessionConfig) -> Result<(Option<Reference>, bool), 
                     ),
                 ));
             }
-            Some(Reference { ecef, enu: observability::enu_rotation(&observability::ecef_to_geodetic(&ecef)) })
+            Some(Reference { ecef, enu: geodesy::enu_rotation(&geodesy::ecef_to_geodetic(&ecef)) })
         }
     };
     let nmea = output.nmea.unwrap_or(false);
@@ -465,8 +466,8 @@ fn self_fix<const D: usize, const N: usize>(
     let ecef = context.frame == Frame::Ecef && D == 3;
     let (local, geodetic, enu_error) = if ecef {
         let p3 = Vector3::new(position[0], position[1], position[2]);
-        let g = observability::ecef_to_geodetic(&p3);
-        let r = observability::enu_rotation(&g);
+        let g = geodesy::ecef_to_geodetic(&p3);
+        let r = geodesy::enu_rotation(&g);
         let local = SMatrix::<f64, D, D>::from_fn(|i, j| r[(i, j)]);
         let undulation = geoid.undulation(&p3, &g);
         (

@@ -52,11 +52,14 @@ pub use fields::ParseError;
 pub use nav::{Ephemeris, Klobuchar, Navigation};
 pub use obs::{ObsEpoch, Observations, Pseudorange};
 pub use reduce::{
-    CorrectionPosition, DEFAULT_ELEVATION_MASK_DEG, DroppedEpoch, Exclusion, PositionSource, ReducedEpoch, Reducer,
-    Reduction, ReductionOptions, Snapshot, reduce,
+    CorrectionPosition, DroppedEpoch, Exclusion, PositionSource, ReducedEpoch, Reducer, Reduction, ReductionOptions,
+    Snapshot, reduce,
 };
 pub use system::{SatId, System, parse_systems};
 pub use time::GpsTime;
+
+/// The elevation mask the reduction applies unless told otherwise (the crate's one default).
+pub use crate::geodesy::DEFAULT_ELEVATION_MASK_DEG;
 
 use std::io::Read;
 use std::path::Path;

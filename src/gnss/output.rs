@@ -150,12 +150,9 @@ fn speed_and_course(previous: Option<&wire::Fix>, fix: &wire::Fix) -> Option<(f6
     }
     let here = nalgebra::Vector3::new(fix.position[0], fix.position[1], fix.position[2]);
     let there = nalgebra::Vector3::new(previous.position[0], previous.position[1], previous.position[2]);
-    let geodetic = crate::observability::Geodetic {
-        latitude_deg: g.latitude_deg,
-        longitude_deg: g.longitude_deg,
-        height_m: g.height_m,
-    };
-    let enu = crate::observability::enu_rotation(&geodetic) * (here - there);
+    let geodetic =
+        crate::geodesy::Geodetic { latitude_deg: g.latitude_deg, longitude_deg: g.longitude_deg, height_m: g.height_m };
+    let enu = crate::geodesy::enu_rotation(&geodetic) * (here - there);
     let moved = enu.x.hypot(enu.y);
     let noise = fix.sigma.position.iter().chain(&previous.sigma.position).map(|s| s * s).sum::<f64>().sqrt();
     let course = enu.x.atan2(enu.y).to_degrees().rem_euclid(360.0);
@@ -369,7 +366,7 @@ mod tests {
         // A second fix 30 s later and 15.4 m north: 0.5 m/s ≈ 0.972 knots, course 0°.
         let mut second = fix(796_435_230.0, 35.160_874_654, 139.613_828_298);
         let g = second.geodetic.as_ref().unwrap();
-        let north = crate::observability::enu_rotation(&crate::observability::Geodetic {
+        let north = crate::geodesy::enu_rotation(&crate::geodesy::Geodetic {
             latitude_deg: g.latitude_deg,
             longitude_deg: g.longitude_deg,
             height_m: g.height_m,

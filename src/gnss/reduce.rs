@@ -31,12 +31,10 @@ use super::nav::{Ephemeris, GalileoClock, Navigation};
 use super::obs::{ObsEpoch, Observations};
 use super::system::{SatId, System};
 use super::time::GpsTime;
-use crate::observability::{ecef_to_geodetic, enu_rotation};
+use crate::geodesy::{DEFAULT_ELEVATION_MASK_DEG, ecef_to_geodetic, enu_rotation};
 use crate::observer;
 use crate::wire;
 
-/// The default elevation mask (degrees).
-pub const DEFAULT_ELEVATION_MASK_DEG: f64 = 10.0;
 /// An ephemeris is used up to this far from its t_oe (s): the 4-hour curve-fit interval of
 /// IS-GPS-200 §20.3.4.4 is centred on t_oe, and a daily file starts with ephemerides whose
 /// t_oe is 2 h after its first epoch; 4 h leaves margin for late uploads.

@@ -45,7 +45,7 @@ pub struct Dop {
 /// The geometry matrix `G` has one row `[−eᵢᵀ, 1]` per satellite, `eᵢ` the
 /// unit line of sight from `position` to satellite `i`; the DOPs are read off
 /// `(GᵀG)⁻¹`. `local_frame` is a rotation whose rows are east, north, up (e.g.
-/// [`super::geodesy::enu_rotation`]); it is used only for `D = 3`, where
+/// [`crate::geodesy::enu_rotation`]); it is used only for `D = 3`, where
 /// `HDOP`/`VDOP` come from `R Σ_pos Rᵀ`. For other `D`, or a frame that is not
 /// finite and orthonormal to [`LOCAL_FRAME_TOLERANCE`], they are `None`.
 ///
@@ -126,7 +126,7 @@ fn is_rotation<const D: usize>(frame: &SMatrix<f64, D, D>) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::observability::geodesy::{Geodetic, enu_rotation, geodetic_to_ecef};
+    use crate::geodesy::{Geodetic, enu_rotation, geodetic_to_ecef};
     use nalgebra::{DMatrix, Matrix3, Vector2, Vector3};
 
     /// Agreement between two computations of the same DOP (relative).

@@ -1,19 +1,16 @@
-//! A GPS-like Walker constellation in an Earth-fixed frame, and the few
-//! receiver-side geodetic helpers the simulator needs (WGS-84 geodetic ↔ ECEF,
-//! local horizon, elevation, visibility).
+//! A GPS-like Walker constellation in an Earth-fixed frame, seen from a
+//! [`LocalHorizon`] of the crate's one geodesy module.
 //!
 //! The orbits are ideal: circular Keplerian orbits about a point-mass Earth,
 //! no J2, no eccentricity. That is all the observers need (moving sources whose
 //! positions and velocities are known exactly); it is not an ephemeris model.
 //! The Earth-fixed frame is the inertial frame rotated by ω_E·t about z, with
 //! the two frames aligned at t = 0 (a Greenwich sidereal angle of zero).
-//!
-//! The geodesy here is deliberately self-contained (the crate's geodesy module
-//! is separate); it is exact WGS-84 to well below a millimetre.
 
 use nalgebra::{Matrix3, Vector3};
 
 use super::SimError;
+use crate::geodesy::LocalHorizon;
 
 /// Earth's gravitational parameter GM (m³/s², IS-GPS-200 / WGS-84 value).
 pub const EARTH_GM_M3_PER_S2: f64 = 3.986_004_418e14;
@@ -23,16 +20,6 @@ pub const EARTH_ROTATION_RAD_PER_S: f64 = 7.292_115_146_7e-5;
 pub const GPS_ORBIT_RADIUS_M: f64 = 26_559_700.0;
 /// Inclination of the GPS orbital planes (degrees).
 pub const GPS_INCLINATION_DEG: f64 = 55.0;
-/// WGS-84 semi-major axis (m).
-pub const WGS84_A_M: f64 = 6_378_137.0;
-/// WGS-84 flattening.
-pub const WGS84_F: f64 = 1.0 / 298.257_223_563;
-/// WGS-84 first eccentricity squared, e² = f(2 − f).
-pub const WGS84_E2: f64 = WGS84_F * (2.0 - WGS84_F);
-/// Elevation mask used when none is given (degrees): the usual receiver default,
-/// below which multipath and the troposphere make real ranges unreliable.
-pub const DEFAULT_ELEVATION_MASK_DEG: f64 = 10.0;
-
 /// A Walker delta constellation i: T/P/F of circular orbits.
 ///
 /// Plane j (0-based) has right ascension of the ascending node Ω_j = j·360°/P;
@@ -194,121 +181,10 @@ impl WalkerConstellation {
     }
 }
 
-/// Earth-fixed (ECEF) position of a point given by WGS-84 geodetic latitude,
-/// longitude (degrees) and ellipsoidal height (m).
-pub fn geodetic_to_ecef(lat_deg: f64, lon_deg: f64, height_m: f64) -> Vector3<f64> {
-    let (sin_lat, cos_lat) = lat_deg.to_radians().sin_cos();
-    let (sin_lon, cos_lon) = lon_deg.to_radians().sin_cos();
-    // Prime-vertical radius of curvature N(φ).
-    let n_m = WGS84_A_M / (1.0 - WGS84_E2 * sin_lat * sin_lat).sqrt();
-    Vector3::new(
-        (n_m + height_m) * cos_lat * cos_lon,
-        (n_m + height_m) * cos_lat * sin_lon,
-        (n_m * (1.0 - WGS84_E2) + height_m) * sin_lat,
-    )
-}
-
-/// WGS-84 geodetic latitude, longitude (degrees) and height (m) of an ECEF point.
-///
-/// Fixed-point iteration φ ← atan2(z + e²N(φ) sin φ, p), which contracts by a
-/// factor ~e² per step; 8 steps reach round-off for any point outside the
-/// Earth's core. The height uses the form p cos φ + z sin φ − a√(1 − e² sin²φ),
-/// which stays accurate at the poles (no division by cos φ).
-pub fn ecef_to_geodetic(position_m: &Vector3<f64>) -> (f64, f64, f64) {
-    let (x, y, z) = (position_m.x, position_m.y, position_m.z);
-    let p = x.hypot(y);
-    let lon_rad = y.atan2(x);
-    let mut lat_rad = z.atan2(p * (1.0 - WGS84_E2));
-    for _ in 0..8 {
-        let sin_lat = lat_rad.sin();
-        let n_m = WGS84_A_M / (1.0 - WGS84_E2 * sin_lat * sin_lat).sqrt();
-        lat_rad = (z + WGS84_E2 * n_m * sin_lat).atan2(p);
-    }
-    let (sin_lat, cos_lat) = lat_rad.sin_cos();
-    let height_m = p * cos_lat + z * sin_lat - WGS84_A_M * (1.0 - WGS84_E2 * sin_lat * sin_lat).sqrt();
-    (lat_rad.to_degrees(), lon_rad.to_degrees(), height_m)
-}
-
-/// The local East–North–Up frame at a point: its origin and the ellipsoidal
-/// normal ("up") there. Cheap to copy; build it once per receiver position.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LocalHorizon {
-    origin_m: Vector3<f64>,
-    /// Rows: east, north, up unit vectors in ECEF.
-    ecef_to_enu: Matrix3<f64>,
-}
-
-impl LocalHorizon {
-    /// The horizon at a geodetic point.
-    pub fn from_geodetic(lat_deg: f64, lon_deg: f64, height_m: f64) -> Self {
-        let (sin_lat, cos_lat) = lat_deg.to_radians().sin_cos();
-        let (sin_lon, cos_lon) = lon_deg.to_radians().sin_cos();
-        Self {
-            origin_m: geodetic_to_ecef(lat_deg, lon_deg, height_m),
-            ecef_to_enu: Matrix3::new(
-                -sin_lon,
-                cos_lon,
-                0.0,
-                -sin_lat * cos_lon,
-                -sin_lat * sin_lon,
-                cos_lat,
-                cos_lat * cos_lon,
-                cos_lat * sin_lon,
-                sin_lat,
-            ),
-        }
-    }
-
-    /// The horizon at an ECEF point (its ellipsoidal normal, not the geocentric
-    /// direction, which differs by up to 0.19°).
-    pub fn at(position_m: &Vector3<f64>) -> Self {
-        let (lat_deg, lon_deg, _) = ecef_to_geodetic(position_m);
-        let mut horizon = Self::from_geodetic(lat_deg, lon_deg, 0.0);
-        horizon.origin_m = *position_m;
-        horizon
-    }
-
-    /// The origin (ECEF, m).
-    pub fn origin_m(&self) -> Vector3<f64> {
-        self.origin_m
-    }
-
-    /// The ellipsoidal normal (ECEF unit vector).
-    pub fn up(&self) -> Vector3<f64> {
-        self.ecef_to_enu.row(2).transpose()
-    }
-
-    /// Rotation taking ECEF vectors to (east, north, up).
-    pub fn ecef_to_enu(&self) -> Matrix3<f64> {
-        self.ecef_to_enu
-    }
-
-    /// ECEF position of a point given in local ENU coordinates (m) about the origin.
-    pub fn enu_to_ecef(&self, enu_m: &Vector3<f64>) -> Vector3<f64> {
-        self.origin_m + self.ecef_to_enu.transpose() * enu_m
-    }
-
-    /// Elevation of `target_m` (ECEF) above the local horizon plane (degrees,
-    /// −90…90). A target at the origin itself has elevation 0 by convention.
-    pub fn elevation_deg(&self, target_m: &Vector3<f64>) -> f64 {
-        let line_of_sight = target_m - self.origin_m;
-        let distance_m = line_of_sight.norm();
-        if distance_m == 0.0 {
-            return 0.0;
-        }
-        // Clamped so round-off can never push asin outside its domain.
-        (self.up().dot(&line_of_sight) / distance_m).clamp(-1.0, 1.0).asin().to_degrees()
-    }
-
-    /// Whether `target_m` is at or above the elevation mask.
-    pub fn is_visible(&self, target_m: &Vector3<f64>, mask_deg: f64) -> bool {
-        self.elevation_deg(target_m) >= mask_deg
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geodesy::Geodetic;
 
     /// Tolerance of an orbit radius or position (m): round-off on ~2.7e7 m.
     const POSITION_TOL_M: f64 = 1e-6;
@@ -385,42 +261,9 @@ mod tests {
     }
 
     #[test]
-    fn geodetic_round_trip_and_known_points() {
-        let eq = geodetic_to_ecef(0.0, 0.0, 0.0);
-        assert!((eq - Vector3::new(WGS84_A_M, 0.0, 0.0)).norm() < 1e-9);
-        let pole = geodetic_to_ecef(90.0, 0.0, 0.0);
-        // Polar radius b = a(1 − f) = 6 356 752.314 m.
-        assert!((pole.z - 6_356_752.314_245).abs() < 1e-3);
-        for (lat, lon, h) in [(45.0, 7.0, 200.0), (-33.9, 151.2, 50.0), (89.999, -120.0, 1000.0), (0.0, 180.0, -30.0)] {
-            let p = geodetic_to_ecef(lat, lon, h);
-            let (lat2, lon2, h2) = ecef_to_geodetic(&p);
-            assert!((lat - lat2).abs() < 1e-11, "{lat} {lat2}");
-            assert!((lon - lon2).abs() < 1e-11 || (lon.abs() - 180.0).abs() < 1e-9);
-            assert!((h - h2).abs() < 1e-6, "{h} {h2}");
-        }
-    }
-
-    #[test]
-    fn elevation_of_zenith_and_horizon_targets() {
-        let site = LocalHorizon::from_geodetic(45.0, 7.0, 200.0);
-        let zenith = site.origin_m() + 2.0e7 * site.up();
-        assert!((site.elevation_deg(&zenith) - 90.0).abs() < 1e-6);
-        let east = site.enu_to_ecef(&Vector3::new(1000.0, 0.0, 0.0));
-        assert!(site.elevation_deg(&east).abs() < 1e-9);
-        // Long enough (km) that ECEF round-off (~1e-9 m) is negligible in the angle.
-        let up30 = site.enu_to_ecef(&Vector3::new(0.0, 1000.0 * 3.0f64.sqrt(), 1000.0));
-        assert!((site.elevation_deg(&up30) - 30.0).abs() < 1e-9);
-        // The horizon built from the ECEF point agrees with the geodetic one.
-        let again = LocalHorizon::at(&site.origin_m());
-        assert!((again.up() - site.up()).norm() < 1e-12);
-        assert!(site.is_visible(&zenith, DEFAULT_ELEVATION_MASK_DEG));
-        assert!(!site.is_visible(&east, DEFAULT_ELEVATION_MASK_DEG));
-    }
-
-    #[test]
     fn visible_respects_the_mask() {
         let c = WalkerConstellation::gps_like();
-        let site = LocalHorizon::from_geodetic(45.0, 7.0, 200.0);
+        let site = LocalHorizon::from_geodetic(&Geodetic { latitude_deg: 45.0, longitude_deg: 7.0, height_m: 200.0 });
         for t_s in [0.0, 3000.0, 20_000.0] {
             let visible: Vec<usize> = c.visible(&site, t_s, 10.0).map(|(i, _, _)| i).collect();
             for i in 0..c.len() {

@@ -9,8 +9,8 @@
 //!
 //! Codemap:
 //! - [`rng`] — xoshiro256** seeded through splitmix64, Box–Muller Gaussians.
-//! - [`constellation`] — a GPS-like Walker 24/6/1 constellation in ECEF, and
-//!   WGS-84 geodetic/ECEF, local horizon and elevation helpers.
+//! - [`constellation`] — a GPS-like Walker 24/6/1 constellation in ECEF, seen
+//!   from a local horizon of the crate's geodesy ([`crate::geodesy`]).
 //! - [`layouts`] — near-field anchor rooms and the degenerate layouts of the
 //!   paper's static uniqueness lemma (equal distance, cone, coplanar, minimal).
 //! - [`paper`] — the paper's §V simulations (bearings and ranges with a velocity bias).
@@ -37,7 +37,7 @@ pub mod paper;
 pub mod rng;
 pub mod scenario;
 
-pub use constellation::{LocalHorizon, WalkerConstellation};
+pub use constellation::WalkerConstellation;
 pub use error::SimError;
 pub use rng::Rng;
 pub use scenario::{

@@ -29,9 +29,10 @@ use std::str::FromStr;
 
 use nalgebra::{SVector, Vector2, Vector3};
 
-use super::constellation::{DEFAULT_ELEVATION_MASK_DEG, LocalHorizon, WalkerConstellation, geodetic_to_ecef};
+use super::constellation::WalkerConstellation;
 use super::layouts;
 use super::{Rng, SimError};
+use crate::geodesy::{DEFAULT_ELEVATION_MASK_DEG, Geodetic, LocalHorizon, geodetic_to_ecef};
 use crate::observer::{Epoch, Satellite};
 
 /// The true state of the body and clock at an epoch.
@@ -412,7 +413,9 @@ pub fn simulate_3d(name: &str, cfg: &ScenarioConfig) -> Result<Simulation<3>, Si
     let gnss = |start_s| -> Box<dyn Sources<3>> {
         Box::new(Gnss { constellation: WalkerConstellation::gps_like(), mask_deg: cfg.elevation_mask_deg, start_s })
     };
-    let site = || geodetic_to_ecef(GNSS_SITE_LAT_DEG, GNSS_SITE_LON_DEG, GNSS_SITE_HEIGHT_M);
+    let site_geodetic =
+        Geodetic { latitude_deg: GNSS_SITE_LAT_DEG, longitude_deg: GNSS_SITE_LON_DEG, height_m: GNSS_SITE_HEIGHT_M };
+    let site = || geodetic_to_ecef(&site_geodetic);
 
     let (sources, trajectory): (Box<dyn Sources<3>>, Box<dyn Trajectory<3>>) = match scenario {
         Scenario::GpsStatic => (gnss(0.0), at_rest(site())),
@@ -420,7 +423,7 @@ pub fn simulate_3d(name: &str, cfg: &ScenarioConfig) -> Result<Simulation<3>, Si
         Scenario::GpsMoving => (
             gnss(0.0),
             Box::new(SurfaceCircle {
-                center: LocalHorizon::from_geodetic(GNSS_SITE_LAT_DEG, GNSS_SITE_LON_DEG, GNSS_SITE_HEIGHT_M),
+                center: LocalHorizon::from_geodetic(&site_geodetic),
                 radius_m: GNSS_DRIVE_RADIUS_M,
                 rate_rad_per_s: GNSS_DRIVE_SPEED_M_PER_S / GNSS_DRIVE_RADIUS_M,
             }),
@@ -811,11 +814,11 @@ mod tests {
     #[test]
     fn gnss_receiver_is_on_the_surface_at_the_site() {
         let x = generate_3d("gps-static", &noise_free("gps-static")).unwrap()[0].truth.position;
-        let (lat, lon, h) = super::super::constellation::ecef_to_geodetic(&x);
-        assert!((lat - 45.0).abs() < 1e-9 && (lon - 7.0).abs() < 1e-9);
-        assert!((h - 200.0).abs() < 1e-6);
+        let g = crate::geodesy::ecef_to_geodetic(&x);
+        assert!((g.latitude_deg - 45.0).abs() < 1e-9 && (g.longitude_deg - 7.0).abs() < 1e-9);
+        assert!((g.height_m - 200.0).abs() < 1e-6);
         for e in generate_3d("gps-moving", &noise_free("gps-moving")).unwrap() {
-            let (_, _, h) = super::super::constellation::ecef_to_geodetic(&e.truth.position);
+            let h = crate::geodesy::ecef_to_geodetic(&e.truth.position).height_m;
             // The circle lies in the tangent plane: ≤ r²/2R ≈ 1.3 cm above the site height.
             assert!((h - 200.0).abs() < 0.02, "{h}");
             assert!((e.truth.velocity.norm() - GNSS_DRIVE_SPEED_M_PER_S).abs() < 1e-9);

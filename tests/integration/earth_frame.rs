@@ -145,7 +145,7 @@ fn check_sentences(fix: &Fix, previous: Option<&Fix>) {
     // session's cached EGM96 undulation is the one at this fix to 0.1 m.
     let (altitude, separation) = (gga[9].parse::<f64>().unwrap(), gga[11].parse::<f64>().unwrap());
     assert!((altitude + separation - g.height_m).abs() < 2e-3, "{gga:?}");
-    let n = riccati_pnt::observability::geoid_undulation_m(g.latitude_deg, g.longitude_deg).unwrap();
+    let n = riccati_pnt::geodesy::geoid_undulation_m(g.latitude_deg, g.longitude_deg).unwrap();
     assert!((separation - n).abs() < 0.1, "separation {separation} m, EGM96 here {n} m");
     assert_eq!(g.geoid_undulation_m.map(|u| format!("{u:.3}")), Some(gga[11].to_string()));
 

@@ -77,7 +77,11 @@ fn random_layouts_are_unique_near_field_and_at_gnss_scale() {
     }
     // The GPS-like constellation over a receiver, at many times.
     let constellation = WalkerConstellation::gps_like();
-    let horizon = riccati_pnt::sim::LocalHorizon::from_geodetic(45.0, 7.0, 200.0);
+    let horizon = riccati_pnt::geodesy::LocalHorizon::from_geodetic(&riccati_pnt::geodesy::Geodetic {
+        latitude_deg: 45.0,
+        longitude_deg: 7.0,
+        height_m: 200.0,
+    });
     for k in 0..24 {
         let t = k as f64 * 1800.0;
         let sats: Vec<_> = constellation.visible(&horizon, t, 10.0).map(|(_, p, _)| p).collect();
@@ -90,7 +94,11 @@ fn random_layouts_are_unique_near_field_and_at_gnss_scale() {
 #[test]
 fn all_satellites_at_one_elevation_are_ambiguous_at_gnss_scale() {
     // A cone with apex at the receiver and vertical axis: one elevation for every satellite.
-    let horizon = riccati_pnt::sim::LocalHorizon::from_geodetic(35.0, 139.0, 50.0);
+    let horizon = riccati_pnt::geodesy::LocalHorizon::from_geodetic(&riccati_pnt::geodesy::Geodetic {
+        latitude_deg: 35.0,
+        longitude_deg: 139.0,
+        height_m: 50.0,
+    });
     let x = horizon.origin_m();
     let up = horizon.up();
     let mut rng = Rng::seed_from(5);

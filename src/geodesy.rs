@@ -1,9 +1,11 @@
-//! WGS-84 geodesy: ECEF ⇄ geodetic coordinates, the local east-north-up
-//! frame, elevation/azimuth of a satellite, and the EGM96 geoid (heights above
-//! mean sea level), for reporting fixes and HDOP/VDOP in an Earth frame.
+//! WGS-84 geodesy, the one copy the crate has: ECEF ⇄ geodetic coordinates, the local
+//! east-north-up frame ([`enu_rotation`], [`LocalHorizon`]), elevation/azimuth of a satellite
+//! and the elevation mask, and the EGM96 geoid (heights above mean sea level). The simulator
+//! places receivers and masks satellites with it, the RINEX reduction evaluates delays with it,
+//! and the diagnostics express DOPs and fixes in the local frame with it.
 //!
-//! Owns the WGS-84 constants and the conversions. Pure math; non-finite input
-//! gives non-finite output, never a panic.
+//! The bottom of the math core: it uses no other module of the crate. Pure math; non-finite
+//! input gives non-finite output, never a panic.
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -15,7 +17,13 @@ pub const WGS84_F: f64 = 1.0 / 298.257_223_563;
 /// Semi-minor axis `b = a(1 − f)`, metres.
 const WGS84_B_M: f64 = WGS84_A_M * (1.0 - WGS84_F);
 /// First eccentricity squared `e² = f(2 − f)`.
-const E2: f64 = WGS84_F * (2.0 - WGS84_F);
+pub const WGS84_E2: f64 = WGS84_F * (2.0 - WGS84_F);
+const E2: f64 = WGS84_E2;
+
+/// Elevation mask used when none is given (degrees), by the simulator and the RINEX reduction
+/// alike: the usual receiver default, below which multipath and the troposphere make real
+/// ranges unreliable.
+pub const DEFAULT_ELEVATION_MASK_DEG: f64 = 10.0;
 /// Second eccentricity squared `e'² = e²/(1 − e²)`.
 const EP2: f64 = E2 / (1.0 - E2);
 
@@ -142,6 +150,64 @@ pub fn elevation_azimuth_deg(receiver: &Vector3<f64>, satellite: &Vector3<f64>) 
     // rounds up to 360 is folded back.
     let azimuth = azimuth.rem_euclid(360.0);
     (elevation, if azimuth >= 360.0 { 0.0 } else { azimuth })
+}
+
+/// The local east-north-up frame at a point: its origin and the rotation into it (rows east,
+/// north, up; up is the ellipsoid normal, not the geocentric direction, which differs by up to
+/// 0.19°). Cheap to copy; build it once per receiver position.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LocalHorizon {
+    origin_m: Vector3<f64>,
+    ecef_to_enu: Matrix3<f64>,
+}
+
+impl LocalHorizon {
+    /// The horizon at a geodetic point.
+    pub fn from_geodetic(g: &Geodetic) -> Self {
+        Self { origin_m: geodetic_to_ecef(g), ecef_to_enu: enu_rotation(g) }
+    }
+
+    /// The horizon at an ECEF point.
+    pub fn at(position_m: &Vector3<f64>) -> Self {
+        Self { origin_m: *position_m, ecef_to_enu: enu_rotation(&ecef_to_geodetic(position_m)) }
+    }
+
+    /// The origin (ECEF, m).
+    pub fn origin_m(&self) -> Vector3<f64> {
+        self.origin_m
+    }
+
+    /// The ellipsoidal normal (ECEF unit vector).
+    pub fn up(&self) -> Vector3<f64> {
+        self.ecef_to_enu.row(2).transpose()
+    }
+
+    /// Rotation taking ECEF vectors to (east, north, up).
+    pub fn ecef_to_enu(&self) -> Matrix3<f64> {
+        self.ecef_to_enu
+    }
+
+    /// ECEF position of a point given in local ENU coordinates (m) about the origin.
+    pub fn enu_to_ecef(&self, enu_m: &Vector3<f64>) -> Vector3<f64> {
+        self.origin_m + self.ecef_to_enu.transpose() * enu_m
+    }
+
+    /// Elevation of `target_m` (ECEF) above the local horizon plane (degrees, −90…90). A
+    /// target at the origin itself has elevation 0 by convention.
+    pub fn elevation_deg(&self, target_m: &Vector3<f64>) -> f64 {
+        let line_of_sight = target_m - self.origin_m;
+        let distance_m = line_of_sight.norm();
+        if distance_m == 0.0 {
+            return 0.0;
+        }
+        // Clamped so round-off can never push asin outside its domain.
+        (self.up().dot(&line_of_sight) / distance_m).clamp(-1.0, 1.0).asin().to_degrees()
+    }
+
+    /// Whether `target_m` is at or above the elevation mask.
+    pub fn is_visible(&self, target_m: &Vector3<f64>, mask_deg: f64) -> bool {
+        self.elevation_deg(target_m) >= mask_deg
+    }
 }
 
 #[cfg(test)]
@@ -333,5 +399,23 @@ mod tests {
             assert!(el.abs() < 1e-9 && (az - expected_az).abs() < 1e-9, "{az} vs {expected_az}");
         }
         assert_eq!(elevation_azimuth_deg(&x, &x), (0.0, 0.0));
+    }
+
+    #[test]
+    fn horizon_elevations_of_zenith_and_horizon_targets() {
+        let site = LocalHorizon::from_geodetic(&Geodetic { latitude_deg: 45.0, longitude_deg: 7.0, height_m: 200.0 });
+        let zenith = site.origin_m() + 2.0e7 * site.up();
+        assert!((site.elevation_deg(&zenith) - 90.0).abs() < 1e-6);
+        let east = site.enu_to_ecef(&Vector3::new(1000.0, 0.0, 0.0));
+        assert!(site.elevation_deg(&east).abs() < 1e-9);
+        // Long enough (km) that ECEF round-off (~1e-9 m) is negligible in the angle.
+        let up30 = site.enu_to_ecef(&Vector3::new(0.0, 1000.0 * 3.0f64.sqrt(), 1000.0));
+        assert!((site.elevation_deg(&up30) - 30.0).abs() < 1e-9);
+        // The horizon built from the ECEF point agrees with the geodetic one.
+        let again = LocalHorizon::at(&site.origin_m());
+        assert!((again.up() - site.up()).norm() < 1e-12);
+        assert!(site.is_visible(&zenith, DEFAULT_ELEVATION_MASK_DEG));
+        assert!(!site.is_visible(&east, DEFAULT_ELEVATION_MASK_DEG));
+        assert_eq!(site.elevation_deg(&site.origin_m()), 0.0);
     }
 }
