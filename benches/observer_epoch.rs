@@ -167,7 +167,8 @@ fn session(c: &mut Criterion) {
     for l in SATELLITE_COUNTS {
         group.bench_with_input(BenchmarkId::from_parameter(l), &l, |b, &l| {
             let (_, ring) = gnss_ring(l, 7);
-            let mut ring: Vec<wire::Epoch> = ring.iter().map(|e| wire::Epoch::from_core(e, None)).collect();
+            let mut ring: Vec<wire::Epoch> =
+                ring.iter().map(|e| riccati_pnt::session::convert::wire_epoch(e, None)).collect();
             let config: wire::SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
             let mut session = Session::new(config).unwrap();
             session.process_batch(&ring).unwrap();

@@ -44,7 +44,11 @@ fn reduce(obs: &str, nav: &str) -> Vec<wire::Epoch> {
 }
 
 fn reduce_parsed(obs: &Observations, nav: &Navigation) -> Vec<wire::Epoch> {
-    gnss::reduce(obs, nav, &ReductionOptions::gps()).epochs.iter().map(|e| e.to_wire()).collect()
+    gnss::reduce(obs, nav, &ReductionOptions::gps())
+        .epochs
+        .iter()
+        .map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None))
+        .collect()
 }
 
 fn solve(obs: &str, nav: &str) -> Vec<wire::Fix> {

@@ -59,7 +59,7 @@ impl Bench {
         let cfg =
             ScenarioConfig { duration_s: (POOL - 1) as f64, ..ScenarioConfig::default_for("gps-static").unwrap() };
         let run = generate_3d("gps-static", &cfg).unwrap();
-        let pool = run.iter().map(|e| Epoch::from_core(&e.epoch, None)).collect();
+        let pool = run.iter().map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None)).collect();
         let truth = run[0].truth.position.as_slice().to_vec();
         Self { runtime, running, http: reqwest::Client::new(), base, pool, truth }
     }

@@ -10,7 +10,7 @@ use clap::{Parser, Subcommand};
 
 use riccati_pnt::gnss::{self, output::FixWriter};
 use riccati_pnt::server::{self, auth::Token, limits};
-use riccati_pnt::session::Session;
+use riccati_pnt::session::{self, Session, SessionError};
 use riccati_pnt::sim::{self, ScenarioConfig};
 use riccati_pnt::wire::{self, CheckQuery, SessionConfig};
 
@@ -162,7 +162,7 @@ fn rinex(obs: &PathBuf, nav: &PathBuf, reduction: &ReductionArgs) -> Result<()> 
     let stdout = std::io::stdout();
     let mut out = BufWriter::new(stdout.lock());
     for epoch in rinex_epochs(obs, nav, reduction)? {
-        serde_json::to_writer(&mut out, &epoch.to_wire())?;
+        serde_json::to_writer(&mut out, &session::convert::wire_epoch(&epoch.epoch, None))?;
         out.write_all(b"\n")?;
     }
     out.flush()?;
@@ -292,7 +292,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Check { query } => {
             let text = read_all(query.as_ref())?;
             let query: CheckQuery = wire::decode(&text).map_err(|e| anyhow::anyhow!("invalid query: {e}"))?;
-            let report = wire::check(&query).map_err(|e| anyhow::anyhow!("invalid query: {e}"))?;
+            let report = session::check(&query).map_err(|e| anyhow::anyhow!("invalid query: {e}"))?;
             println!("{}", serde_json::to_string_pretty(&report)?);
             Ok(())
         }
@@ -325,21 +325,8 @@ fn solve(
     let mut out = BufWriter::new(stdout.lock());
     let mut writer = FixWriter::new(format);
     out.write_all(writer.start().as_bytes())?;
-    // One epoch through the session; `place` names its line for errors.
-    let mut apply = |epoch: &wire::Epoch, place: &str, out: &mut BufWriter<std::io::StdoutLock<'_>>| -> Result<()> {
-        let fixes = match session.process_batch(std::slice::from_ref(epoch)) {
-            Ok(f) => f,
-            Err(e) => {
-                let mut field = e.field().clone();
-                field.path = field.path.replacen("epochs[0]", "", 1).trim_start_matches('.').to_string();
-                bail!("{place}: {} ({})", field, e.code());
-            }
-        };
-        for fix in fixes {
-            out.write_all(writer.push(fix).as_bytes())?;
-        }
-        Ok(())
-    };
+    // One epoch's refusal, named by `place` (its line) and its path within the epoch.
+    let refused = |place: &str, e: SessionError| anyhow::anyhow!("{place}: {} ({})", e.field(), e.code());
     match input {
         SolveInput::Lines(epochs) => {
             for (line_number, line) in open_input(epochs.as_ref())?.lines().enumerate() {
@@ -349,12 +336,18 @@ fn solve(
                 }
                 let epoch: wire::Epoch =
                     wire::decode(&line).map_err(|e| anyhow::anyhow!("line {}: {}", line_number + 1, e))?;
-                apply(&epoch, &format!("line {}", line_number + 1), &mut out)?;
+                let fix =
+                    session.process_epoch(&epoch).map_err(|e| refused(&format!("line {}", line_number + 1), e))?;
+                out.write_all(writer.push(fix).as_bytes())?;
             }
         }
         SolveInput::Rinex { obs, nav, reduction } => {
+            // Straight from the reduction to the observer: no round trip through JSON types.
             for epoch in rinex_epochs(&obs, &nav, &reduction)? {
-                apply(&epoch.to_wire(), &format!("{} line {}", obs.display(), epoch.line), &mut out)?;
+                let fix = session
+                    .process_earth_epoch(&epoch.epoch)
+                    .map_err(|e| refused(&format!("{} line {}", obs.display(), epoch.line), e))?;
+                out.write_all(writer.push(fix).as_bytes())?;
             }
         }
     }
@@ -374,12 +367,12 @@ fn simulate(name: &str, cfg: &ScenarioConfig) -> Result<()> {
     match sim::dimension_of(name) {
         Some(2) => {
             for e in sim::simulate_2d(name, cfg)? {
-                emit(wire::Epoch::from_core(&e.epoch, Some(truth(&e.truth))))?;
+                emit(session::convert::wire_epoch(&e.epoch, Some(truth(&e.truth))))?;
             }
         }
         _ => {
             for e in sim::simulate_3d(name, cfg)? {
-                emit(wire::Epoch::from_core(&e.epoch, Some(truth(&e.truth))))?;
+                emit(session::convert::wire_epoch(&e.epoch, Some(truth(&e.truth))))?;
             }
         }
     }
@@ -418,7 +411,7 @@ fn simulate_paper(name: &str, seed: Option<u64>, duration_s: Option<f64>, rate_h
             clock_drift: 0.0,
             velocity_bias: Some(e.truth.velocity_bias.as_slice().to_vec()),
         };
-        serde_json::to_writer(&mut out, &wire::Epoch::from_sources(&e.epoch, Some(truth)))?;
+        serde_json::to_writer(&mut out, &session::convert::wire_source_epoch(&e.epoch, Some(truth)))?;
         out.write_all(b"\n")?;
     }
     out.flush()?;

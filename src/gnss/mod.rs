@@ -1,11 +1,11 @@
 //! Real GNSS files in: RINEX observation and navigation files reduced to the epochs the
-//! observer consumes (`observer::Epoch<3>` / `wire::Epoch`), and fixes out as NMEA 0183,
-//! CSV or GeoJSON.
+//! observer consumes (`observer::Epoch<3>`, which a session takes directly), and fixes out as
+//! NMEA 0183, CSV or GeoJSON.
 //!
 //! ```text
 //! obs text ──► Observations::parse ─┐
 //!                                   ├─► reduce() ──► ReducedEpoch { epoch: observer::Epoch<3> }
-//! nav text ──► Navigation::parse ───┘                 └─► to_wire(): wire::Epoch (epochs.jsonl)
+//! nav text ──► Navigation::parse ───┘                 └─► session (or session::convert::wire_epoch: epochs.jsonl)
 //! wire::Fix ──► output::{nmea, csv_row, geojson}
 //! ```
 //!

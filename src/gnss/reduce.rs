@@ -33,7 +33,6 @@ use super::system::{SatId, System};
 use super::time::GpsTime;
 use crate::geodesy::{DEFAULT_ELEVATION_MASK_DEG, ecef_to_geodetic, enu_rotation};
 use crate::observer;
-use crate::wire;
 
 /// An ephemeris is used up to this far from its t_oe (s): the 4-hour curve-fit interval of
 /// IS-GPS-200 §20.3.4.4 is centred on t_oe, and a daily file starts with ephemerides whose
@@ -162,13 +161,6 @@ pub struct ReducedEpoch {
     pub excluded: Vec<(SatId, Exclusion)>,
     /// Line of the epoch record in the observation file.
     pub line: usize,
-}
-
-impl ReducedEpoch {
-    /// The wire form (`wire::Epoch`, as in `fixtures/real/*/epochs.jsonl`).
-    pub fn to_wire(&self) -> wire::Epoch {
-        wire::Epoch::from_core(&self.epoch, None)
-    }
 }
 
 /// An epoch that could not be reduced.

@@ -2,7 +2,7 @@
 //! its condition number, and the exponential-rate lower bound that eq. (dV) gives.
 //!
 //! Eq. (dV) as printed reads `p_m² v_m / p_M`, which is dimensionally inconsistent; from
-//! `V̇ ≤ −x̃ᵀ P⁻¹ V P⁻¹ x̃ ≤ −(v_m / p_M) x̃ᵀ P⁻¹ x̃` the bound is `v_m / p_M` (DESIGN.md §4).
+//! `V̇ ≤ −x̃ᵀ P⁻¹ V P⁻¹ x̃ ≤ −(v_m / p_M) x̃ᵀ P⁻¹ x̃` the bound is `v_m / p_M` (docs/design.md §4).
 //! It is loose (2.3e-3 /s against 0.28 /s fitted on the paper's scenario 1) but it is a
 //! guarantee, and it tells a user when `P` has grown so large that nothing is guaranteed.
 

@@ -1,6 +1,6 @@
 //! Classical GNSS dilution of precision (GDOP, PDOP, TDOP, HDOP, VDOP) of a
 //! pseudorange geometry, so users can compare the observer's diagnostics with
-//! the numbers they know (DESIGN.md §4).
+//! the numbers they know (docs/design.md §4).
 //!
 //! Owns [`dop`] and [`Dop`]. Pure math, allocation-free: the normal matrix is
 //! accumulated in a fixed 4×4 for every dimension `D ≤ 3`.

@@ -27,8 +27,9 @@ use nalgebra::{SMatrix, SVector};
 
 use super::conditioning::symmetric_eigenvalues;
 use crate::observer::engine::{Dynamics, Information};
+use crate::observer::epoch::SourceEpoch;
 use crate::observer::linalg::{Matrix, symmetrize};
-use crate::observer::position::{Kind, SourceEpoch, projection};
+use crate::observer::model::{Measurement, Measures, OutputModel, projection};
 
 /// Default window δ (s): longer than one lap of the paper's trajectories (2π s).
 pub const DEFAULT_WINDOW_S: f64 = 10.0;
@@ -53,12 +54,14 @@ pub enum Condition {
 }
 
 impl Condition {
-    /// The condition of a position model.
-    pub fn of(kind: Kind) -> Self {
-        match kind {
-            Kind::Direction | Kind::DirectionVelocityBias => Self::Directions,
-            Kind::Range => Self::Velocity,
-            Kind::RangeVelocityBias => Self::Acceleration,
+    /// The condition of a position model that measures `measurement` and estimates a velocity
+    /// bias or not: bearings need their directions to vary; ranges need the body to move
+    /// (unbiased velocity) or to accelerate (a velocity bias to separate from the motion).
+    pub fn of(measurement: Measurement, estimates_velocity_bias: bool) -> Self {
+        match (measurement, estimates_velocity_bias) {
+            (Measurement::Direction, _) => Self::Directions,
+            (Measurement::Range, false) => Self::Velocity,
+            (Measurement::Range, true) => Self::Acceleration,
         }
     }
 
@@ -146,9 +149,9 @@ pub struct Sample<'a, const D: usize> {
 }
 
 impl<const D: usize, const N: usize> ExcitationTracker<D, N> {
-    /// A tracker of the condition of model `kind` over windows of `window_s` seconds.
-    pub fn new(kind: Kind, window_s: f64) -> Self {
-        Self::for_condition(Condition::of(kind), window_s)
+    /// A tracker of the condition of position model `M` over windows of `window_s` seconds.
+    pub fn for_model<M: OutputModel<D, N>>(window_s: f64) -> Self {
+        Self::for_condition(Condition::of(M::Measures::MEASUREMENT, M::ESTIMATES_VELOCITY_BIAS), window_s)
     }
 
     /// A tracker of an explicit condition.

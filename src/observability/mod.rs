@@ -3,12 +3,12 @@
 //!
 //! - [`uniqueness`](mod@uniqueness): the static uniqueness test of paper Lemma "proposition",
 //!   item 1 (least squares on `G w = Δd` with faer), cross-checked by the
-//!   static observability matrix `M` of the appendix (DESIGN.md §3).
-//! - [`dop`](mod@dop): the classical GNSS dilutions of precision (DESIGN.md §4).
+//!   static observability matrix `M` of the appendix (docs/design.md §3).
+//! - [`dop`](mod@dop): the classical GNSS dilutions of precision (docs/design.md §4).
 //! - [`excitation`]: the paper's persistent-excitation conditions per model as windowed live
 //!   quantities, and the windowed Riccati observability Grammian.
 //! - [`conditioning`]: spectrum and condition of the Riccati `P`, and the
-//!   eq. (dV) rate bound (DESIGN.md §4).
+//!   eq. (dV) rate bound (docs/design.md §4).
 
 pub mod conditioning;
 pub mod dop;

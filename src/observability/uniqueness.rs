@@ -6,7 +6,7 @@
 //! Pure math on one geometry: no I/O, no clock, no state.
 //!
 //! The lemma's condition, "no `w ∈ ℝⁿ` with `d₁(1 + wᵀr₁) = … = d_l(1 + wᵀr_l)`",
-//! is linear in `w` once `dᵢrᵢ = x − zᵢ` is used (DESIGN.md §3):
+//! is linear in `w` once `dᵢrᵢ = x − zᵢ` is used (docs/design.md §3):
 //!
 //! ```text
 //!     (zᵢ − z₁)ᵀ w = dᵢ − d₁,   i = 2..l          (G w = Δd)

@@ -2,7 +2,7 @@
 //! `ȳᵢ = |x − zᵢ| + b`, with `b` the receiver clock offset in metres.
 //!
 //! # State and outputs
-//! Following DESIGN.md §2, the model uses a **fixed reference point** `c` and the state
+//! Following docs/design.md §2, the model uses a **fixed reference point** `c` and the state
 //!
 //! ```text
 //! X = [x, s, b],   s = ½|x|² − cᵀx − ½b²
@@ -36,10 +36,10 @@
 
 use nalgebra::SVector;
 
-use super::engine::{Dynamics, EngineError, Information, RiccatiEngine};
-use super::epoch::Epoch;
+use super::engine::{Dynamics, Information, RiccatiEngine};
+use super::epoch::{Epoch, MAX_COORDINATE_M, MAX_RANGE_M, ModelError, validate_time_and_velocity};
 use super::linalg::{Matrix, Vector};
-use super::tuning::{Form, PaperTuning, PhysicalTuning, TuningError};
+use super::tuning::{Form, PaperTuning, PhysicalTuning};
 
 /// How the clock-bias observer is tuned.
 #[derive(Clone, Debug, PartialEq)]
@@ -59,76 +59,12 @@ pub struct InitialEstimate<const D: usize> {
     pub clock_bias_m: f64,
 }
 
-/// Errors of one epoch; indices are positions in the epoch's satellite list.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[non_exhaustive]
-pub enum ModelError {
-    /// The epoch has no satellite.
-    #[error("epoch has no satellites")]
-    NoSatellites,
-    /// A number in the epoch is NaN/∞ or absurd.
-    #[error("satellite {index}: {field} is {problem}")]
-    BadSatellite {
-        /// Satellite index.
-        index: usize,
-        /// Field name.
-        field: &'static str,
-        /// What is wrong.
-        problem: &'static str,
-    },
-    /// The epoch's time or velocity is unusable.
-    #[error("{field} is {problem}")]
-    BadEpoch {
-        /// Field name.
-        field: &'static str,
-        /// What is wrong.
-        problem: &'static str,
-    },
-    /// Two satellites of one epoch share an id.
-    #[error("satellite {index}: id {id:?} already used by satellite {first}")]
-    DuplicateSatellite {
-        /// Index of the second occurrence.
-        index: usize,
-        /// Index of the first occurrence.
-        first: usize,
-        /// The id.
-        id: String,
-    },
-    /// Time must increase strictly from epoch to epoch.
-    #[error("time {t_s} s does not increase past the previous epoch's {previous_t_s} s")]
-    NonMonotonicTime {
-        /// This epoch's time.
-        t_s: f64,
-        /// The previous epoch's time.
-        previous_t_s: f64,
-    },
-    /// The paper parameterisation got a satellite set it cannot weight.
-    #[error("paper tuning: {problem}")]
-    PaperShape {
-        /// What is wrong.
-        problem: String,
-    },
-    /// Invalid tuning.
-    #[error(transparent)]
-    Tuning(#[from] TuningError),
-    /// The engine refused the numbers (should not happen for validated input).
-    #[error(transparent)]
-    Engine(#[from] EngineError),
-}
-
-/// Ranges beyond this are rejected as absurd (ten times the distance to the Moon).
 /// Floor added to every diagonal entry of the physical `V`, relative to its largest diagonal,
 /// so that `V` is positive definite (`v_m > 0`, the paper's condition for the eq. (dV) rate
 /// bound). It must stay negligible: the largest diagonal is usually the clock random walk, and
 /// a floor of 1e-6 of it acted as a position random walk of ~1 m²/s, which kept a static
 /// receiver from averaging (near field: 24 cm against a 1.1 cm Cramér–Rao bound).
 pub const V_FLOOR_RELATIVE: f64 = 1e-12;
-
-pub const MAX_RANGE_M: f64 = 4.0e9;
-/// Coordinates beyond this are rejected as absurd.
-pub const MAX_COORDINATE_M: f64 = 4.0e9;
-/// Velocities beyond this are rejected as absurd (m/s).
-pub const MAX_SPEED_M_PER_S: f64 = 1.0e5;
 
 /// Per-satellite result of an epoch.
 #[derive(Clone, Debug, PartialEq)]
@@ -660,32 +596,6 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             clock_bias_sigma_m: p[(Self::B, Self::B)].max(0.0).sqrt() * l,
         }
     }
-}
-
-/// The checks every model makes of an epoch's time and measured velocity: `t` finite and
-/// strictly after the last epoch, `u` finite and below [`MAX_SPEED_M_PER_S`].
-pub(crate) fn validate_time_and_velocity<const D: usize>(
-    t_s: f64,
-    last_t_s: Option<f64>,
-    velocity: Option<&SVector<f64, D>>,
-) -> Result<(), ModelError> {
-    if !t_s.is_finite() {
-        return Err(ModelError::BadEpoch { field: "t", problem: "not a finite number" });
-    }
-    if let Some(previous_t_s) = last_t_s {
-        if t_s <= previous_t_s {
-            return Err(ModelError::NonMonotonicTime { t_s, previous_t_s });
-        }
-    }
-    if let Some(u) = velocity {
-        if !u.iter().all(|v| v.is_finite()) {
-            return Err(ModelError::BadEpoch { field: "velocity", problem: "not finite" });
-        }
-        if u.norm() > MAX_SPEED_M_PER_S {
-            return Err(ModelError::BadEpoch { field: "velocity", problem: "absurd (faster than 100 km/s)" });
-        }
-    }
-    Ok(())
 }
 
 fn same_ids<const D: usize>(ids: &[String], epoch: &Epoch<D>) -> bool {

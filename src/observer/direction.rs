@@ -13,8 +13,10 @@
 use nalgebra::SVector;
 
 use super::engine::Dynamics;
+use super::epoch::{Source, SourceEpoch};
 use super::linalg::{Matrix, Vector};
-use super::position::{Kind, OutputModel, PositionObserver, SourceEpoch, projection};
+use super::model::{Measurement, Measures, OutputModel, projection};
+use super::position::PositionObserver;
 
 /// Bearings with an unbiased velocity (paper §III.A): state `x`, `N = D`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -24,26 +26,53 @@ pub struct Direction;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct DirectionVelocityBias;
 
-/// Rows `Π_{yᵢ}` (padded to `N`) and outputs `Π_{yᵢ} zᵢ`, `D` per source.
-pub(crate) fn bearing_rows<const D: usize, const N: usize>(
-    epoch: &SourceEpoch<D>,
-    rows: &mut Vec<Vector<N>>,
-    ys: &mut Vec<f64>,
-) {
-    for s in &epoch.sources {
-        let y = s.direction.expect("validated: direction present");
-        let pi = projection(&y);
-        let pz = pi * s.position;
-        for j in 0..D {
-            rows.push(Vector::<N>::from_fn(|k, _| if k < D { pi[(j, k)] } else { 0.0 }));
-            ys.push(pz[j]);
+/// Bearings as outputs: per source the rows `Π_{yᵢ}` (padded to `N`) and outputs `Π_{yᵢ} zᵢ`,
+/// `D` per source (the velocity bias enters through `A` only); the residual is the distance
+/// from `x` to the measured bearing line, `|Π_{yᵢ}(x − zᵢ)|`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Bearings;
+
+impl Measures for Bearings {
+    const MEASUREMENT: Measurement = Measurement::Direction;
+
+    fn outputs<const D: usize, const N: usize>(
+        epoch: &SourceEpoch<D>,
+        _c: &SVector<f64, D>,
+        _alpha: Option<&[f64]>,
+        _y0_index: usize,
+        rows: &mut Vec<Vector<N>>,
+        ys: &mut Vec<f64>,
+    ) {
+        for s in &epoch.sources {
+            let y = s.direction.expect("validated: direction present");
+            let pi = projection(&y);
+            let pz = pi * s.position;
+            for j in 0..D {
+                rows.push(Vector::<N>::from_fn(|k, _| if k < D { pi[(j, k)] } else { 0.0 }));
+                ys.push(pz[j]);
+            }
         }
+    }
+
+    fn output_count<const D: usize>(l: usize) -> usize {
+        l * D
+    }
+
+    fn reference<const D: usize>(_epoch: &SourceEpoch<D>, _alpha: Option<&[f64]>) -> SVector<f64, D> {
+        SVector::zeros()
+    }
+
+    fn residual_m<const D: usize>(source: &Source<D>, x: &SVector<f64, D>) -> f64 {
+        source.direction.map_or(f64::NAN, |y| (projection(&y) * (x - source.position)).norm())
     }
 }
 
 impl<const D: usize> OutputModel<D, D> for Direction {
-    const KIND: Kind = Kind::Direction;
+    const NAME: &'static str = "direction";
+    const ESTIMATES_VELOCITY_BIAS: bool = false;
     const STATE_SIZE: usize = D;
+    const Y0_INDEX: usize = 0;
+    type Measures = Bearings;
 
     fn state(x: &SVector<f64, D>, _a: &SVector<f64, D>, _c: &SVector<f64, D>) -> Vector<D> {
         *x
@@ -55,8 +84,11 @@ impl<const D: usize> OutputModel<D, D> for Direction {
 }
 
 impl<const D: usize, const N: usize> OutputModel<D, N> for DirectionVelocityBias {
-    const KIND: Kind = Kind::DirectionVelocityBias;
+    const NAME: &'static str = "direction_velocity_bias";
+    const ESTIMATES_VELOCITY_BIAS: bool = true;
     const STATE_SIZE: usize = 2 * D;
+    const Y0_INDEX: usize = 0;
+    type Measures = Bearings;
 
     fn state(x: &SVector<f64, D>, a: &SVector<f64, D>, _c: &SVector<f64, D>) -> Vector<N> {
         Vector::<N>::from_fn(|k, _| if k < D { x[k] } else { a[k - D] })

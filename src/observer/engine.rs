@@ -13,7 +13,7 @@
 //! # Propagation over a hold interval
 //! Between epochs every coefficient is held constant (zero-order hold). Explicit integrators
 //! fail on this equation (its stiffest mode is ≈ −2 λmax(P H), up to 1e10 /s at GNSS scale,
-//! DESIGN.md §1), so the engine solves it exactly: the hold interval is summarised by an
+//! docs/design.md §1), so the engine solves it exactly: the hold interval is summarised by an
 //! [`IntervalMap`], the five "interval elements" of the Riccati flow
 //!
 //! * `β X(0) + ζ` and `α`: mean and covariance of `X(t)` given `X(0)` and the interval's data,
@@ -27,7 +27,7 @@
 //! ```
 //!
 //! — the deterministic solution of the CRE and of the observer with `k = 1`, exactly (this is
-//! the linear-fractional solution `P = U W⁻¹` of DESIGN.md §1 written in a form that cannot
+//! the linear-fractional solution `P = U W⁻¹` of docs/design.md §1 written in a form that cannot
 //! overflow). The elements of a short interval come from the Taylor series of the augmented
 //! Hamiltonian `[[A, V, ū], [H, −Aᵀ, −h], [0, 0, 0]]`, and the interval is doubled up to the
 //! hold length with the composition rule of [`IntervalMap::then`]. The stiffness that breaks

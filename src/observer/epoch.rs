@@ -1,9 +1,25 @@
-//! One epoch of measurements in core types: what the observer models consume.
+//! One epoch of measurements in core types — what the observer models consume — with the
+//! limits every model holds an epoch to and the one error type of a refused epoch.
 //!
-//! The wire layer (`crate::wire`) builds these from JSON after validation; the
-//! simulator (`crate::sim`) builds them directly. Nothing here knows JSON.
+//! The session layer builds these from the JSON contract after checking dimensions; the
+//! simulator and the RINEX reduction build them directly. Nothing here knows JSON.
+//!
+//! * [`Epoch`] / [`Satellite`] — biased ranges for the clock-bias model;
+//! * [`SourceEpoch`] / [`Source`] — bearings or ranges for the paper's position models;
+//! * [`ModelError`] — why an epoch (or a model's set-up) was refused; indices are positions in
+//!   the epoch's satellite list, fields are the JSON contract's names.
 
 use nalgebra::SVector;
+
+use super::engine::EngineError;
+use super::tuning::TuningError;
+
+/// Ranges beyond this are rejected as absurd (ten times the distance to the Moon).
+pub const MAX_RANGE_M: f64 = 4.0e9;
+/// Coordinates beyond this are rejected as absurd.
+pub const MAX_COORDINATE_M: f64 = 4.0e9;
+/// Velocities beyond this are rejected as absurd (m/s).
+pub const MAX_SPEED_M_PER_S: f64 = 1.0e5;
 
 /// One source (satellite, anchor, beacon) seen at an epoch.
 #[derive(Clone, Debug, PartialEq)]
@@ -28,4 +44,113 @@ pub struct Epoch<const D: usize> {
     pub velocity: Option<SVector<f64, D>>,
     /// The sources seen at this epoch (ids unique within the epoch).
     pub satellites: Vec<Satellite<D>>,
+}
+
+/// One source seen at an epoch by the paper's position models, with whichever measurements it
+/// carries (the model says which one it needs).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Source<const D: usize> {
+    /// Stable id.
+    pub id: String,
+    /// Source position zᵢ (m).
+    pub position: SVector<f64, D>,
+    /// Range |x − zᵢ| (m), for range models.
+    pub range_m: Option<f64>,
+    /// Unit vector (x − zᵢ)/|x − zᵢ| from the source to the body, for direction models.
+    pub direction: Option<SVector<f64, D>>,
+}
+
+/// The measurements of one epoch for the position models.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SourceEpoch<const D: usize> {
+    /// Time (s), strictly increasing.
+    pub t_s: f64,
+    /// Measured velocity `u` (possibly biased: ẋ = u + a), mean over the interval ending at
+    /// the epoch; `None` means `u = 0`.
+    pub velocity: Option<SVector<f64, D>>,
+    /// Sources (ids unique).
+    pub sources: Vec<Source<D>>,
+}
+
+/// Errors of one epoch; indices are positions in the epoch's satellite list.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ModelError {
+    /// The epoch has no satellite.
+    #[error("epoch has no satellites")]
+    NoSatellites,
+    /// A number in the epoch is NaN/∞ or absurd.
+    #[error("satellite {index}: {field} is {problem}")]
+    BadSatellite {
+        /// Satellite index.
+        index: usize,
+        /// Field name.
+        field: &'static str,
+        /// What is wrong.
+        problem: &'static str,
+    },
+    /// The epoch's time or velocity is unusable.
+    #[error("{field} is {problem}")]
+    BadEpoch {
+        /// Field name.
+        field: &'static str,
+        /// What is wrong.
+        problem: &'static str,
+    },
+    /// Two satellites of one epoch share an id.
+    #[error("satellite {index}: id {id:?} already used by satellite {first}")]
+    DuplicateSatellite {
+        /// Index of the second occurrence.
+        index: usize,
+        /// Index of the first occurrence.
+        first: usize,
+        /// The id.
+        id: String,
+    },
+    /// Time must increase strictly from epoch to epoch.
+    #[error("time {t_s} s does not increase past the previous epoch's {previous_t_s} s")]
+    NonMonotonicTime {
+        /// This epoch's time.
+        t_s: f64,
+        /// The previous epoch's time.
+        previous_t_s: f64,
+    },
+    /// The paper parameterisation got a satellite set it cannot weight.
+    #[error("paper tuning: {problem}")]
+    PaperShape {
+        /// What is wrong.
+        problem: String,
+    },
+    /// Invalid tuning.
+    #[error(transparent)]
+    Tuning(#[from] TuningError),
+    /// The engine refused the numbers (should not happen for validated input).
+    #[error(transparent)]
+    Engine(#[from] EngineError),
+}
+
+/// The checks every model makes of an epoch's time and measured velocity: `t` finite and
+/// strictly after the last epoch, `u` finite and below [`MAX_SPEED_M_PER_S`].
+pub(crate) fn validate_time_and_velocity<const D: usize>(
+    t_s: f64,
+    last_t_s: Option<f64>,
+    velocity: Option<&SVector<f64, D>>,
+) -> Result<(), ModelError> {
+    if !t_s.is_finite() {
+        return Err(ModelError::BadEpoch { field: "t", problem: "not a finite number" });
+    }
+    if let Some(previous_t_s) = last_t_s {
+        if t_s <= previous_t_s {
+            return Err(ModelError::NonMonotonicTime { t_s, previous_t_s });
+        }
+    }
+    if let Some(u) = velocity {
+        if !u.iter().all(|v| v.is_finite()) {
+            return Err(ModelError::BadEpoch { field: "velocity", problem: "not finite" });
+        }
+        if u.norm() > MAX_SPEED_M_PER_S {
+            return Err(ModelError::BadEpoch { field: "velocity", problem: "absurd (faster than 100 km/s)" });
+        }
+    }
+    Ok(())
 }

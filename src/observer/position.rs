@@ -1,9 +1,9 @@
 //! The paper's position observers (§III directions, §IV ranges) as thin layers over the one
-//! [`RiccatiEngine`]: each model ([`OutputModel`]) says how an epoch's measurements become
-//! output rows `C` and outputs `y` (paper eqs. (model_direction3), (model_biased_multi),
-//! (model_range2), (model_range3), (system-multiple-range)), and how the measured velocity
-//! `u` makes `A(t)` and `ū(t)`; [`PositionObserver`] does everything else once — validation,
-//! the paper's weight `Q` over the outputs, the hold, the fix.
+//! [`RiccatiEngine`]: each model ([`OutputModel`], implemented in [`super::direction`] and
+//! [`super::range`]) says how an epoch's measurements become output rows `C` and outputs `y`,
+//! and how the measured velocity `u` makes `A(t)` and `ū(t)`; [`PositionObserver`] does
+//! everything else once — validation, the paper's weight `Q` over the outputs, the hold, the
+//! fix.
 //!
 //! # The hold
 //! Measurements arrive at epochs; the paper's observer is continuous in time. Over the
@@ -22,158 +22,16 @@
 
 use nalgebra::SVector;
 
-use super::clock_bias::{MAX_COORDINATE_M, MAX_RANGE_M, MAX_SPEED_M_PER_S, ModelError, validate_time_and_velocity};
 use super::engine::{Dynamics, Information, RiccatiEngine};
+use super::epoch::{
+    MAX_COORDINATE_M, MAX_RANGE_M, MAX_SPEED_M_PER_S, ModelError, SourceEpoch, validate_time_and_velocity,
+};
 use super::linalg::{Matrix, Vector, symmetrize};
+use super::model::{Measurement, Measures, OutputModel};
 use super::tuning::{MatrixSpec, PaperTuning};
 
 /// Directions must be unit vectors to within this (relative); they are then normalised.
 pub const DIRECTION_NORM_TOLERANCE: f64 = 1e-3;
-
-/// Which of the paper's position models.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Kind {
-    /// Bearings, measured velocity unbiased (§III.A and its multi-source form).
-    Direction,
-    /// Bearings, state `[x, a]` with the velocity bias (§III.B, §III.C).
-    DirectionVelocityBias,
-    /// Ranges, velocity unbiased: `[x, y]` (one source, §IV.A) or `[x, y₀]` (§IV.C.1).
-    Range,
-    /// Ranges, state `[x, a, y₀, aᵀx, |a|²]` (§IV.B, §IV.C.2).
-    RangeVelocityBias,
-}
-
-impl Kind {
-    /// The measurement field the model needs on every source.
-    pub fn measurement(self) -> &'static str {
-        match self {
-            Self::Direction | Self::DirectionVelocityBias => "direction",
-            Self::Range | Self::RangeVelocityBias => "range",
-        }
-    }
-
-    /// Whether the model measures bearings (else ranges).
-    pub fn is_direction(self) -> bool {
-        matches!(self, Self::Direction | Self::DirectionVelocityBias)
-    }
-
-    /// Whether the state carries the velocity bias `a`.
-    pub fn estimates_velocity_bias(self) -> bool {
-        matches!(self, Self::DirectionVelocityBias | Self::RangeVelocityBias)
-    }
-
-    /// The model's name in the JSON contract.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Direction => "direction",
-            Self::DirectionVelocityBias => "direction_velocity_bias",
-            Self::Range => "range",
-            Self::RangeVelocityBias => "range_velocity_bias",
-        }
-    }
-}
-
-/// One source seen at an epoch, with whichever measurements it carries.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Source<const D: usize> {
-    /// Stable id.
-    pub id: String,
-    /// Source position zᵢ (m).
-    pub position: SVector<f64, D>,
-    /// Range |x − zᵢ| (m), for range models.
-    pub range_m: Option<f64>,
-    /// Unit vector (x − zᵢ)/|x − zᵢ| from the source to the body, for direction models.
-    pub direction: Option<SVector<f64, D>>,
-}
-
-/// The measurements of one epoch for the position models.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SourceEpoch<const D: usize> {
-    /// Time (s), strictly increasing.
-    pub t_s: f64,
-    /// Measured velocity `u` (possibly biased: ẋ = u + a), mean over the interval ending at
-    /// the epoch; `None` means `u = 0`.
-    pub velocity: Option<SVector<f64, D>>,
-    /// Sources (ids unique).
-    pub sources: Vec<Source<D>>,
-}
-
-/// A model of the paper: state layout, `A(u)`, `ū(u)`, and output rows.
-///
-/// `c` is the model's fixed reference point (range models: `Σαᵢzᵢ` of the first epoch, the
-/// paper's `y₀ = ½|x|² − cᵀx`; unused by direction models).
-pub trait OutputModel<const D: usize, const N: usize>: Clone + std::fmt::Debug + Send + Sync + 'static {
-    /// Which model.
-    const KIND: Kind;
-    /// The state size `N` for dimension `D` (checked at compile time by [`PositionObserver`]).
-    const STATE_SIZE: usize;
-
-    /// The state `X` for position `x` and velocity bias `a` (augmented components consistent).
-    fn state(x: &SVector<f64, D>, a: &SVector<f64, D>, c: &SVector<f64, D>) -> Vector<N>;
-
-    /// Position read off the state.
-    fn position(x: &Vector<N>) -> SVector<f64, D> {
-        SVector::<f64, D>::from_fn(|j, _| x[j])
-    }
-
-    /// Velocity bias read off the state (zero for unbiased models).
-    fn velocity_bias(x: &Vector<N>) -> SVector<f64, D> {
-        if Self::KIND.estimates_velocity_bias() {
-            SVector::<f64, D>::from_fn(|j, _| x[D + j])
-        } else {
-            SVector::zeros()
-        }
-    }
-
-    /// `A(t)` and `ū(t)` for the measured velocity `u`.
-    fn dynamics(u: &SVector<f64, D>, c: &SVector<f64, D>, v: Matrix<N>) -> Dynamics<N>;
-
-    /// Index of `y₀` in the state (range models; unused by direction models).
-    const Y0_INDEX: usize = 0;
-
-    /// Append the epoch's output rows and outputs (the paper's `C` and `y`) to `rows`/`ys`:
-    /// the measurement kind decides them, the state layout only places `y₀`. Measurements
-    /// are present (checked by [`PositionObserver::validate`]).
-    fn outputs(
-        epoch: &SourceEpoch<D>,
-        c: &SVector<f64, D>,
-        alpha: Option<&[f64]>,
-        rows: &mut Vec<Vector<N>>,
-        ys: &mut Vec<f64>,
-    ) {
-        if Self::KIND.is_direction() {
-            super::direction::bearing_rows(epoch, rows, ys);
-        } else {
-            super::range::range_outputs(epoch, c, alpha, Self::Y0_INDEX, rows, ys);
-        }
-    }
-
-    /// Number of outputs for `l` sources: `l·n` bearings' components, or the paper's `l + 1`
-    /// range outputs.
-    fn output_count(l: usize) -> usize {
-        if Self::KIND.is_direction() { l * D } else { l + 1 }
-    }
-
-    /// The reference point `c` for the first epoch's sources (`Σαᵢzᵢ` for ranges).
-    fn reference(epoch: &SourceEpoch<D>, alpha: Option<&[f64]>) -> SVector<f64, D> {
-        if Self::KIND.is_direction() { SVector::zeros() } else { super::range::weighted_centre(epoch, alpha) }
-    }
-
-    /// Output residual of one source at estimate `x` (m): for ranges `ȳᵢ − |x − zᵢ|`, for
-    /// directions the distance from `x` to the measured bearing line `|Π_{yᵢ}(x − zᵢ)|`.
-    fn residual_m(source: &Source<D>, x: &SVector<f64, D>) -> f64 {
-        match (source.direction, source.range_m) {
-            (Some(y), _) if Self::KIND.is_direction() => (projection(&y) * (x - source.position)).norm(),
-            (_, Some(r)) if !Self::KIND.is_direction() => r - (x - source.position).norm(),
-            _ => f64::NAN,
-        }
-    }
-}
-
-/// `Π_y = I − y yᵀ` (paper Corollary "corollary2").
-pub fn projection<const D: usize>(y: &SVector<f64, D>) -> nalgebra::SMatrix<f64, D, D> {
-    nalgebra::SMatrix::<f64, D, D>::identity() - y * y.transpose()
-}
 
 /// The process weight over an interval.
 #[derive(Clone, Debug, PartialEq)]
@@ -238,7 +96,7 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionObserver<M, D
             return Err(ModelError::BadEpoch { field: "initial.velocity_bias", problem: "not finite or absurd" });
         }
         tuning.validate(N)?;
-        if tuning.alpha.is_some() && !matches!(M::KIND, Kind::Range | Kind::RangeVelocityBias) {
+        if tuning.alpha.is_some() && M::Measures::MEASUREMENT != Measurement::Range {
             return Err(ModelError::PaperShape { problem: "alpha weights apply to range models only".into() });
         }
         let x0 = M::state(&position, &velocity_bias, &SVector::zeros());
@@ -323,7 +181,6 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionObserver<M, D
         if epoch.sources.is_empty() {
             return Err(ModelError::NoSatellites);
         }
-        let kind = M::KIND;
         for (index, s) in epoch.sources.iter().enumerate() {
             let bad = |field, problem| Err(ModelError::BadSatellite { index, field, problem });
             if !s.position.iter().all(|v| v.is_finite()) {
@@ -332,23 +189,22 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionObserver<M, D
             if s.position.amax() > MAX_COORDINATE_M {
                 return bad("position", "absurd (beyond 4e9 m)");
             }
-            let problem = if kind.is_direction() {
-                match &s.direction {
+            let problem = match M::Measures::MEASUREMENT {
+                Measurement::Direction => match &s.direction {
                     None => Some("missing: this model needs a direction per source"),
                     Some(y) if !y.iter().all(|v| v.is_finite()) => Some("not finite"),
                     Some(y) if (y.norm() - 1.0).abs() > DIRECTION_NORM_TOLERANCE => Some("not a unit vector"),
                     Some(_) => None,
-                }
-            } else {
-                match s.range_m {
+                },
+                Measurement::Range => match s.range_m {
                     None => Some("missing: this model needs a range per source"),
                     Some(r) if !r.is_finite() => Some("not finite"),
                     Some(r) if !(0.0..=MAX_RANGE_M).contains(&r) => Some("negative or absurd"),
                     Some(_) => None,
-                }
+                },
             };
             if let Some(problem) = problem {
-                return bad(kind.measurement(), problem);
+                return bad(M::Measures::MEASUREMENT.field(), problem);
             }
             if let Some(first) = epoch.sources[..index].iter().position(|o| o.id == s.id) {
                 return Err(ModelError::DuplicateSatellite { index, first, id: s.id.clone() });
@@ -362,7 +218,7 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionObserver<M, D
                 });
             }
         }
-        let outputs = M::output_count(l);
+        let outputs = M::Measures::output_count::<D>(l);
         if self.tuning.q.entry(outputs, 0, 0).is_none() {
             return Err(ModelError::PaperShape {
                 problem: format!("q must be a scalar or have {outputs} rows (the model's outputs for {l} sources)"),
@@ -380,7 +236,7 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionObserver<M, D
         let c = self.reference();
         self.rows.clear();
         self.ys.clear();
-        M::outputs(epoch, &c, self.tuning.alpha.as_deref(), &mut self.rows, &mut self.ys);
+        M::Measures::outputs(epoch, &c, self.tuning.alpha.as_deref(), M::Y0_INDEX, &mut self.rows, &mut self.ys);
         weighted_information(&self.rows, &self.ys, &self.tuning.q)
     }
 
@@ -391,8 +247,8 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionObserver<M, D
         let epoch = &normalised;
         if self.reference.is_none() {
             // The state's reference point is fixed once; the augmented components start
-            // consistent with x̂(0), â(0) (DESIGN.md §6).
-            let c = M::reference(epoch, self.tuning.alpha.as_deref());
+            // consistent with x̂(0), â(0) (docs/design.md §6).
+            let c = M::Measures::reference(epoch, self.tuning.alpha.as_deref());
             self.reference = Some(c);
             let x0 = M::state(&self.initial_position, &self.initial_bias, &c);
             let p0 = *self.engine.covariance();
@@ -426,7 +282,7 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionObserver<M, D
             residuals: epoch
                 .sources
                 .iter()
-                .map(|s| (s.id.clone(), M::residual_m(s, &prior), M::residual_m(s, &position)))
+                .map(|s| (s.id.clone(), M::Measures::residual_m(s, &prior), M::Measures::residual_m(s, &position)))
                 .collect(),
             position_sigma_m: SVector::<f64, D>::from_fn(|j, _| p[(j, j)].max(0.0).sqrt()),
         })

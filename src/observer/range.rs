@@ -19,13 +19,15 @@
 //!   (system-multiple-range));
 //! * [`RangeVelocityBias`] — `X = [x, a, y₀, aᵀx, |a|²]` (eq. (model_range3) and §IV.C.2),
 //!   `ẏ₀ = uᵀx − cᵀa + aᵀx − cᵀu`, `d(aᵀx)/dt = uᵀa + |a|²`. The paper's a-block of `C` is
-//!   `0_{l×n}` (it prints `0_{1×n}`, DESIGN.md §6).
+//!   `0_{l×n}` (it prints `0_{1×n}`, docs/design.md §6).
 
 use nalgebra::SVector;
 
 use super::engine::Dynamics;
+use super::epoch::{Source, SourceEpoch};
 use super::linalg::{Matrix, Vector};
-use super::position::{Kind, OutputModel, PositionObserver, Source, SourceEpoch};
+use super::model::{Measurement, Measures, OutputModel};
+use super::position::PositionObserver;
 
 /// Ranges with an unbiased velocity (paper §IV.A, §IV.C.1): state `[x, y₀]`, `N = D + 1`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -42,52 +44,75 @@ fn y0<const D: usize>(x: &SVector<f64, D>, c: &SVector<f64, D>) -> f64 {
 }
 
 /// `c = Σαᵢzᵢ` (uniform α by default).
-pub(crate) fn weighted_centre<const D: usize>(epoch: &SourceEpoch<D>, alpha: Option<&[f64]>) -> SVector<f64, D> {
+fn weighted_centre<const D: usize>(epoch: &SourceEpoch<D>, alpha: Option<&[f64]>) -> SVector<f64, D> {
     let uniform = 1.0 / epoch.sources.len() as f64;
     epoch.sources.iter().enumerate().map(|(i, s)| s.position * alpha.map_or(uniform, |a| a[i])).sum()
 }
 
-/// The paper's `l + 1` outputs from per-source rows `[(c − zᵢ)ᵀ, …, 1 at y₀, …]` and
-/// `mᵢ = ½(ȳᵢ − |zᵢ|)(ȳᵢ + |zᵢ|)`: `[αᵀm, mⱼ − αᵀm]` with rows `[αᵀC_m, C_m,j − αᵀC_m]`.
-pub(crate) fn range_outputs<const D: usize, const N: usize>(
-    epoch: &SourceEpoch<D>,
-    c: &SVector<f64, D>,
-    alpha: Option<&[f64]>,
-    y0_index: usize,
-    rows: &mut Vec<Vector<N>>,
-    ys: &mut Vec<f64>,
-) {
-    let uniform = 1.0 / epoch.sources.len() as f64;
-    let per_source = |s: &Source<D>| {
-        let r = s.range_m.expect("validated: range present");
-        let z = s.position.norm();
-        let mut row = Vector::<N>::zeros();
-        for j in 0..D {
-            row[j] = c[j] - s.position[j];
+/// Ranges as outputs: the paper's `l + 1` outputs `[αᵀm, mⱼ − αᵀm]` about `c = Σαᵢzᵢ`; the
+/// residual is `ȳᵢ − |x − zᵢ|`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Ranges;
+
+impl Measures for Ranges {
+    const MEASUREMENT: Measurement = Measurement::Range;
+
+    fn outputs<const D: usize, const N: usize>(
+        epoch: &SourceEpoch<D>,
+        c: &SVector<f64, D>,
+        alpha: Option<&[f64]>,
+        y0_index: usize,
+        rows: &mut Vec<Vector<N>>,
+        ys: &mut Vec<f64>,
+    ) {
+        // Per-source rows `[(c − zᵢ)ᵀ, …, 1 at y₀, …]` and `mᵢ = ½(ȳᵢ − |zᵢ|)(ȳᵢ + |zᵢ|)`, combined
+        // into `[αᵀm, mⱼ − αᵀm]` with rows `[αᵀC_m, C_m,j − αᵀC_m]`.
+        let uniform = 1.0 / epoch.sources.len() as f64;
+        let per_source = |s: &Source<D>| {
+            let r = s.range_m.expect("validated: range present");
+            let z = s.position.norm();
+            let mut row = Vector::<N>::zeros();
+            for j in 0..D {
+                row[j] = c[j] - s.position[j];
+            }
+            row[y0_index] = 1.0;
+            (row, 0.5 * (r - z) * (r + z))
+        };
+        let (mut row0, mut out0) = (Vector::<N>::zeros(), 0.0);
+        for (i, s) in epoch.sources.iter().enumerate() {
+            let w = alpha.map_or(uniform, |a| a[i]);
+            let (row, m) = per_source(s);
+            row0 += row * w;
+            out0 += m * w;
         }
-        row[y0_index] = 1.0;
-        (row, 0.5 * (r - z) * (r + z))
-    };
-    let (mut row0, mut out0) = (Vector::<N>::zeros(), 0.0);
-    for (i, s) in epoch.sources.iter().enumerate() {
-        let w = alpha.map_or(uniform, |a| a[i]);
-        let (row, m) = per_source(s);
-        row0 += row * w;
-        out0 += m * w;
+        rows.push(row0);
+        ys.push(out0);
+        for s in &epoch.sources {
+            let (row, m) = per_source(s);
+            rows.push(row - row0);
+            ys.push(m - out0);
+        }
     }
-    rows.push(row0);
-    ys.push(out0);
-    for s in &epoch.sources {
-        let (row, m) = per_source(s);
-        rows.push(row - row0);
-        ys.push(m - out0);
+
+    fn output_count<const D: usize>(l: usize) -> usize {
+        l + 1
+    }
+
+    fn reference<const D: usize>(epoch: &SourceEpoch<D>, alpha: Option<&[f64]>) -> SVector<f64, D> {
+        weighted_centre(epoch, alpha)
+    }
+
+    fn residual_m<const D: usize>(source: &Source<D>, x: &SVector<f64, D>) -> f64 {
+        source.range_m.map_or(f64::NAN, |r| r - (x - source.position).norm())
     }
 }
 
 impl<const D: usize, const N: usize> OutputModel<D, N> for Range {
-    const KIND: Kind = Kind::Range;
+    const NAME: &'static str = "range";
+    const ESTIMATES_VELOCITY_BIAS: bool = false;
     const STATE_SIZE: usize = D + 1;
     const Y0_INDEX: usize = D;
+    type Measures = Ranges;
 
     fn state(x: &SVector<f64, D>, _a: &SVector<f64, D>, c: &SVector<f64, D>) -> Vector<N> {
         Vector::<N>::from_fn(|k, _| if k < D { x[k] } else { y0(x, c) })
@@ -112,9 +137,11 @@ impl RangeVelocityBias {
 }
 
 impl<const D: usize, const N: usize> OutputModel<D, N> for RangeVelocityBias {
-    const KIND: Kind = Kind::RangeVelocityBias;
+    const NAME: &'static str = "range_velocity_bias";
+    const ESTIMATES_VELOCITY_BIAS: bool = true;
     const STATE_SIZE: usize = 2 * D + 3;
     const Y0_INDEX: usize = 2 * D;
+    type Measures = Ranges;
 
     fn state(x: &SVector<f64, D>, a: &SVector<f64, D>, c: &SVector<f64, D>) -> Vector<N> {
         let (iy, iax, iaa) = Self::indices(D);

@@ -4,7 +4,7 @@
 //! # Why
 //! The paper's exact linearisation treats `s = ½|x|² − cᵀx − ½b²` as a free state. That is what
 //! makes the clock-bias observer converge from anywhere, and it is also what dilutes its
-//! estimate at GNSS scale (DESIGN.md §2: position dilution ~83 against 2 for pseudorange least
+//! estimate at GNSS scale (docs/design.md §2: position dilution ~83 against 2 for pseudorange least
 //! squares on the same satellites). The classical solvers have the opposite profile: locally
 //! optimal, but they need a start near the answer and can lock onto the mirror solution.
 //!

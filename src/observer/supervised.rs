@@ -1,8 +1,8 @@
 //! The default clock-bias estimator: the Riccati observer (first stage, global) with the
 //! locally optimal filter of [`super::refine`] (second stage) supervised by it.
 
-use super::clock_bias::{ClockBiasFix, ClockBiasObserver, InitialEstimate, ModelError, Parameterisation};
-use super::epoch::Epoch;
+use super::clock_bias::{ClockBiasFix, ClockBiasObserver, InitialEstimate, Parameterisation};
+use super::epoch::{Epoch, ModelError};
 use super::refine::{FirstStage, LocalFilter, RefineTuning, RefinedFix};
 
 /// First stage plus optional second stage, `N = D + 2` for both.

@@ -10,12 +10,13 @@ use nalgebra::Vector3;
 use crate::observability::excitation::{ExcitationReport, ExcitationTracker};
 use crate::observer::ModelError;
 use crate::observer::direction::DirectionVelocityBias;
-use crate::observer::position::{OutputModel, PositionObserver};
+use crate::observer::model::OutputModel;
+use crate::observer::position::PositionObserver;
 use crate::observer::range::RangeVelocityBias;
 use crate::sim::SimError;
 use crate::sim::paper::{INITIAL_ESTIMATE_M, Measurement, PaperEpoch, PaperRunConfig, PaperScenario, generate_paper};
 
-/// The window over which the exponential rate is fitted (s), as in DESIGN.md §6.
+/// The window over which the exponential rate is fitted (s), as in docs/design.md §6.
 pub const RATE_FIT_WINDOW_S: (f64, f64) = (2.0, 30.0);
 /// The window of the noisy steady-state RMS (s).
 pub const STEADY_WINDOW_S: (f64, f64) = (30.0, 60.0);
@@ -95,7 +96,7 @@ fn run_model<M: OutputModel<3, N>, const N: usize>(
     let mut observer =
         PositionObserver::<M, 3, N>::new(Vector3::from(INITIAL_ESTIMATE_M), Vector3::zeros(), scenario.tuning())
             .map_err(|error| ReproduceError::Model { index: 0, error })?;
-    let mut excitation = ExcitationTracker::<3, N>::new(M::KIND, crate::observability::excitation::DEFAULT_WINDOW_S);
+    let mut excitation = ExcitationTracker::<3, N>::for_model::<M>(crate::observability::excitation::DEFAULT_WINDOW_S);
     let n = epochs.len();
     let mut trace = Trace {
         scenario: *scenario,
@@ -163,7 +164,7 @@ impl Trace {
     }
 }
 
-/// The fitted rates DESIGN.md §6 measured on an independent reference for the same
+/// The fitted rates docs/design.md §6 measured on an independent reference for the same
 /// settings (noise-free, 2–30 s), where it gives one.
 pub fn reference_rate(scenario: &PaperScenario) -> Option<f64> {
     use crate::sim::paper::Motion;

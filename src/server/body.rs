@@ -10,11 +10,11 @@
 use axum::body::Bytes;
 use axum::extract::{FromRequest, Request};
 use axum::http::{StatusCode, header};
-use serde::de::{DeserializeOwned, IgnoredAny};
+use serde::de::DeserializeOwned;
 
 use super::error::AppError;
 use super::limits::{DECODE_INLINE_MAX_BYTES, DEFAULT_MAX_BODY_BYTES};
-use crate::wire::{self, Batch, Epoch, FieldError};
+use crate::wire::{self, Batch, Epoch, ErrorCode};
 
 /// How a body is encoded.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -62,7 +62,7 @@ pub async fn read(request: Request, ndjson_allowed: bool) -> Result<(Format, Byt
     match Bytes::from_request(request, &()).await {
         Ok(bytes) => Ok((format, bytes)),
         Err(rejection) if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE => Err(AppError::body_too_large(limit)),
-        Err(rejection) => Err(AppError::new(StatusCode::BAD_REQUEST, "invalid_json", rejection.body_text())),
+        Err(rejection) => Err(AppError::new(StatusCode::BAD_REQUEST, ErrorCode::InvalidJson, rejection.body_text())),
     }
 }
 
@@ -92,19 +92,14 @@ pub struct DecodedBatch {
 }
 
 impl DecodedBatch {
-    /// Add `details.line` to an error whose path starts with `epochs[i]` (NDJSON only).
+    /// Add `details.line` to an error about epoch `i` (NDJSON only).
     pub fn locate(&self, error: AppError) -> AppError {
         let Some(lines) = &self.lines else { return error };
-        match error.path().and_then(epoch_index).and_then(|i| lines.get(i)) {
+        match error.epoch.and_then(|i| lines.get(i)) {
             Some(&line) => error.with("line", line),
             None => error,
         }
     }
-}
-
-/// `i` of a path `epochs[i]...`.
-fn epoch_index(path: &str) -> Option<usize> {
-    path.strip_prefix("epochs[")?.split(']').next()?.parse().ok()
 }
 
 /// Decode a measurement body: `{"epochs": [...]}` as JSON, or one epoch per line as NDJSON.
@@ -130,9 +125,11 @@ fn decode_ndjson(bytes: &[u8], max_epochs: usize) -> Result<DecodedBatch, AppErr
             // Counting stops at the first epoch over the limit: `got` is a lower bound.
             return Err(AppError::batch_too_large("epochs", index + 1, max_epochs).with("line", number + 1));
         }
-        let prefix = format!("epochs[{index}]");
-        let epoch =
-            wire::decode::<Epoch>(line).map_err(|e| classify(line, e.within(&prefix)).with("line", number + 1))?;
+        let epoch = wire::decode::<Epoch>(line).map_err(|e| {
+            let mut error = AppError::from_field(&e.within(&format!("epochs[{index}]"))).with("line", number + 1);
+            error.epoch = Some(index);
+            error
+        })?;
         epochs.push(epoch);
         lines.push(number + 1);
     }
@@ -140,37 +137,14 @@ fn decode_ndjson(bytes: &[u8], max_epochs: usize) -> Result<DecodedBatch, AppErr
 }
 
 fn utf8(bytes: &[u8]) -> Result<&str, AppError> {
-    std::str::from_utf8(bytes)
-        .map_err(|e| AppError::new(StatusCode::BAD_REQUEST, "invalid_json", format!("body is not UTF-8: {e}")))
+    std::str::from_utf8(bytes).map_err(|e| AppError::of(ErrorCode::InvalidJson, format!("body is not UTF-8: {e}")))
 }
 
-/// Decode and classify the failure: not JSON at all → 400 `invalid_json`; JSON of the wrong
-/// shape (wrong type, missing or unknown field) → 400 `invalid_field`; a number beyond f64
-/// (JSON's only way to write ∞) → 422 `invalid_value`; an unknown `model` → 422
-/// `unknown_model`. Each with the path.
+/// Decode a body; a failure is classified by the decoder (`wire::decode`: not JSON → 400
+/// `invalid_json` with where it stops; wrong shape → 400 `invalid_field`; a number beyond f64 →
+/// 422 `invalid_value`; an unknown `model` → 422 `unknown_model`), each with its path.
 pub fn decode_bytes<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, AppError> {
-    let text = utf8(bytes)?;
-    wire::decode::<T>(text).map_err(|e| classify(text, e))
-}
-
-fn classify(text: &str, error: FieldError) -> AppError {
-    let unprocessable = StatusCode::UNPROCESSABLE_ENTITY;
-    if error.message.starts_with("number out of range") {
-        return AppError::new(unprocessable, "invalid_value", "number out of range of a 64-bit float (not finite)")
-            .at(&error.path);
-    }
-    // Only on the error path: re-parse without a target type to tell bad syntax from bad shape
-    // (wire::decode keeps the path but not serde_json's error category).
-    if let Err(syntax) = serde_json::from_str::<IgnoredAny>(text) {
-        return AppError::new(StatusCode::BAD_REQUEST, "invalid_json", error.message)
-            .at(&error.path)
-            .with("column", syntax.column())
-            .with("line_in_object", syntax.line());
-    }
-    if error.path.ends_with("model") && error.message.contains("unknown variant") {
-        return AppError::new(unprocessable, "unknown_model", error.message).at(&error.path);
-    }
-    AppError::new(StatusCode::BAD_REQUEST, "invalid_field", error.message).at(&error.path)
+    wire::decode::<T>(utf8(bytes)?).map_err(|e| AppError::from_field(&e))
 }
 
 #[cfg(test)]
@@ -181,7 +155,7 @@ mod tests {
 
     fn check<T: DeserializeOwned + std::fmt::Debug>(text: &str, status: u16, code: &str, path: Option<&str>) {
         let e = decode_bytes::<T>(text.as_bytes()).expect_err(text);
-        assert_eq!((e.status.as_u16(), e.code), (status, code), "{text}: {e}");
+        assert_eq!((e.status.as_u16(), e.code.as_str()), (status, code), "{text}: {e}");
         assert_eq!(e.details.get("path").and_then(Value::as_str), path, "{text}");
     }
 
@@ -201,7 +175,7 @@ mod tests {
     #[test]
     fn non_utf8_is_invalid_json() {
         let e = decode_bytes::<Batch>(&[0xff, 0xfe]).unwrap_err();
-        assert_eq!(e.code, "invalid_json");
+        assert_eq!(e.code.as_str(), "invalid_json");
     }
 
     #[test]
@@ -211,15 +185,17 @@ mod tests {
             "{good}\n\n{good}\n{{\"t\": 3, \"satellites\": [{{\"id\": \"a\", \"position\": [1], \"range\": \"x\"}}]}}\n"
         );
         let e = decode_ndjson(text.as_bytes(), 100).unwrap_err();
-        assert_eq!((e.code, e.path()), ("invalid_field", Some("epochs[2].satellites[0].range")));
+        assert_eq!((e.code.as_str(), e.path()), ("invalid_field", Some("epochs[2].satellites[0].range")));
         assert_eq!(e.details.get("line"), Some(&Value::from(4)));
         let ok = decode_ndjson(format!("{good}\r\n\n{good}").as_bytes(), 100).unwrap();
         assert_eq!(ok.epochs.len(), 2);
         assert_eq!(ok.lines.as_deref(), Some(&[1, 3][..]));
-        let located = ok.locate(AppError::new(StatusCode::UNPROCESSABLE_ENTITY, "x", "y").at("epochs[1].t"));
+        let mut refused = AppError::of(ErrorCode::InvalidValue, "y").at("epochs[1].t");
+        refused.epoch = Some(1);
+        let located = ok.locate(refused);
         assert_eq!(located.details.get("line"), Some(&Value::from(3)));
         let e = decode_ndjson(format!("{good}\n{good}\n{good}").as_bytes(), 2).unwrap_err();
-        assert_eq!((e.status.as_u16(), e.code), (413, "batch_too_large"));
+        assert_eq!((e.status.as_u16(), e.code.as_str()), (413, "batch_too_large"));
     }
 
     #[test]

@@ -12,56 +12,76 @@ use axum::response::{IntoResponse, Response};
 use serde_json::{Map, Value};
 
 use crate::session::SessionError;
-use crate::wire::{ErrorBody, ErrorDetail, FieldError};
+use crate::wire::{ErrorBody, ErrorCode, ErrorDetail, FieldError};
 
-/// Every error code the service sends, with its HTTP status (WebSocket `error` messages use the
-/// same codes).
-pub const CODES: &[(&str, u16)] = &[
-    ("invalid_json", 400),
-    ("invalid_field", 400),
-    ("invalid_query", 400),
-    ("websocket_required", 400),
-    ("unauthorized", 401),
-    ("session_not_found", 404),
-    ("not_found", 404),
-    ("method_not_allowed", 405),
-    ("body_too_large", 413),
-    ("batch_too_large", 413),
-    ("unsupported_media_type", 415),
-    ("invalid_value", 422),
-    ("wrong_dimension", 422),
-    ("unknown_model", 422),
-    ("invalid_tuning", 422),
-    ("duplicate_satellite", 422),
-    ("non_monotonic_time", 422),
-    ("too_few_satellites", 422),
-    ("numerical_failure", 422),
-    ("internal", 500),
-    ("too_many_sessions", 503),
-];
+/// The HTTP status of each code: one table, exhaustive over [`ErrorCode`] (WebSocket `error`
+/// messages use the same codes).
+pub const fn status_of(code: ErrorCode) -> u16 {
+    match code {
+        ErrorCode::InvalidJson | ErrorCode::InvalidField | ErrorCode::InvalidQuery | ErrorCode::WebsocketRequired => {
+            400
+        }
+        ErrorCode::Unauthorized => 401,
+        ErrorCode::SessionNotFound | ErrorCode::NotFound => 404,
+        ErrorCode::MethodNotAllowed => 405,
+        ErrorCode::BodyTooLarge | ErrorCode::BatchTooLarge => 413,
+        ErrorCode::UnsupportedMediaType => 415,
+        ErrorCode::InvalidValue
+        | ErrorCode::WrongDimension
+        | ErrorCode::UnknownModel
+        | ErrorCode::InvalidTuning
+        | ErrorCode::DuplicateSatellite
+        | ErrorCode::NonMonotonicTime
+        | ErrorCode::TooFewSatellites
+        | ErrorCode::NumericalFailure => 422,
+        ErrorCode::Internal => 500,
+        ErrorCode::TooManySessions => 503,
+    }
+}
+
+/// Every error code the service sends with its HTTP status, derived from [`ErrorCode::ALL`] and
+/// [`status_of`] (`api/openapi.yaml` and `docs/service.md` document exactly this list).
+pub const CODES: [(&str, u16); ErrorCode::ALL.len()] = {
+    let mut codes = [("", 0); ErrorCode::ALL.len()];
+    let mut i = 0;
+    while i < codes.len() {
+        codes[i] = (ErrorCode::ALL[i].as_str(), status_of(ErrorCode::ALL[i]));
+        i += 1;
+    }
+    codes
+};
 
 /// The machine code of a refused request, attached to the response so the metrics middleware
 /// can count rejections by reason without parsing bodies.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct RejectionCode(pub &'static str);
+pub struct RejectionCode(pub ErrorCode);
 
 /// A refused or failed request.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AppError {
     /// HTTP status.
     pub status: StatusCode,
-    /// Machine-readable code (one of [`CODES`]).
-    pub code: &'static str,
+    /// Machine-readable code.
+    pub code: ErrorCode,
     /// Human-readable message.
     pub message: String,
     /// `details` object: `path` when the problem has a place, limits when one was exceeded.
     pub details: Map<String, Value>,
+    /// The index of the refused epoch in its batch, when the problem is in one (not sent:
+    /// it lets an NDJSON reply name the line).
+    pub epoch: Option<usize>,
 }
 
 impl AppError {
-    /// An error without details.
-    pub fn new(status: StatusCode, code: &'static str, message: impl Into<String>) -> Self {
-        Self { status, code, message: message.into(), details: Map::new() }
+    /// An error with the status of its code ([`status_of`]) and no details.
+    pub fn of(code: ErrorCode, message: impl Into<String>) -> Self {
+        let status = StatusCode::from_u16(status_of(code)).unwrap_or(StatusCode::INTERNAL_SERVER_ERROR);
+        Self::new(status, code, message)
+    }
+
+    /// An error with an explicit status (axum's own rejections keep theirs).
+    pub fn new(status: StatusCode, code: ErrorCode, message: impl Into<String>) -> Self {
+        Self { status, code, message: message.into(), details: Map::new(), epoch: None }
     }
 
     /// Add `details.<key>`.
@@ -84,110 +104,87 @@ impl AppError {
     /// wrong token alike (same status, code, message and headers), so a reply never tells
     /// whether a session exists.
     pub fn session_not_found() -> Self {
-        Self::new(StatusCode::NOT_FOUND, "session_not_found", "no such session, or a missing or wrong session token")
+        Self::of(ErrorCode::SessionNotFound, "no such session, or a missing or wrong session token")
     }
 
     /// 401 `unauthorized`: listing sessions needs the admin token.
     pub fn unauthorized() -> Self {
-        Self::new(StatusCode::UNAUTHORIZED, "unauthorized", "listing sessions needs the admin token")
+        Self::of(ErrorCode::Unauthorized, "listing sessions needs the admin token")
     }
 
     /// 404 `not_found`: no such route.
     pub fn not_found() -> Self {
-        Self::new(StatusCode::NOT_FOUND, "not_found", "no such route (the API lives under /v1; see api/openapi.yaml)")
+        Self::of(ErrorCode::NotFound, "no such route (the API lives under /v1; see api/openapi.yaml)")
     }
 
     /// 405 `method_not_allowed`.
     pub fn method_not_allowed() -> Self {
-        Self::new(StatusCode::METHOD_NOT_ALLOWED, "method_not_allowed", "method not allowed on this route")
+        Self::of(ErrorCode::MethodNotAllowed, "method not allowed on this route")
     }
 
     /// 500; `detail` goes to the log, not to the client.
     pub fn internal(detail: impl std::fmt::Display) -> Self {
         tracing::error!(%detail, "internal error");
-        Self::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", "internal server error")
+        Self::of(ErrorCode::Internal, "internal server error")
     }
 
     /// 400 `invalid_query` for a bad query parameter.
     pub fn invalid_query(parameter: &str, message: impl Into<String>) -> Self {
-        Self::new(StatusCode::BAD_REQUEST, "invalid_query", message).with("parameter", parameter)
+        Self::of(ErrorCode::InvalidQuery, message).with("parameter", parameter)
     }
 
     /// 413 for a body over the limit.
     pub fn body_too_large(limit_bytes: usize) -> Self {
-        Self::new(StatusCode::PAYLOAD_TOO_LARGE, "body_too_large", format!("body exceeds {limit_bytes} bytes"))
-            .with("limit", limit_bytes)
+        Self::of(ErrorCode::BodyTooLarge, format!("body exceeds {limit_bytes} bytes")).with("limit", limit_bytes)
     }
 
     /// 413 for a batch (or an epoch, or a query) with too many items.
     pub fn batch_too_large(path: &str, got: usize, limit: usize) -> Self {
-        Self::new(
-            StatusCode::PAYLOAD_TOO_LARGE,
-            "batch_too_large",
-            format!("too many items at {path}: {got}, limit {limit}"),
-        )
-        .at(path)
-        .with("limit", limit)
-        .with("got", got)
+        Self::of(ErrorCode::BatchTooLarge, format!("too many items at {path}: {got}, limit {limit}"))
+            .at(path)
+            .with("limit", limit)
+            .with("got", got)
     }
 
     /// 415 for a body that is not of an accepted type.
     pub fn unsupported_media_type(accepted: &str) -> Self {
-        Self::new(
-            StatusCode::UNSUPPORTED_MEDIA_TYPE,
-            "unsupported_media_type",
+        Self::of(
+            ErrorCode::UnsupportedMediaType,
             format!("Content-Type must be {accepted} (curl: -H 'Content-Type: application/json')"),
         )
     }
 
-    /// 422 from a refused session object or batch; the code is the session's diagnosis,
-    /// refined for session objects (`invalid_tuning`, `wrong_dimension`, `invalid_value`).
+    /// A refused session object or batch: the session's diagnosis, the full path, and the
+    /// epoch's index.
     pub fn from_session(error: &SessionError) -> Self {
-        let field = error.field();
-        let code = match error {
-            SessionError::InvalidConfig(f) if f.path.starts_with("tuning") => "invalid_tuning",
-            SessionError::InvalidConfig(f) if f.path == "dimension" || f.message.starts_with("expected") => {
-                "wrong_dimension"
-            }
-            SessionError::InvalidConfig(_) => "invalid_value",
-            other => known_code(other.code()),
-        };
-        Self::new(StatusCode::UNPROCESSABLE_ENTITY, code, field.message.clone()).at(&field.path)
+        let mut e = Self::of(error.code(), error.field().message.clone()).at(&error.path());
+        e.epoch = error.epoch();
+        e
     }
 
-    /// 422 from a field problem found after decoding (e.g. by `wire::check`).
-    pub fn invalid_value(error: &FieldError) -> Self {
-        let code = if error.message.starts_with("expected") || error.message.starts_with("dimension") {
-            "wrong_dimension"
-        } else {
-            "invalid_value"
-        };
-        Self::new(StatusCode::UNPROCESSABLE_ENTITY, code, error.message.clone()).at(&error.path)
+    /// A field problem found while decoding or checking a body (e.g. by `session::check`),
+    /// with its code and path; a syntax error also says where the text stops being JSON.
+    pub fn from_field(error: &FieldError) -> Self {
+        let e = Self::of(error.code, error.message.clone()).at(&error.path);
+        match error.location {
+            Some(at) => e.with("column", at.column).with("line_in_object", at.line),
+            None => e,
+        }
     }
 
     /// The `error` object of the body (also sent on WebSockets).
     pub fn detail(&self) -> ErrorDetail {
-        ErrorDetail {
-            code: self.code.to_string(),
-            message: self.message.clone(),
-            details: Value::Object(self.details.clone()),
-        }
+        ErrorDetail { code: self.code, message: self.message.clone(), details: Value::Object(self.details.clone()) }
     }
 
     /// Log at the level the status deserves: a client's mistake is not the server's error.
     fn log(&self) {
         if self.status.is_server_error() {
-            tracing::error!(code = self.code, message = %self.message, "request failed");
+            tracing::error!(code = self.code.as_str(), message = %self.message, "request failed");
         } else {
-            tracing::debug!(status = self.status.as_u16(), code = self.code, message = %self.message, "request refused");
+            tracing::debug!(status = self.status.as_u16(), code = self.code.as_str(), message = %self.message, "request refused");
         }
     }
-}
-
-/// The session's codes are `&'static str` already; map any the server does not document (a
-/// future variant) to `invalid_value` so the contract's code list stays closed.
-fn known_code(code: &'static str) -> &'static str {
-    if CODES.iter().any(|(c, status)| *c == code && *status == 422) { code } else { "invalid_value" }
 }
 
 impl std::fmt::Display for AppError {
@@ -216,15 +213,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn every_code_has_one_status_and_session_codes_are_known() {
+    fn every_code_has_one_valid_status() {
         for (i, (code, status)) in CODES.iter().enumerate() {
             assert!(CODES[..i].iter().all(|(c, _)| c != code), "{code} twice");
             assert!(StatusCode::from_u16(*status).is_ok());
+            assert_eq!(AppError::of(ErrorCode::ALL[i], "").status.as_u16(), *status);
         }
-        for code in ["non_monotonic_time", "duplicate_satellite", "too_few_satellites", "wrong_dimension"] {
-            assert_eq!(known_code(code), code);
-        }
-        assert_eq!(known_code("something_new"), "invalid_value");
     }
 
     #[test]

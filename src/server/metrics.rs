@@ -47,7 +47,7 @@ pub struct Metrics {
     ws_lagged: AtomicU64,
     ws_missed_fixes: AtomicU64,
     ws_send_timeouts: AtomicU64,
-    // Codes are a closed set of `&'static str`, so the map stays a few entries long.
+    // Codes are a closed set, so the map stays a few entries long.
     rejected: Mutex<BTreeMap<&'static str, u64>>,
     epoch_seconds: Histogram,
 }
@@ -75,9 +75,9 @@ impl Metrics {
     }
 
     /// A request or WebSocket message was refused with `code`.
-    pub fn rejected(&self, code: &'static str) {
+    pub fn rejected(&self, code: crate::wire::ErrorCode) {
         let mut map = self.rejected.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-        *map.entry(code).or_default() += 1;
+        *map.entry(code.as_str()).or_default() += 1;
     }
 
     /// A fix was sent to one subscriber.
@@ -194,8 +194,8 @@ mod tests {
         let m = Metrics::default();
         m.batch_applied(4, Duration::from_micros(80)); // 20 µs each
         m.batch_applied(1, Duration::from_secs(1));
-        m.rejected("invalid_json");
-        m.rejected("invalid_json");
+        m.rejected(crate::wire::ErrorCode::InvalidJson);
+        m.rejected(crate::wire::ErrorCode::InvalidJson);
         let text = m.render(3);
         assert!(text.contains("riccati_pnt_sessions 3\n"));
         assert!(text.contains("riccati_pnt_epochs_processed_total 5\n"));

@@ -10,9 +10,11 @@
 //!   across an `.await`, deliberately: it is the session's FIFO of batches, not a data lock. Its
 //!   guard moves into the blocking task and is released only after the commit, so a request
 //!   cancelled mid-way (client gone) cannot let the next batch overtake it.
-//! - The observer runs on the blocking pool (`spawn_blocking`) on a copy of the session, so a
-//!   10 000-epoch batch stalls neither the async workers nor other sessions; different sessions
-//!   run in parallel on all cores.
+//! - The observer runs on the blocking pool (`spawn_blocking`), so a 10 000-epoch batch stalls
+//!   neither the async workers nor other sessions; different sessions run in parallel on all
+//!   cores. The session is held as an `Arc`: a batch takes a reference under the lock,
+//!   [`Session::apply`] makes the one copy it runs on, and the commit swaps the copy in — one
+//!   copy per batch, none for a refused one.
 
 use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError, RwLock};
@@ -20,7 +22,6 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use axum::body::Bytes;
 use axum::extract::ws::Utf8Bytes;
-use axum::http::StatusCode;
 use tokio::sync::broadcast;
 use tokio_util::sync::CancellationToken;
 
@@ -30,7 +31,7 @@ use super::limits::Limits;
 use super::metrics::Metrics;
 use crate::session::Session;
 use crate::wire::service::{CountersBody, SessionInfo, SessionSummary};
-use crate::wire::{self, SessionConfig};
+use crate::wire::{self, ErrorCode, SessionConfig};
 
 /// A fix as it is stored and streamed: serialised once, shared by the history, every
 /// subscriber and the HTTP reply (`Bytes` clones are reference counts).
@@ -63,7 +64,9 @@ impl StreamedFix {
 
 /// A session's mutable state.
 struct SessionState {
-    session: Session,
+    session: Arc<Session>,
+    /// Batches refused (each left the session unchanged).
+    rejected_batches: u64,
     /// The last fixes, oldest first, `t` strictly increasing (the session refuses anything else).
     history: VecDeque<StreamedFix>,
     /// Created on the first subscription and dropped when a send finds no subscriber left, so an
@@ -127,7 +130,7 @@ impl SessionEntry {
         SessionInfo {
             id: self.id.clone(),
             config: state.session.config().clone(),
-            counters: CountersBody { epochs: c.epochs, batches: c.batches, rejected_batches: c.rejected_batches },
+            counters: CountersBody { epochs: c.epochs, batches: c.batches, rejected_batches: state.rejected_batches },
             last_t: state.session.last_t(),
             last_fix: state.session.last_fix().cloned(),
             history_len: state.history.len(),
@@ -160,7 +163,7 @@ impl SessionEntry {
     }
 
     /// Apply a batch: queue behind this session's earlier batches, run the observer on the
-    /// blocking pool, commit, store and broadcast. All or nothing, like [`Session::process_batch`].
+    /// blocking pool, commit, store and broadcast. All or nothing, like [`Session::apply`].
     pub async fn apply(
         self: &Arc<Self>,
         epochs: Vec<wire::Epoch>,
@@ -174,25 +177,27 @@ impl SessionEntry {
         let history_len = limits.history_len;
         let job = move || {
             let _turn = turn;
-            let mut work = entry.lock().session.clone();
+            // Only this task writes the session (it holds the turn), so the reference taken here
+            // is still the current session at the commit.
+            let current = Arc::clone(&entry.lock().session);
             let started = Instant::now();
-            let outcome = work.process_batch(&epochs);
+            let outcome = current.apply(&epochs);
             let elapsed = started.elapsed();
-            // Serialise before taking the lock again: it is the slow part of the commit.
-            let streamed = match &outcome {
-                Ok(fixes) => fixes
-                    .iter()
-                    .map(|f| StreamedFix::new(f, origin))
-                    .collect::<Result<Vec<_>, _>>()
-                    .map_err(AppError::internal)?,
-                Err(_) => Vec::new(),
+            let (next, fixes) = match outcome {
+                Ok(applied) => applied,
+                Err(e) => {
+                    entry.lock().rejected_batches += 1;
+                    return Err(AppError::from_session(&e));
+                }
             };
+            // Serialise before taking the lock again: it is the slow part of the commit.
+            let streamed = fixes
+                .iter()
+                .map(|f| StreamedFix::new(f, origin))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(AppError::internal)?;
             let mut state = entry.lock();
-            // On refusal `work` differs from the session only by its rejected-batch counter.
-            state.session = work;
-            if let Err(e) = outcome {
-                return Err(AppError::from_session(&e));
-            }
+            state.session = Arc::new(next);
             metrics.batch_applied(streamed.len(), elapsed);
             for fix in &streamed {
                 if state.history.len() == history_len {
@@ -257,9 +262,8 @@ impl Registry {
         let created_unix_s = SystemTime::now().duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64());
         let mut sessions = self.write();
         if sessions.len() >= limits.max_sessions {
-            return Err(AppError::new(
-                StatusCode::SERVICE_UNAVAILABLE,
-                "too_many_sessions",
+            return Err(AppError::of(
+                ErrorCode::TooManySessions,
                 format!("the server holds its maximum of {} sessions; delete one first", limits.max_sessions),
             )
             .with("limit", limits.max_sessions));
@@ -275,7 +279,12 @@ impl Registry {
             token: token.clone(),
             created_unix_s,
             writer: Arc::default(),
-            state: Mutex::new(SessionState { session, history: VecDeque::new(), stream: None }),
+            state: Mutex::new(SessionState {
+                session: Arc::new(session),
+                rejected_batches: 0,
+                history: VecDeque::new(),
+                stream: None,
+            }),
             closed: shutdown.child_token(),
         });
         sessions.insert(id, Arc::clone(&entry));

@@ -26,7 +26,7 @@ use super::error::{AppError, RejectionCode};
 use super::limits::Limits;
 use super::stream;
 use crate::wire::service::{FixesQuery, Health, SessionCreated, SessionList};
-use crate::wire::{self, CheckQuery, Epoch, SessionConfig};
+use crate::wire::{CheckQuery, Epoch, SessionConfig};
 
 /// Every route the service serves, as (method, path) in axum's `{param}` syntax — the same
 /// syntax as OpenAPI's.
@@ -90,7 +90,7 @@ async fn observe(State(state): State<AppState>, mut request: Request, next: Next
         Err(_) => AppError::internal("a handler panicked").into_response(),
     };
     if let Some(RejectionCode(code)) = response.extensions().get::<RejectionCode>() {
-        state.metrics().rejected(code);
+        state.metrics().rejected(*code);
     }
     span.in_scope(|| {
         tracing::debug!(
@@ -241,7 +241,7 @@ async fn uniqueness(State(state): State<AppState>, request: Request) -> Result<R
             state.limits().max_satellites_per_epoch,
         ));
     }
-    let report = wire::check(&query).map_err(|e| AppError::invalid_value(&e))?;
+    let report = crate::session::check(&query).map_err(|e| AppError::from_field(&e))?;
     json_value(StatusCode::OK, &report)
 }
 

@@ -16,7 +16,7 @@ use axum::extract::ws::{
     CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade, rejection::WebSocketUpgradeRejection,
 };
 use axum::extract::{Path, RawQuery, State};
-use axum::http::{HeaderMap, StatusCode};
+use axum::http::HeaderMap;
 use axum::response::Response;
 use tokio::sync::broadcast::{self, error::RecvError, error::TryRecvError};
 
@@ -50,7 +50,8 @@ pub async fn stream(
 ) -> Result<Response, AppError> {
     let token = auth::websocket_token(&headers, query.as_deref());
     let entry = state.registry().authorize(&id, token.as_deref())?;
-    let upgrade = upgrade.map_err(|r| AppError::new(r.status(), "websocket_required", r.body_text()))?;
+    let upgrade =
+        upgrade.map_err(|r| AppError::new(r.status(), crate::wire::ErrorCode::WebsocketRequired, r.body_text()))?;
     let limits = state.limits();
     let (receiver, last_t) = entry.subscribe(limits.stream_capacity);
     let connection = state.next_connection_id();
@@ -123,7 +124,7 @@ impl Subscriber {
                 }
                 Some(Ok(Message::Text(text))) => self.client_batch(socket, text).await,
                 Some(Ok(Message::Binary(_))) => {
-                    let error = AppError::new(StatusCode::BAD_REQUEST, "invalid_json", "send batches as text frames");
+                    let error = AppError::of(crate::wire::ErrorCode::InvalidJson, "send batches as text frames");
                     self.send_error(socket, error).await
                 }
                 Some(Ok(Message::Close(_))) => Err(Stop::Gone),
@@ -193,7 +194,7 @@ impl Subscriber {
 
     async fn send_error(&mut self, socket: &mut WebSocket, error: AppError) -> Result<(), Stop> {
         self.state.metrics().rejected(error.code);
-        tracing::debug!(code = error.code, message = %error.message, "websocket batch refused");
+        tracing::debug!(code = error.code.as_str(), message = %error.message, "websocket batch refused");
         self.send_json(socket, &ServerMessage::Error { error: error.detail() }).await
     }
 

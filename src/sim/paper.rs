@@ -1,16 +1,16 @@
 //! The paper's simulations (§V) as named scenarios, with the settings the paper leaves open
-//! filled as DESIGN.md §6 says.
+//! filled as docs/design.md §6 says.
 //!
 //! Common to all (paper §V): 3-D, velocity bias `a = (0.33, 0.66, 0.99)` m/s, `x(0) = (5, 0, 4)`,
 //! `x̂(0) = (4, 6, 12)`, `â(0) = 0`, `k = 1`, `P(0) = 100 I`, `Q = 1.5 I` (per output component),
 //! `V = 0.01 diag(1,1,1,0,0,0) + 0.001 I₆` (directions), `V = 0.01 diag(1,1,1,0,0,0,10,0,0) +
 //! 0.001 I₉` (ranges); epochs at 1 kHz for 60 s. Noisy variants: Gaussian noise of σ 0.1 m/s on
 //! the measured velocity and of σ 0.05 m on the body position the directions and ranges are
-//! computed from (the paper prints "m/s"; it is a position, DESIGN.md §6).
+//! computed from (the paper prints "m/s"; it is a position, docs/design.md §6).
 //!
 //! * `paper-1-*` — "Lissajous" `x(t) = (20 cos t − 15, 20 sin t, −2 cos t + 6)`, one source at
 //!   the origin for both measurement kinds. The curve is **planar** (`x₁ + 10 x₃ = 45`), which
-//!   leaves the single-range biased observer not uniformly observable (DESIGN.md §6);
+//!   leaves the single-range biased observer not uniformly observable (docs/design.md §6);
 //!   `paper-1-nonplanar-*` uses `x₃ = 6 − 2 cos 2t` instead, and converges.
 //! * `paper-2-*` — circle `x(t) = (20 cos t − 15, 20 sin t, 4)`; directions: the origin;
 //!   ranges: the origin and `(0, 0, 10)` (the paper's unnamed second source needs a vertical
@@ -27,7 +27,7 @@ use nalgebra::Vector3;
 use super::{Rng, SimError};
 use crate::observer::MatrixSpec;
 use crate::observer::PaperTuning;
-use crate::observer::position::{Source, SourceEpoch};
+use crate::observer::epoch::{Source, SourceEpoch};
 
 /// The paper's velocity bias `a` (m/s).
 pub const VELOCITY_BIAS_M_PER_S: [f64; 3] = [0.33, 0.66, 0.99];

@@ -1,9 +1,9 @@
 //! The service's JSON envelopes around the wire objects: what `POST /v1/sessions` answers,
-//! the session summary, the fix pages and the WebSocket messages. The objects inside them
-//! (session, epoch, fix, error) are [`crate::wire`]'s; these only wrap them, and
-//! `api/openapi.yaml` / `api/websocket.md` describe exactly these types (a test decodes every
-//! example there with them). Here, not in `server/`, because `wire` is the one place that
-//! derives serde (DESIGN.md §"Architecture").
+//! the session summary, the fix pages, the WebSocket messages, and the stateless uniqueness
+//! query ([`CheckQuery`], also `riccati-pnt check`'s input). The objects inside them (session,
+//! epoch, fix, error) are [`crate::wire`]'s; these only wrap them, and `api/openapi.yaml` /
+//! `api/websocket.md` describe exactly these types (a test decodes every example there with
+//! them). Here, not in `server/`, because `wire` is the one place that derives serde.
 
 use serde::{Deserialize, Serialize};
 
@@ -162,4 +162,31 @@ pub struct FixesQuery {
     pub after: Option<f64>,
     /// At most this many (default and cap: `max_fixes_per_page`).
     pub limit: Option<usize>,
+}
+
+/// A satellite of a check query.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CheckSatellite {
+    /// Position (m).
+    pub position: Vec<f64>,
+    /// Optional id (echoed nowhere; allowed so epochs' satellites can be pasted).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub id: Option<String>,
+}
+
+/// `POST /v1/uniqueness`, `riccati-pnt check`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CheckQuery {
+    /// Body position (m); its length sets the dimension (2 or 3).
+    pub position: Vec<f64>,
+    /// Sources.
+    pub satellites: Vec<CheckSatellite>,
+    /// Relative tolerance (default 1e-9).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tolerance: Option<f64>,
+    /// Clock bias (m) used in the M cross-check (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock_bias: Option<f64>,
 }

@@ -18,7 +18,7 @@ fn session(json: &str) -> Session {
 /// The path of the field a session object is refused for.
 fn refused(json: &str) -> (String, String) {
     let e = Session::new(wire::decode(json).unwrap()).map(|_| ()).unwrap_err();
-    assert_eq!(e.code(), "invalid_session");
+    assert!(matches!(e, riccati_pnt::session::SessionError::InvalidConfig(_)), "{e}");
     (e.field().path.clone(), e.field().message.clone())
 }
 
@@ -76,7 +76,7 @@ fn enu_error_to_a_point_one_kilometre_east_of_the_receiver() {
         r#"{{"model": "clock_bias", "dimension": 3, "output": {{"reference_position": [{}, {}, {}]}}}}"#,
         reference[0], reference[1], reference[2]
     );
-    let epochs: Vec<Epoch> = run.iter().map(|e| Epoch::from_core(&e.epoch, None)).collect();
+    let epochs: Vec<Epoch> = run.iter().map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None)).collect();
     let fixes = session(&config).process_batch(&epochs).unwrap();
     let reference: [f64; 3] = reference.try_into().unwrap();
     for fix in &fixes {
@@ -99,12 +99,15 @@ fn enu_error_to_a_point_one_kilometre_east_of_the_receiver() {
     // epoch that would make the frame local is refused, naming its satellites, and nothing
     // changes; the same session without `output` runs.
     let room = ScenarioConfig { duration_s: 2.0, ..ScenarioConfig::default_for("room-static").unwrap() };
-    let epochs: Vec<Epoch> =
-        generate_3d("room-static", &room).unwrap().iter().map(|e| Epoch::from_core(&e.epoch, None)).collect();
+    let epochs: Vec<Epoch> = generate_3d("room-static", &room)
+        .unwrap()
+        .iter()
+        .map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None))
+        .collect();
     for output in [r#"{"reference_position": [6378137, 0, 0]}"#, r#"{"nmea": true}"#] {
         let mut s = session(&format!(r#"{{"model": "clock_bias", "dimension": 3, "output": {output}}}"#));
         let e = s.process_batch(&epochs).unwrap_err();
-        assert_eq!((e.code(), e.field().path.as_str()), ("invalid_value", "epochs[0].satellites"), "{e}");
+        assert_eq!((e.code().as_str(), e.path().as_str()), ("invalid_value", "epochs[0].satellites"), "{e}");
         assert!(e.field().message.contains("frame ecef"), "{e}");
         assert_eq!(s.counters().epochs, 0);
     }

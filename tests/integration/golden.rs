@@ -46,7 +46,7 @@ fn run(config: &str, epochs: &[Epoch], batch: usize) -> Stream {
         match session.process_batch(chunk) {
             Ok(fixes) => stream.fixes.extend(fixes),
             Err(e) => {
-                stream.refusal = Some(format!("{} at {}", e.code(), e.field().path));
+                stream.refusal = Some(format!("{} at {}", e.code(), e.path()));
                 break;
             }
         }
@@ -72,7 +72,7 @@ fn rinex_epochs(obs: &str, nav: &str) -> Vec<Epoch> {
     gnss::reduce(&observations, &navigation, &gnss::ReductionOptions::gps())
         .epochs
         .iter()
-        .map(|e| e.to_wire())
+        .map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None))
         .collect()
 }
 
@@ -80,8 +80,16 @@ fn scenario_epochs(name: &str) -> Vec<Epoch> {
     let mut cfg = ScenarioConfig::default_for(name).unwrap();
     cfg.duration_s = cfg.duration_s.min(300.0);
     match riccati_pnt::sim::dimension_of(name) {
-        Some(2) => generate_2d(name, &cfg).unwrap().iter().map(|e| Epoch::from_core(&e.epoch, None)).collect(),
-        _ => generate_3d(name, &cfg).unwrap().iter().map(|e| Epoch::from_core(&e.epoch, None)).collect(),
+        Some(2) => generate_2d(name, &cfg)
+            .unwrap()
+            .iter()
+            .map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None))
+            .collect(),
+        _ => generate_3d(name, &cfg)
+            .unwrap()
+            .iter()
+            .map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None))
+            .collect(),
     }
 }
 
@@ -90,7 +98,7 @@ fn paper_epochs(name: &str) -> Vec<Epoch> {
     generate_paper(&PaperScenario::from_name(name).unwrap(), &cfg)
         .unwrap()
         .iter()
-        .map(|e| Epoch::from_sources(&e.epoch, None))
+        .map(|e| riccati_pnt::session::convert::wire_source_epoch(&e.epoch, None))
         .collect()
 }
 

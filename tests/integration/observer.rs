@@ -69,7 +69,7 @@ fn moving_gps_receiver_is_tracked_exactly_with_mean_velocity() {
 
 #[test]
 fn the_hold_form_lags_a_moving_receiver_by_a_first_order_error() {
-    // DESIGN.md §1: holding the epoch's ranges over the interval before it is exact only for
+    // docs/design.md §1: holding the epoch's ranges over the interval before it is exact only for
     // a motionless body; this is why the physical default is continuous–discrete.
     let run = generate_3d("gps-moving", &config("gps-moving", 0.0)).unwrap();
     let hold = PhysicalTuning { form: riccati_pnt::observer::Form::Hold, ..PhysicalTuning::DEFAULT };
@@ -97,7 +97,7 @@ fn noisy_static_gps_run_settles_to_metres() {
     let run = generate_3d("gps-static", &config("gps-static", 1.0)).unwrap();
     let errors = position_errors::<3, 5>(&run, cold_start(), static_tuning(1.0));
     let steady = rms(&errors[errors.len() / 2..]);
-    // The exact linearisation's dilution (PDOP ~83, DESIGN.md §2) averaged over ~300 epochs.
+    // The exact linearisation's dilution (PDOP ~83, docs/design.md §2) averaged over ~300 epochs.
     assert!(steady < 10.0, "steady RMS {steady} m");
 }
 
@@ -133,7 +133,7 @@ fn lyapunov<const D: usize, const N: usize>(
 
 /// Near-field static body with the paper's tuning (P(0) = 100 I, Q = 1.5 I, V = 1e-3 I):
 /// for l = 5..8 anchors 𝒱 never increases (eq. (dV)) and decays exponentially, at a fitted
-/// rate above the guaranteed bound v_m / sup p_M (DESIGN.md §4).
+/// rate above the guaranteed bound v_m / sup p_M (docs/design.md §4).
 #[test]
 fn near_field_static_paper_observer_converges_exponentially_for_5_to_8_anchors() {
     let anchors = riccati_pnt::sim::layouts::room_anchors_3d();

@@ -1,5 +1,5 @@
 //! The paper's α-form (l + 1 outputs, weight Q) is the per-satellite form with weight TᵀQT,
-//! T = [αᵀ; I − ξαᵀ] and c = Σαᵢzᵢ (DESIGN.md §2): checked to round-off, on the information
+//! T = [αᵀ; I − ξαᵀ] and c = Σαᵢzᵢ (docs/design.md §2): checked to round-off, on the information
 //! each epoch and on the whole trajectory, with an independent per-satellite implementation.
 
 use nalgebra::{DMatrix, Vector3};

@@ -4,9 +4,11 @@
 
 use nalgebra::{SVector, Vector2, Vector3};
 use riccati_pnt::observer::direction::{Direction, Direction3, DirectionVelocityBias};
-use riccati_pnt::observer::position::{OutputModel, PositionObserver, ProcessWeight, Source, SourceEpoch};
+use riccati_pnt::observer::model::OutputModel;
+use riccati_pnt::observer::position::{PositionObserver, ProcessWeight};
 use riccati_pnt::observer::range::{Range, RangeVelocityBias};
 use riccati_pnt::observer::{MatrixSpec, ModelError, PaperTuning};
+use riccati_pnt::observer::{Source, SourceEpoch};
 
 /// The analytic CRE solutions hold to this (relative, max entry).
 const ANALYTIC: f64 = 1e-9;
@@ -74,7 +76,7 @@ fn converge<M: OutputModel<D, N>, const D: usize, const N: usize>(
     }
     let fix = last.unwrap();
     let truth = run.last().unwrap().1;
-    let bias_error = if M::KIND.estimates_velocity_bias() { (fix.velocity_bias - bias).norm() } else { 0.0 };
+    let bias_error = if M::ESTIMATES_VELOCITY_BIAS { (fix.velocity_bias - bias).norm() } else { 0.0 };
     ((fix.position - truth).norm(), bias_error)
 }
 
@@ -226,7 +228,7 @@ fn wire_epochs(name: &str, duration_s: f64) -> Vec<riccati_pnt::wire::Epoch> {
     generate_paper(&PaperScenario::from_name(name).unwrap(), &cfg)
         .unwrap()
         .iter()
-        .map(|e| riccati_pnt::wire::Epoch::from_sources(&e.epoch, None))
+        .map(|e| riccati_pnt::session::convert::wire_source_epoch(&e.epoch, None))
         .collect()
 }
 
@@ -281,16 +283,16 @@ fn sessions_name_the_missing_measurement_with_its_json_path() {
     epochs[3].satellites[1].direction = None;
     epochs[3].satellites[1].range = Some(12.0);
     let e = s.process_batch(&epochs).unwrap_err();
-    assert_eq!(e.field().path, "epochs[3].satellites[1].direction", "{e}");
+    assert_eq!(e.path(), "epochs[3].satellites[1].direction", "{e}");
     assert!(e.field().message.contains("missing"), "{e}");
     assert_eq!(s.counters().epochs, 0, "a rejected batch changes nothing");
     // Ranges to a clock-bias session that get directions only.
     let mut clock = session(r#"{"model": "clock_bias", "dimension": 3}"#);
     let e = clock.process_batch(&wire_epochs("paper-3-direction", 0.0)).unwrap_err();
-    assert_eq!(e.field().path, "epochs[0].satellites[0].range", "{e}");
+    assert_eq!(e.path(), "epochs[0].satellites[0].range", "{e}");
     // And a range model given directions.
     let mut r = session(&format!(r#"{{"model": "range", "dimension": 3, {PAPER_TUNING}}}"#));
-    assert_eq!(r.process_batch(&epochs[..1]).unwrap_err().field().path, "epochs[0].satellites[0].range");
+    assert_eq!(r.process_batch(&epochs[..1]).unwrap_err().path(), "epochs[0].satellites[0].range");
     // The new models need the paper's tuning; only the biased ones take an initial â.
     let config = |json: &str| Session::new(wire::decode(json).unwrap()).map(|_| ()).unwrap_err().field().path.clone();
     assert_eq!(config(r#"{"model": "direction", "dimension": 3}"#), "tuning");
@@ -319,7 +321,7 @@ fn clock_bias_sessions_report_c1_and_c2_when_a_window_is_given() {
     )
     .unwrap();
     let epochs: Vec<riccati_pnt::wire::Epoch> =
-        run.iter().map(|e| riccati_pnt::wire::Epoch::from_core(&e.epoch, None)).collect();
+        run.iter().map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None)).collect();
     let mut plain = session(r#"{"model": "clock_bias", "dimension": 3}"#);
     assert!(plain.process_batch(&epochs[..2]).unwrap()[1].diagnostics.excitation.is_none());
     let mut s = session(r#"{"model": "clock_bias", "dimension": 3, "diagnostics": {"excitation_window_s": 5}}"#);

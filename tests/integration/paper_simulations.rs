@@ -1,6 +1,6 @@
 //! The paper's simulations (§V) through the real engine: what the paper claims, checked on
 //! every scenario where it holds — exponential decay of the Lyapunov function at the rates an
-//! independent reference measured (DESIGN.md §6), â → a, bounded noisy errors, scenario 3
+//! independent reference measured (docs/design.md §6), â → a, bounded noisy errors, scenario 3
 //! the most accurate — and the one case where it does not hold (scenario 1 with a single
 //! range: planar, not uniformly observable) flagged by the excitation diagnostics. The
 //! engine's 1 kHz trajectories are checked against an independent fine-step integration.
@@ -8,15 +8,17 @@
 use std::sync::OnceLock;
 
 use nalgebra::Vector3;
+use riccati_pnt::observer::SourceEpoch;
 use riccati_pnt::observer::direction::DirectionVelocityBias;
 use riccati_pnt::observer::linalg::{Matrix, Vector};
-use riccati_pnt::observer::position::{OutputModel, PositionObserver, SourceEpoch};
+use riccati_pnt::observer::model::OutputModel;
+use riccati_pnt::observer::position::PositionObserver;
 use riccati_pnt::observer::range::RangeVelocityBias;
 use riccati_pnt::observer::reference;
 use riccati_pnt::reproduce::{Trace, reference_rate, run_all};
 use riccati_pnt::sim::paper::{INITIAL_ESTIMATE_M, PaperRunConfig, PaperScenario, generate_paper};
 
-/// Fitted rates agree with DESIGN.md §6 to this (relative), as the issue asks.
+/// Fitted rates agree with docs/design.md §6 to this (relative), as the issue asks.
 const RATE_AGREEMENT: f64 = 0.2;
 /// Noise-free â at 60 s is within this of a (m/s).
 const BIAS_CONVERGED_M_PER_S: f64 = 1e-3;
@@ -76,7 +78,7 @@ fn lyapunov_functions_decay_exponentially_at_the_reference_rates() {
             previous = v;
         }
     }
-    assert_eq!(checked, 5, "DESIGN.md §6 gives five reference rates");
+    assert_eq!(checked, 5, "docs/design.md §6 gives five reference rates");
 }
 
 #[test]

@@ -175,7 +175,7 @@ fn four_satellites_are_flagged_not_silently_trusted() {
                     ..s.clone()
                 })
                 .collect();
-            wire::Epoch::from_core(&epoch, None)
+            riccati_pnt::session::convert::wire_epoch(&epoch, None)
         })
         .collect();
     let config: wire::SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
@@ -218,7 +218,8 @@ fn distance(a: &[f64], b: &[f64]) -> f64 {
 fn a_faulty_satellite_is_excluded_and_does_not_drag_the_fix() {
     use riccati_pnt::wire;
     let run = scenario_run("gps-static", 21, 200, SIGMA_M);
-    let epochs: Vec<wire::Epoch> = run.iter().map(|e| wire::Epoch::from_core(&e.epoch, None)).collect();
+    let epochs: Vec<wire::Epoch> =
+        run.iter().map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None)).collect();
     let faulty = run[100].epoch.satellites[0].id.clone();
     let clean = with_fault(&epochs, &faulty, 100, 0.0);
     let faulted = with_fault(&epochs, &faulty, 100, 100.0);

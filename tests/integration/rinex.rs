@@ -59,7 +59,7 @@ fn compare(files: &Files, reduction: &gnss::Reduction) -> (f64, f64) {
     assert_eq!(reduction.epochs.len(), provided.len(), "{}: epoch count", files.dir);
     let (mut position, mut range) = (0.0f64, 0.0f64);
     for (ours, theirs) in reduction.epochs.iter().zip(&provided) {
-        let ours = ours.to_wire();
+        let ours = riccati_pnt::session::convert::wire_epoch(&ours.epoch, None);
         assert!((ours.t - theirs.t).abs() < 1e-6, "{}: t {} vs {}", files.dir, ours.t, theirs.t);
         let ids = |e: &wire::Epoch| e.satellites.iter().map(|s| s.id.clone()).collect::<Vec<_>>();
         assert_eq!(ids(&ours), ids(theirs), "{}: satellites at t = {}", files.dir, theirs.t);
@@ -125,7 +125,8 @@ fn mean(v: &[f64]) -> f64 {
 fn default_session_from_rinex_is_no_worse_than_the_snapshot_solution() {
     for files in &FILES {
         let reduction = reduced(files, &ReductionOptions::gps());
-        let epochs: Vec<wire::Epoch> = reduction.epochs.iter().map(|e| e.to_wire()).collect();
+        let epochs: Vec<wire::Epoch> =
+            reduction.epochs.iter().map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None)).collect();
         // The session reports each fix's east/north/up error to the reference point itself.
         let reference = crate::support::reference_position(files.dir);
         let mut config: wire::SessionConfig = wire::decode(DEFAULT_SESSION).unwrap();
@@ -448,7 +449,10 @@ fn compact_rinex_fixtures_reduce_to_the_same_epochs_as_the_plain_files() {
         for options in [ReductionOptions::gps(), all_systems.clone()] {
             let (a, b) = (gnss::reduce(&ours, &nav, &options), gnss::reduce(&plain, &nav, &options));
             let wire = |r: &gnss::Reduction| {
-                r.epochs.iter().map(|e| serde_json::to_string(&e.to_wire()).unwrap()).collect::<Vec<_>>()
+                r.epochs
+                    .iter()
+                    .map(|e| serde_json::to_string(&riccati_pnt::session::convert::wire_epoch(&e.epoch, None)).unwrap())
+                    .collect::<Vec<_>>()
             };
             assert_eq!(wire(&a), wire(&b), "{compact}: {:?}", options.systems);
             assert!(!a.epochs.is_empty());

@@ -119,7 +119,7 @@ fn gps_static() -> (Vec<Epoch>, Vec<Vec<f64>>) {
     let cfg =
         ScenarioConfig { range_sigma_m: 0.0, duration_s: 120.0, ..ScenarioConfig::default_for("gps-static").unwrap() };
     let run = generate_3d("gps-static", &cfg).unwrap();
-    let epochs = run.iter().map(|e| Epoch::from_core(&e.epoch, None)).collect();
+    let epochs = run.iter().map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None)).collect();
     let truth = run.iter().map(|e| e.truth.position.as_slice().to_vec()).collect();
     (epochs, truth)
 }
@@ -765,8 +765,11 @@ async fn a_lagging_subscriber_is_told_what_it_missed_and_can_resync() {
         Limits { stream_capacity: 64, history_len: 4096, tcp_send_buffer_bytes: Some(16 * 1024), ..Limits::DEFAULT };
     let server = Server::start(limits).await;
     let cfg = ScenarioConfig { duration_s: 1999.0, ..ScenarioConfig::default_for("gps-static").unwrap() };
-    let epochs: Vec<Epoch> =
-        generate_3d("gps-static", &cfg).unwrap().iter().map(|e| Epoch::from_core(&e.epoch, None)).collect();
+    let epochs: Vec<Epoch> = generate_3d("gps-static", &cfg)
+        .unwrap()
+        .iter()
+        .map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None))
+        .collect();
     let mut session = static_session();
     session["diagnostics"]["uniqueness_every"] = json!(0);
     let (id, token) = server.create(&session).await;
@@ -937,8 +940,11 @@ async fn sessions_run_in_parallel_and_posts_to_one_session_serialise() {
 
     // A large batch on one session does not hold up another session's small one.
     let cfg = ScenarioConfig { duration_s: 3999.0, ..ScenarioConfig::default_for("gps-static").unwrap() };
-    let big: Vec<Epoch> =
-        generate_3d("gps-static", &cfg).unwrap().iter().map(|e| Epoch::from_core(&e.epoch, None)).collect();
+    let big: Vec<Epoch> = generate_3d("gps-static", &cfg)
+        .unwrap()
+        .iter()
+        .map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None))
+        .collect();
     let mut heavy_session = static_session();
     heavy_session["diagnostics"]["uniqueness_every"] = json!(1);
     let (heavy_id, heavy_token) = server.create(&heavy_session).await;
@@ -1464,7 +1470,7 @@ mod spec {
         riccati_pnt::sim::generate_2d("room-2d-static", &cfg)
             .unwrap()
             .iter()
-            .map(|e| Epoch::from_core(&e.epoch, None))
+            .map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None))
             .collect()
     }
 }

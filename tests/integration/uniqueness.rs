@@ -21,7 +21,7 @@ fn check<const D: usize>(label: &str, x: &SVector<f64, D>, sats: &[SVector<f64, 
     // Through JSON text, as a client would send it.
     let text = serde_json::to_string(&query(x, sats)).unwrap();
     let decoded: CheckQuery = wire::decode(&text).unwrap();
-    let report = wire::check(&decoded).unwrap();
+    let report = riccati_pnt::session::check(&decoded).unwrap();
     assert_eq!(
         report.verdict, expected,
         "{label}: margin {} m, σ_min(M) {:e}",
@@ -110,7 +110,7 @@ fn all_satellites_at_one_elevation_are_ambiguous_at_gnss_scale() {
 fn malformed_queries_name_the_field() {
     let bad = r#"{"position": [1, 2, 3], "satellites": [{"position": [1, 2]}]}"#;
     let q: CheckQuery = wire::decode(bad).unwrap();
-    assert_eq!(wire::check(&q).unwrap_err().path, "satellites[0].position");
+    assert_eq!(riccati_pnt::session::check(&q).unwrap_err().path, "satellites[0].position");
     let err = wire::decode::<CheckQuery>(r#"{"position": [1, 2, 3], "satellites": [{"position": "x"}]}"#).unwrap_err();
     assert_eq!(err.path, "satellites[0].position");
 }

@@ -1,0 +1,46 @@
+//! The stateless uniqueness query (`POST /v1/uniqueness`, `riccati-pnt check`): the static
+//! uniqueness test of paper Lemma "proposition", item 1 (`observability::uniqueness`), for a
+//! position and satellite positions given in JSON. Beside the sessions because the server and
+//! the CLI both call it, with the same checks and the same report.
+
+use super::convert::vector;
+use super::fix::uniqueness_to_wire;
+use crate::observability::{UniquenessTolerance, uniqueness};
+use crate::wire::{CheckQuery, ErrorCode, FieldError, Uniqueness};
+
+/// Run the uniqueness test of a check query; a bad query names its field.
+pub fn check(query: &CheckQuery) -> Result<Uniqueness, FieldError> {
+    fn run<const D: usize>(query: &CheckQuery) -> Result<Uniqueness, FieldError> {
+        let x = vector::<D>(&query.position, "position")?;
+        if !x.iter().all(|v| v.is_finite()) {
+            return Err(FieldError::new("position", "not finite"));
+        }
+        let sats = query
+            .satellites
+            .iter()
+            .enumerate()
+            .map(|(i, s)| vector::<D>(&s.position, &format!("satellites[{i}].position")))
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut tolerance = UniquenessTolerance::DEFAULT;
+        if let Some(t) = query.tolerance {
+            if !(t.is_finite() && t > 0.0 && t < 1.0) {
+                return Err(FieldError::new("tolerance", "must be a number in (0, 1)"));
+            }
+            tolerance.relative = t;
+        }
+        let b = query.clock_bias.unwrap_or(0.0);
+        if !b.is_finite() {
+            return Err(FieldError::new("clock_bias", "not finite"));
+        }
+        Ok(uniqueness_to_wire(&uniqueness(&x, &sats, b, tolerance)))
+    }
+    match query.position.len() {
+        2 => run::<2>(query),
+        3 => run::<3>(query),
+        n => Err(FieldError::with_code(
+            ErrorCode::WrongDimension,
+            "position",
+            format!("dimension must be 2 or 3, got {n}"),
+        )),
+    }
+}

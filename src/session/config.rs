@@ -1,0 +1,151 @@
+//! The session object translated into the core's settings, with every default decided here:
+//! tuning (the paper's raw one or the physical one), the second stage's tuning, the initial
+//! estimate, and the diagnostics' settings. Every refusal names the field and its code.
+
+use nalgebra::SVector;
+
+use crate::observability::UniquenessTolerance;
+use crate::observability::excitation::DEFAULT_WINDOW_S;
+use crate::observer::refine::RefineTuning;
+use crate::observer::{
+    Form, InitialEstimate, MatrixSpec, ModelError, PaperTuning, Parameterisation, PhysicalTuning, TuningError,
+};
+use crate::wire::{self, ErrorCode, FieldError, SessionConfig};
+
+/// A tuning problem at `tuning.<field>` ([`ErrorCode::InvalidTuning`]).
+pub(crate) fn tuning_error(e: TuningError) -> FieldError {
+    let field = match &e {
+        TuningError::NonFinite { field }
+        | TuningError::OutOfRange { field, .. }
+        | TuningError::WrongShape { field, .. }
+        | TuningError::NotPositive { field, .. } => *field,
+    };
+    FieldError::with_code(
+        ErrorCode::InvalidTuning,
+        format!("tuning.{field}").trim_end_matches('.').to_string(),
+        e.to_string(),
+    )
+}
+
+/// A model's refusal of its set-up (initial estimate, tuning) as a session-object error.
+pub(crate) fn setup_error(e: ModelError) -> FieldError {
+    match e {
+        ModelError::Tuning(t) => tuning_error(t),
+        ModelError::BadEpoch { field, problem } => FieldError::new(field, problem),
+        ModelError::PaperShape { problem } => FieldError::with_code(ErrorCode::InvalidTuning, "tuning.paper", problem),
+        other => FieldError::new("", other.to_string()),
+    }
+}
+
+/// A vector of `D` components at `path`, zero when absent.
+pub(crate) fn components<const D: usize>(values: Option<&Vec<f64>>, path: &str) -> Result<SVector<f64, D>, FieldError> {
+    match values {
+        None => Ok(SVector::zeros()),
+        Some(v) if v.len() != D => Err(FieldError::wrong_length(path, D, v.len())),
+        Some(v) => Ok(SVector::<f64, D>::from_column_slice(v)),
+    }
+}
+
+/// The initial estimate: the origin (the Earth's centre in ECEF: a cold start) and a zero clock
+/// unless given.
+pub(crate) fn initial<const D: usize>(config: &SessionConfig) -> Result<InitialEstimate<D>, FieldError> {
+    let position = components::<D>(config.initial.position.as_ref(), "initial.position")?;
+    Ok(InitialEstimate { position, clock_bias_m: config.initial.clock_bias.unwrap_or(0.0) })
+}
+
+/// A matrix of the contract as the core's spec.
+pub(crate) fn matrix_spec(value: &wire::MatrixValue) -> MatrixSpec {
+    match value {
+        wire::MatrixValue::Scalar(s) => MatrixSpec::Scalar(*s),
+        wire::MatrixValue::Diagonal(d) => MatrixSpec::Diagonal(d.clone()),
+        wire::MatrixValue::Full(r) => MatrixSpec::Full(r.clone()),
+    }
+}
+
+/// The paper's raw tuning.
+pub(crate) fn paper_tuning(paper: &wire::PaperTuning) -> PaperTuning {
+    PaperTuning {
+        k: paper.k,
+        p0: matrix_spec(&paper.p0),
+        q: matrix_spec(&paper.q),
+        v: matrix_spec(&paper.v),
+        alpha: paper.alpha.clone(),
+    }
+}
+
+/// The physical tuning with its defaults ([`PhysicalTuning::DEFAULT`]) filled in.
+pub(crate) fn physical_tuning(t: &wire::PhysicalTuning) -> PhysicalTuning {
+    let d = PhysicalTuning::DEFAULT;
+    PhysicalTuning {
+        range_sigma_m: t.range_sigma_m.unwrap_or(d.range_sigma_m),
+        position_random_walk_m2_per_s: t.position_random_walk_m2_per_s.unwrap_or(d.position_random_walk_m2_per_s),
+        clock_random_walk_m2_per_s: t.clock_random_walk_m2_per_s.unwrap_or(d.clock_random_walk_m2_per_s),
+        initial_position_sigma_m: t.initial_position_sigma_m.unwrap_or(d.initial_position_sigma_m),
+        initial_clock_sigma_m: t.initial_clock_sigma_m.unwrap_or(d.initial_clock_sigma_m),
+        form: match t.form.unwrap_or_default() {
+            wire::Form::Hold => Form::Hold,
+            wire::Form::ContinuousDiscrete => Form::ContinuousDiscrete,
+        },
+        bias_compensation: t.bias_compensation.unwrap_or(d.bias_compensation),
+    }
+}
+
+/// The clock-bias model's parameterisation: the paper's when `tuning.paper` is given, the
+/// physical one (defaults filled) otherwise.
+pub(crate) fn parameterisation(config: &SessionConfig) -> Parameterisation {
+    match &config.tuning {
+        Some(wire::Tuning::Paper { paper }) => Parameterisation::Paper(paper_tuning(paper)),
+        Some(wire::Tuning::Physical(p)) => Parameterisation::Physical(physical_tuning(p)),
+        None => Parameterisation::Physical(physical_tuning(&wire::PhysicalTuning::default())),
+    }
+}
+
+/// The second stage's tuning, or `None` for the pure observer (the default with the paper's
+/// tuning). Its range noise and position random walk are the first stage's.
+pub(crate) fn refinement(
+    config: &SessionConfig,
+    parameterisation: &Parameterisation,
+) -> Result<Option<RefineTuning>, FieldError> {
+    let r = config.refinement.clone().unwrap_or_default();
+    let (sigma, walk) = match parameterisation {
+        Parameterisation::Physical(t) => (t.range_sigma_m, t.position_random_walk_m2_per_s),
+        Parameterisation::Paper(_) => {
+            let d = PhysicalTuning::DEFAULT;
+            (d.range_sigma_m, d.position_random_walk_m2_per_s)
+        }
+    };
+    let enabled = r.enabled.unwrap_or(matches!(parameterisation, Parameterisation::Physical(_)));
+    if !enabled {
+        return Ok(None);
+    }
+    let mut t = RefineTuning::for_ranges(sigma, walk);
+    t.clock_random_walk_m2_per_s = r.clock_random_walk_m2_per_s.unwrap_or(t.clock_random_walk_m2_per_s);
+    t.drift_random_walk_m2_per_s3 = r.drift_random_walk_m2_per_s3.unwrap_or(t.drift_random_walk_m2_per_s3);
+    t.initial_drift_sigma_m_per_s = r.initial_drift_sigma_m_per_s.unwrap_or(t.initial_drift_sigma_m_per_s);
+    t.gate_sigmas = r.gate_sigmas.unwrap_or(t.gate_sigmas);
+    t.disagreement_floor_m = r.disagreement_floor_m.unwrap_or(t.disagreement_floor_m);
+    t.validate().map_err(|field| FieldError::new(format!("refinement.{field}"), "must be a finite positive number"))?;
+    Ok(Some(t))
+}
+
+/// The excitation window of a session (`diagnostics.excitation_window_s`, default
+/// [`DEFAULT_WINDOW_S`]).
+pub(crate) fn excitation_window(config: &SessionConfig) -> Result<f64, FieldError> {
+    match config.diagnostics.excitation_window_s {
+        None => Ok(DEFAULT_WINDOW_S),
+        Some(w) if w.is_finite() && w > 0.0 => Ok(w),
+        Some(_) => Err(FieldError::new("diagnostics.excitation_window_s", "must be a finite positive number")),
+    }
+}
+
+/// The uniqueness test's tolerance (`diagnostics.uniqueness_tolerance`).
+pub(crate) fn uniqueness_tolerance(config: &SessionConfig) -> Result<UniquenessTolerance, FieldError> {
+    let mut tolerance = UniquenessTolerance::DEFAULT;
+    if let Some(t) = config.diagnostics.uniqueness_tolerance {
+        if !(t.is_finite() && t > 0.0 && t < 1.0) {
+            return Err(FieldError::new("diagnostics.uniqueness_tolerance", "must be a number in (0, 1)"));
+        }
+        tolerance.relative = t;
+    }
+    Ok(tolerance)
+}

@@ -1,0 +1,90 @@
+//! Epochs between the JSON contract and the core: [`clock_epoch`] / [`source_epoch`] check every
+//! vector's length against the session's dimension (a wrong one is
+//! [`ErrorCode::WrongDimension`](crate::wire::ErrorCode::WrongDimension) at its path) and a
+//! measurement the model needs; [`wire_epoch`] / [`wire_source_epoch`] write simulated or
+//! reduced epochs out (`riccati-pnt simulate`, `riccati-pnt rinex`).
+
+use nalgebra::SVector;
+
+use crate::observer::{self, Source, SourceEpoch};
+use crate::wire::{self, FieldError};
+
+/// A vector of exactly `D` components.
+pub fn vector<const D: usize>(values: &[f64], path: &str) -> Result<SVector<f64, D>, FieldError> {
+    if values.len() != D {
+        return Err(FieldError::wrong_length(path, D, values.len()));
+    }
+    Ok(SVector::<f64, D>::from_column_slice(values))
+}
+
+/// The clock-bias model's epoch of dimension `D`: every satellite needs a `range`.
+pub fn clock_epoch<const D: usize>(epoch: &wire::Epoch) -> Result<observer::Epoch<D>, FieldError> {
+    let velocity = epoch.velocity.as_deref().map(|v| vector::<D>(v, "velocity")).transpose()?;
+    let satellites = epoch
+        .satellites
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let at = |field: &str| format!("satellites[{i}].{field}");
+            Ok(observer::Satellite {
+                id: s.id.clone(),
+                position: vector::<D>(&s.position, &at("position"))?,
+                velocity: s.velocity.as_deref().map(|v| vector::<D>(v, &at("velocity"))).transpose()?,
+                range_m: s.range.ok_or_else(|| {
+                    FieldError::new(at("range"), "missing: the clock_bias model needs a range per satellite")
+                })?,
+            })
+        })
+        .collect::<Result<Vec<_>, FieldError>>()?;
+    Ok(observer::Epoch { t_s: epoch.t, velocity, satellites })
+}
+
+/// The position models' epoch of dimension `D` (sources with whichever of `range` and
+/// `direction` they carry; the model says which one it needs).
+pub fn source_epoch<const D: usize>(epoch: &wire::Epoch) -> Result<SourceEpoch<D>, FieldError> {
+    let velocity = epoch.velocity.as_deref().map(|v| vector::<D>(v, "velocity")).transpose()?;
+    let sources = epoch
+        .satellites
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let at = |field: &str| format!("satellites[{i}].{field}");
+            Ok(Source {
+                id: s.id.clone(),
+                position: vector::<D>(&s.position, &at("position"))?,
+                range_m: s.range,
+                direction: s.direction.as_deref().map(|v| vector::<D>(v, &at("direction"))).transpose()?,
+            })
+        })
+        .collect::<Result<Vec<_>, FieldError>>()?;
+    Ok(SourceEpoch { t_s: epoch.t, velocity, sources })
+}
+
+/// A core epoch (simulation output, a reduced RINEX epoch) in the contract's terms, with
+/// optional truth.
+pub fn wire_epoch<const D: usize>(epoch: &observer::Epoch<D>, truth: Option<wire::Truth>) -> wire::Epoch {
+    let satellites = epoch.satellites.iter().map(|s| wire::Satellite {
+        id: s.id.clone(),
+        position: s.position.as_slice().to_vec(),
+        velocity: s.velocity.map(|v| v.as_slice().to_vec()),
+        range: Some(s.range_m),
+        direction: None,
+    });
+    wire::Epoch { t: epoch.t_s, velocity: list(epoch.velocity), satellites: satellites.collect(), truth }
+}
+
+fn list<const D: usize>(v: Option<SVector<f64, D>>) -> Option<Vec<f64>> {
+    v.map(|v| v.as_slice().to_vec())
+}
+
+/// A position models' epoch (paper simulations) in the contract's terms, with optional truth.
+pub fn wire_source_epoch<const D: usize>(epoch: &SourceEpoch<D>, truth: Option<wire::Truth>) -> wire::Epoch {
+    let satellites = epoch.sources.iter().map(|s| wire::Satellite {
+        id: s.id.clone(),
+        position: s.position.as_slice().to_vec(),
+        velocity: None,
+        range: s.range_m,
+        direction: list(s.direction),
+    });
+    wire::Epoch { t: epoch.t_s, velocity: list(epoch.velocity), satellites: satellites.collect(), truth }
+}

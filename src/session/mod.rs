@@ -1,0 +1,202 @@
+//! One observer session: its model, its outputs, its counters — a synchronous API with no async,
+//! no HTTP and no I/O, which the CLI and the server both drive.
+//!
+//! This file owns the lifecycle and atomicity only:
+//! - [`Session::apply`] runs a batch on one copy and returns it, committed by the caller (the
+//!   server swaps it in), or the refusal, the session untouched: a batch is applied whole or
+//!   not at all. [`Session::process_batch`] is the same for an owner.
+//! - [`Session::process_epoch`] / [`Session::process_earth_epoch`] run one epoch in place, for
+//!   the CLI, with no copy (an error ends the run there).
+//!
+//! The rest has its own files: [`model`] (the [`model::ModelSession`] trait every model is run
+//! through, and the table of models), [`clock_bias`] and [`position`] (its implementations),
+//! [`config`] (session object → core settings), [`fix`] (the parts of a fix every model shares:
+//! diagnostics, Earth-frame outputs, geoid, NMEA), [`convert`] (wire ⇄ core epochs) and
+//! [`check`] (the stateless uniqueness query).
+
+use std::sync::Arc;
+
+use crate::observer;
+use crate::wire::{self, ErrorCode, FieldError, SessionConfig};
+
+pub mod check;
+mod clock_bias;
+mod config;
+pub mod convert;
+mod fix;
+mod model;
+mod position;
+
+pub use check::check;
+pub use fix::AUTO_ECEF_MIN_SOURCE_RADIUS_M;
+pub use model::EpochInput;
+
+/// Why a session or a batch was refused. The code and the place are data: the epoch's index,
+/// and the field path relative to it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SessionError {
+    /// The session object is invalid.
+    #[error("invalid session: {0}")]
+    InvalidConfig(FieldError),
+    /// Epoch `index` of a batch is invalid (`error.path` is relative to it); nothing of the
+    /// batch was applied.
+    #[error("epochs[{index}]: {error}")]
+    InvalidEpoch {
+        /// Index of the epoch in the batch.
+        index: usize,
+        /// What and where within the epoch.
+        error: FieldError,
+    },
+    /// Epoch `index` cannot be processed with the session's settings (`error.path` names the
+    /// setting, e.g. `tuning.q` sized for another satellite count); nothing was applied.
+    #[error("epochs[{index}]: {error}")]
+    UnfitSetting {
+        /// Index of the epoch in the batch.
+        index: usize,
+        /// What and which setting.
+        error: FieldError,
+    },
+}
+
+impl SessionError {
+    /// The diagnosis.
+    pub fn code(&self) -> ErrorCode {
+        self.field().code
+    }
+
+    /// What and where (for an epoch, where within it).
+    pub fn field(&self) -> &FieldError {
+        match self {
+            Self::InvalidConfig(e) | Self::InvalidEpoch { error: e, .. } | Self::UnfitSetting { error: e, .. } => e,
+        }
+    }
+
+    /// The index of the refused epoch in its batch.
+    pub fn epoch(&self) -> Option<usize> {
+        match self {
+            Self::InvalidConfig(_) => None,
+            Self::InvalidEpoch { index, .. } | Self::UnfitSetting { index, .. } => Some(*index),
+        }
+    }
+
+    /// The full JSON path of the problem in the request: `epochs[3].satellites[1].range` for
+    /// an epoch, the session object's field otherwise.
+    pub fn path(&self) -> String {
+        match self {
+            Self::InvalidEpoch { index, error } => error.clone().within(&format!("epochs[{index}]")).path,
+            Self::InvalidConfig(e) | Self::UnfitSetting { error: e, .. } => e.path.clone(),
+        }
+    }
+}
+
+/// Counters a session keeps.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Epochs accepted.
+    pub epochs: u64,
+    /// Batches accepted.
+    pub batches: u64,
+}
+
+/// One observer session.
+#[derive(Clone, Debug)]
+pub struct Session {
+    /// Never changed after creation: every copy shares it.
+    config: Arc<SessionConfig>,
+    model: Box<dyn model::ModelSession>,
+    outputs: fix::FixOutputs,
+    counters: Counters,
+    last_fix: Option<wire::Fix>,
+}
+
+impl Session {
+    /// Validate a session object and build its observer.
+    pub fn new(config: SessionConfig) -> Result<Self, SessionError> {
+        let model = model::build(&config).map_err(SessionError::InvalidConfig)?;
+        let outputs = fix::FixOutputs::new(&config).map_err(SessionError::InvalidConfig)?;
+        Ok(Self { config: Arc::new(config), model, outputs, counters: Counters::default(), last_fix: None })
+    }
+
+    /// The session object it was created from.
+    pub fn config(&self) -> &SessionConfig {
+        &self.config
+    }
+
+    /// Counters.
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// The latest fix.
+    pub fn last_fix(&self) -> Option<&wire::Fix> {
+        self.last_fix.as_ref()
+    }
+
+    /// Time of the last accepted epoch.
+    pub fn last_t(&self) -> Option<f64> {
+        self.model.last_t()
+    }
+
+    /// Run a batch on one copy of the session: the copy with every epoch applied and their
+    /// fixes, or the refusal of the first epoch that failed (the session itself is never
+    /// changed). The caller commits by keeping the copy.
+    pub fn apply(&self, epochs: &[wire::Epoch]) -> Result<(Session, Vec<wire::Fix>), SessionError> {
+        let mut next = self.clone();
+        let fixes = next.process_all(epochs)?;
+        Ok((next, fixes))
+    }
+
+    /// Process a batch atomically in place: all epochs are applied, or none.
+    pub fn process_batch(&mut self, epochs: &[wire::Epoch]) -> Result<Vec<wire::Fix>, SessionError> {
+        let (next, fixes) = self.apply(epochs)?;
+        *self = next;
+        Ok(fixes)
+    }
+
+    /// One epoch in place, without a copy: on an error the session may have taken part of the
+    /// epoch (the CLI stops there; a service must use [`Self::apply`]).
+    pub fn process_epoch(&mut self, epoch: &wire::Epoch) -> Result<wire::Fix, SessionError> {
+        self.process_in_place(EpochInput::Wire(epoch))
+    }
+
+    /// One epoch already in core types, in an Earth-fixed frame (the RINEX reduction's), in
+    /// place like [`Self::process_epoch`]: no round trip through the JSON types.
+    pub fn process_earth_epoch(&mut self, epoch: &observer::Epoch<3>) -> Result<wire::Fix, SessionError> {
+        self.process_in_place(EpochInput::Earth(epoch))
+    }
+
+    fn process_in_place(&mut self, epoch: EpochInput<'_>) -> Result<wire::Fix, SessionError> {
+        let fix = self.process_one(epoch, 0, None)?;
+        self.counters.batches += 1;
+        self.last_fix = Some(fix.clone());
+        Ok(fix)
+    }
+
+    fn process_all(&mut self, epochs: &[wire::Epoch]) -> Result<Vec<wire::Fix>, SessionError> {
+        let mut fixes: Vec<wire::Fix> = Vec::with_capacity(epochs.len());
+        for (index, epoch) in epochs.iter().enumerate() {
+            let fix = self.process_one(EpochInput::Wire(epoch), index, fixes.last())?;
+            fixes.push(fix);
+        }
+        self.counters.batches += 1;
+        if let Some(last) = fixes.last() {
+            self.last_fix = Some(last.clone());
+        }
+        Ok(fixes)
+    }
+
+    /// Epoch `index` of its batch through the model, then the outputs that need the previous
+    /// fix (`previous`, else the session's last).
+    fn process_one(
+        &mut self,
+        epoch: EpochInput<'_>,
+        index: usize,
+        previous: Option<&wire::Fix>,
+    ) -> Result<wire::Fix, SessionError> {
+        let mut fix = self.model.process(epoch, &mut self.outputs, self.counters.epochs).map_err(|r| r.at(index))?;
+        self.outputs.attach_nmea(&mut fix, previous.or(self.last_fix.as_ref()));
+        self.counters.epochs += 1;
+        Ok(fix)
+    }
+}

@@ -1,0 +1,221 @@
+//! The session object ([`SessionConfig`]): which model, in which frame, tuned how, with which
+//! diagnostics and outputs. Every field the contract leaves optional is an `Option` here, so the
+//! session layer (`session::config`) decides and documents the defaults in one place.
+
+use serde::{Deserialize, Serialize};
+
+/// Which of the paper's models a session runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Model {
+    /// Biased ranges ȳᵢ = |x − zᵢ| + b (paper §IV, "Biased range measurements").
+    ClockBias,
+    /// Bearings yᵢ = (x − zᵢ)/|x − zᵢ|, measured velocity unbiased (paper §III.A, §III.C).
+    Direction,
+    /// Bearings with a constant velocity bias estimated (paper §III.B, §III.C).
+    DirectionVelocityBias,
+    /// Ranges |x − zᵢ|, measured velocity unbiased (paper §IV.A, §IV.C.1).
+    Range,
+    /// Ranges with a constant velocity bias estimated (paper §IV.B, §IV.C.2).
+    RangeVelocityBias,
+}
+
+/// The frame positions are expressed in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Frame {
+    /// Decide at the first epoch: Earth-fixed when 3-D and every source is beyond 1e7 m of the
+    /// origin (satellite orbits), local otherwise.
+    #[default]
+    Auto,
+    /// Earth-centred, Earth-fixed (WGS-84): enables HDOP/VDOP and geodetic output.
+    Ecef,
+    /// Any local Cartesian frame.
+    Local,
+}
+
+/// A matrix in the JSON contract: a scalar times identity, a diagonal list, or rows.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum MatrixValue {
+    /// `s · I`.
+    Scalar(f64),
+    /// Diagonal.
+    Diagonal(Vec<f64>),
+    /// Full matrix, rows.
+    Full(Vec<Vec<f64>>),
+}
+
+/// The paper's raw tuning (`"tuning": {"paper": {...}}`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PaperTuning {
+    /// Gain factor k ≥ 0.5 (default 1).
+    #[serde(default = "one")]
+    pub k: f64,
+    /// P(0).
+    pub p0: MatrixValue,
+    /// Q (per output; l + 1 outputs for the clock-bias model).
+    pub q: MatrixValue,
+    /// V.
+    pub v: MatrixValue,
+    /// Output weights α (default uniform).
+    #[serde(default)]
+    pub alpha: Option<Vec<f64>>,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// How measurements enter (physical tuning).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Form {
+    /// The paper's continuous-time observer, data held over the interval ending at the epoch.
+    Hold,
+    /// Propagate between epochs, apply each epoch at its own time (default).
+    #[default]
+    ContinuousDiscrete,
+}
+
+/// Physical tuning; every field optional (defaults in `api/openapi.yaml`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct PhysicalTuning {
+    /// Pseudorange standard deviation (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range_sigma_m: Option<f64>,
+    /// Position random walk per axis (m²/s); 0 for a static receiver.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position_random_walk_m2_per_s: Option<f64>,
+    /// Clock-bias random walk (m²/s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock_random_walk_m2_per_s: Option<f64>,
+    /// Initial position uncertainty per axis (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_position_sigma_m: Option<f64>,
+    /// Initial clock-bias uncertainty (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_clock_sigma_m: Option<f64>,
+    /// Continuous–discrete (default) or hold.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub form: Option<Form>,
+    /// Errors-in-variables bias compensation of the first stage (default false).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bias_compensation: Option<bool>,
+}
+
+/// `"tuning"`: `{"paper": {...}}` or the physical fields.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Tuning {
+    /// The paper's raw parameterisation.
+    Paper {
+        /// The raw tuning.
+        paper: PaperTuning,
+    },
+    /// Physical units.
+    Physical(PhysicalTuning),
+}
+
+/// Initial estimate.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Initial {
+    /// Initial position (m); default the origin (the Earth's centre in ECEF: a cold start).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position: Option<Vec<f64>>,
+    /// Initial clock bias (m); default 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock_bias: Option<f64>,
+    /// Initial velocity-bias estimate â(0) (m/s) for the `*_velocity_bias` models; default 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity_bias: Option<Vec<f64>>,
+}
+
+/// Diagnostics settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct DiagnosticsConfig {
+    /// Run the uniqueness test every this many epochs (default 1 = every epoch; 0 = never).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uniqueness_every: Option<u32>,
+    /// Relative tolerance of the uniqueness test.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uniqueness_tolerance: Option<f64>,
+    /// Window δ of the persistent-excitation diagnostics (s; default 10). The position models
+    /// always report `diagnostics.excitation`; the clock-bias model reports it (C1, C2) when
+    /// this is given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub excitation_window_s: Option<f64>,
+}
+
+/// The second stage (`"refinement"` of a session): a locally optimal filter on `(x, b, d)`
+/// supervised by the Riccati observer (`docs/refinement.md`). Every field optional.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Refinement {
+    /// On (default with physical tuning) or off (default with the paper's tuning: the pure
+    /// observer).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub enabled: Option<bool>,
+    /// Clock-bias random walk of the second stage, white frequency noise (m²/s; default 10).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock_random_walk_m2_per_s: Option<f64>,
+    /// Clock-drift random walk (m²/s³; default 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drift_random_walk_m2_per_s3: Option<f64>,
+    /// Prior σ of the drift when the stage engages (m/s; default 1000).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_drift_sigma_m_per_s: Option<f64>,
+    /// Disagreement gate between the stages in combined 1-σ (default 6).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gate_sigmas: Option<f64>,
+    /// Disagreement never counted below this distance (m; default max(100, 50 σ_ρ)).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub disagreement_floor_m: Option<f64>,
+}
+
+/// What a fix carries besides the estimate (`"output"` of a session). Both settings need an
+/// Earth-fixed frame: the clock-bias model in 3-D with `frame` `ecef` or `auto` (under `auto`
+/// an epoch whose sources make the frame local is refused, at `epochs[i].satellites`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Output {
+    /// A reference point, ECEF (m): every fix then carries `enu_error`, its east/north/up
+    /// offset from this point in the local frame at the point.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_position: Option<Vec<f64>>,
+    /// Attach NMEA 0183 GGA, RMC and GSA sentences to every fix (`nmea`; default false).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nmea: Option<bool>,
+}
+
+/// A session: which observer, on which data, tuned how.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SessionConfig {
+    /// The model (`"clock_bias"`).
+    pub model: Model,
+    /// 2 or 3.
+    pub dimension: usize,
+    /// Frame of positions (default auto).
+    #[serde(default)]
+    pub frame: Frame,
+    /// Initial estimate (default: origin, zero clock bias).
+    #[serde(default)]
+    pub initial: Initial,
+    /// Tuning (default: physical defaults).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tuning: Option<Tuning>,
+    /// Diagnostics settings.
+    #[serde(default)]
+    pub diagnostics: DiagnosticsConfig,
+    /// The second stage (default: on with physical tuning, off with the paper's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refinement: Option<Refinement>,
+    /// What fixes carry besides the estimate: error to a reference point, NMEA sentences.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub output: Option<Output>,
+}

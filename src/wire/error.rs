@@ -1,0 +1,147 @@
+//! Errors in the contract: [`ErrorCode`], the closed list of machine-readable codes every refusal
+//! carries (HTTP bodies, WebSocket `error` messages, the session layer's refusals alike), and
+//! [`ErrorBody`], the body `{"error": {"code", "message", "details"}}`. The HTTP status of each
+//! code is the server's (`server::error::CODES`, derived from [`ErrorCode::ALL`]); `api/` documents
+//! exactly this list (a test checks it).
+
+use serde::{Deserialize, Serialize};
+
+/// Why a request, a session object or an epoch was refused. Codes are diagnoses, never parsed
+/// from messages: whoever finds the problem names it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorCode {
+    /// The body is not JSON (syntax, truncation, not UTF-8).
+    InvalidJson,
+    /// JSON of the wrong shape: a wrong type, a missing or unknown field.
+    InvalidField,
+    /// A bad query parameter.
+    InvalidQuery,
+    /// A plain request to the WebSocket route.
+    WebsocketRequired,
+    /// Listing sessions without the admin token.
+    Unauthorized,
+    /// No such session, or a missing or wrong session token (one answer for all three).
+    SessionNotFound,
+    /// No such route.
+    NotFound,
+    /// Method not allowed on the route.
+    MethodNotAllowed,
+    /// The body or message exceeds the byte limit.
+    BodyTooLarge,
+    /// Too many epochs, satellites or fixes in one request.
+    BatchTooLarge,
+    /// A `Content-Type` the route does not take.
+    UnsupportedMediaType,
+    /// A value out of its domain (not finite, absurd, negative...).
+    InvalidValue,
+    /// A vector of the wrong length for the session's dimension, or an unsupported dimension.
+    WrongDimension,
+    /// A `model` the service does not know.
+    UnknownModel,
+    /// Tuning that cannot work, or that the epoch's satellites cannot meet.
+    InvalidTuning,
+    /// Two satellites of one epoch share an id.
+    DuplicateSatellite,
+    /// An epoch's time does not increase past the previous one's.
+    NonMonotonicTime,
+    /// An epoch with no satellite.
+    TooFewSatellites,
+    /// The observer refused the numbers of a validated epoch.
+    NumericalFailure,
+    /// A fault of the server (logged; the client gets no detail).
+    Internal,
+    /// The server holds its maximum of sessions.
+    TooManySessions,
+}
+
+impl ErrorCode {
+    /// Every code, in the order the contract lists them.
+    pub const ALL: [Self; 21] = [
+        Self::InvalidJson,
+        Self::InvalidField,
+        Self::InvalidQuery,
+        Self::WebsocketRequired,
+        Self::Unauthorized,
+        Self::SessionNotFound,
+        Self::NotFound,
+        Self::MethodNotAllowed,
+        Self::BodyTooLarge,
+        Self::BatchTooLarge,
+        Self::UnsupportedMediaType,
+        Self::InvalidValue,
+        Self::WrongDimension,
+        Self::UnknownModel,
+        Self::InvalidTuning,
+        Self::DuplicateSatellite,
+        Self::NonMonotonicTime,
+        Self::TooFewSatellites,
+        Self::NumericalFailure,
+        Self::Internal,
+        Self::TooManySessions,
+    ];
+
+    /// The code as the contract spells it (`"invalid_json"`, ...), the same as its serde name.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Self::InvalidJson => "invalid_json",
+            Self::InvalidField => "invalid_field",
+            Self::InvalidQuery => "invalid_query",
+            Self::WebsocketRequired => "websocket_required",
+            Self::Unauthorized => "unauthorized",
+            Self::SessionNotFound => "session_not_found",
+            Self::NotFound => "not_found",
+            Self::MethodNotAllowed => "method_not_allowed",
+            Self::BodyTooLarge => "body_too_large",
+            Self::BatchTooLarge => "batch_too_large",
+            Self::UnsupportedMediaType => "unsupported_media_type",
+            Self::InvalidValue => "invalid_value",
+            Self::WrongDimension => "wrong_dimension",
+            Self::UnknownModel => "unknown_model",
+            Self::InvalidTuning => "invalid_tuning",
+            Self::DuplicateSatellite => "duplicate_satellite",
+            Self::NonMonotonicTime => "non_monotonic_time",
+            Self::TooFewSatellites => "too_few_satellites",
+            Self::NumericalFailure => "numerical_failure",
+            Self::Internal => "internal",
+            Self::TooManySessions => "too_many_sessions",
+        }
+    }
+}
+
+impl std::fmt::Display for ErrorCode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// The error object of the HTTP contract: `{"error": {"code", "message", "details"}}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ErrorBody {
+    /// The error.
+    pub error: ErrorDetail,
+}
+
+/// See [`ErrorBody`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ErrorDetail {
+    /// Machine-readable code, e.g. `invalid_field`, `non_monotonic_time`.
+    pub code: ErrorCode,
+    /// Human-readable message.
+    pub message: String,
+    /// Where: `{"path": "epochs[17].satellites[3].range", ...}`.
+    pub details: serde_json::Value,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_code_is_listed_once_and_spelt_as_serde_spells_it() {
+        for (i, code) in ErrorCode::ALL.iter().enumerate() {
+            assert!(!ErrorCode::ALL[..i].contains(code), "{code} twice");
+            assert_eq!(serde_json::to_string(code).unwrap(), format!("\"{}\"", code.as_str()));
+        }
+    }
+}
