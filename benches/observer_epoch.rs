@@ -165,27 +165,35 @@ fn clock_bias(c: &mut Criterion) {
 fn session(c: &mut Criterion) {
     let mut group = c.benchmark_group("session");
     for l in SATELLITE_COUNTS {
-        group.bench_with_input(BenchmarkId::from_parameter(l), &l, |b, &l| {
-            let (_, ring) = gnss_ring(l, 7);
-            let mut ring: Vec<wire::Epoch> =
-                ring.iter().map(|e| riccati_pnt::session::convert::wire_epoch(e, None)).collect();
-            let config: wire::SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
-            let mut session = Session::new(config).unwrap();
-            session.process_batch(&ring).unwrap();
-            let mut t = ring.last().unwrap().t;
-            b.iter_custom(|iters| {
-                let mut elapsed = Duration::ZERO;
-                for k in 0..iters as usize {
-                    t += 1.0;
-                    let epoch = &mut ring[k % RING];
-                    epoch.t = t;
-                    let start = Instant::now();
-                    black_box(session.process_batch(std::slice::from_ref(black_box(epoch))).unwrap());
-                    elapsed += start.elapsed();
-                }
-                elapsed
+        let (_, ring) = gnss_ring(l, 7);
+        let ring: Vec<wire::Epoch> = ring.iter().map(|e| riccati_pnt::session::convert::wire_epoch(e, None)).collect();
+        // A batch of one epoch, atomic (the service's path: one copy of the session per batch),
+        // and one epoch in place (the CLI's path: no copy).
+        for (name, atomic) in [("batch_of_one", true), ("in_place", false)] {
+            group.bench_with_input(BenchmarkId::new(name, l), &l, |b, _| {
+                let mut ring = ring.clone();
+                let config: wire::SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
+                let mut session = Session::new(config).unwrap();
+                session.process_batch(&ring).unwrap();
+                let mut t = ring.last().unwrap().t;
+                b.iter_custom(|iters| {
+                    let mut elapsed = Duration::ZERO;
+                    for k in 0..iters as usize {
+                        t += 1.0;
+                        let epoch = &mut ring[k % RING];
+                        epoch.t = t;
+                        let start = Instant::now();
+                        if atomic {
+                            black_box(session.process_batch(std::slice::from_ref(black_box(epoch))).unwrap());
+                        } else {
+                            black_box(session.process_epoch(black_box(epoch)).unwrap());
+                        }
+                        elapsed += start.elapsed();
+                    }
+                    elapsed
+                });
             });
-        });
+        }
     }
     group.finish();
 }

@@ -23,7 +23,7 @@ use std::io::Read;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 
-use riccati_pnt::gnss::{self, Navigation, Observations, ReductionOptions};
+use riccati_pnt::gnss::{self, Navigation, Observations, ReducedEpoch, ReductionOptions};
 use riccati_pnt::session::Session;
 use riccati_pnt::wire;
 
@@ -37,29 +37,26 @@ fn read(dir: &str, file: &str) -> String {
     std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
-fn reduce(obs: &str, nav: &str) -> Vec<wire::Epoch> {
+fn reduce(obs: &str, nav: &str) -> Vec<ReducedEpoch> {
     let obs = Observations::parse(obs).expect("fixture parses");
     let nav = Navigation::parse(nav).expect("fixture parses");
     reduce_parsed(&obs, &nav)
 }
 
-fn reduce_parsed(obs: &Observations, nav: &Navigation) -> Vec<wire::Epoch> {
-    gnss::reduce(obs, nav, &ReductionOptions::gps())
-        .epochs
-        .iter()
-        .map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None))
-        .collect()
+fn reduce_parsed(obs: &Observations, nav: &Navigation) -> Vec<ReducedEpoch> {
+    gnss::reduce(obs, nav, &ReductionOptions::gps()).epochs
 }
 
 fn solve(obs: &str, nav: &str) -> Vec<wire::Fix> {
     solve_epochs(&reduce(obs, nav))
 }
 
-/// Every epoch through the default session, one at a time, as `solve` does.
-fn solve_epochs(epochs: &[wire::Epoch]) -> Vec<wire::Fix> {
+/// Every epoch through the default session, one at a time and in place, straight from the
+/// reduction, as `solve --rinex-obs` does.
+fn solve_epochs(epochs: &[ReducedEpoch]) -> Vec<wire::Fix> {
     let config: wire::SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
     let mut session = Session::new(config).unwrap();
-    epochs.iter().map(|e| session.process_batch(std::slice::from_ref(e)).unwrap().remove(0)).collect()
+    epochs.iter().map(|e| session.process_earth_epoch(&e.epoch).unwrap()).collect()
 }
 
 fn bench(c: &mut Criterion) {
