@@ -19,6 +19,9 @@
 //! - [`reduce`](mod@reduce): the reduction itself (transmit time, Sagnac rotation, clock, group
 //!   delay, delays, elevation mask; snapshot least squares for the correction position).
 //! - [`output`]: NMEA GGA/RMC/GSA, CSV and GeoJSON from `wire::Fix`.
+//! - [`rtcm`]: RTCM 3 (10403.3) streams: framing with CRC-24Q, MSM4–7 and 1002/1004
+//!   observations assembled into `ObsEpoch`s, 1019/1042/1044/1045/1046 ephemerides into
+//!   `Ephemeris`, 1005/1006 station positions. Bytes in, no I/O.
 //! - [`time`]: GPS time as whole + fractional seconds, weeks, leap seconds.
 //!
 //! Parsing is from `&str`; only the `from_path` helpers open files, and they read gzip-compressed
@@ -45,6 +48,7 @@ pub mod nav;
 pub mod obs;
 pub mod output;
 pub mod reduce;
+pub mod rtcm;
 pub mod system;
 pub mod time;
 
