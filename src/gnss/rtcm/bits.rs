@@ -101,8 +101,8 @@ mod tests {
         let data = [0b1010_1100, 0b0101_0011, 0xFF, 0x00, 0x80];
         let mut b = Bits::new(&data, 0);
         assert_eq!(b.u(3).unwrap(), 0b101);
-        assert_eq!(b.u(7).unwrap(), 0b01100_01);
-        assert_eq!(b.s(6).unwrap(), 0b010011 as i64);
+        assert_eq!(b.u(7).unwrap(), 0b011_0001);
+        assert_eq!(b.s(6).unwrap(), 0b01_0011);
         assert_eq!(b.s(4).unwrap(), -1);
         assert_eq!(b.u(4).unwrap(), 0xF);
         assert_eq!(b.position(), 24);

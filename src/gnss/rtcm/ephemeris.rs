@@ -27,7 +27,9 @@ use super::super::time::{BDT_MINUS_GPS_S, BDT_WEEK_OFFSET, GpsTime, SECONDS_PER_
 use super::bits::Bits;
 use super::{Constellation, RtcmError, RtcmSat};
 
-/// π as the GPS, Galileo and BeiDou ICDs define it for semicircles (IS-GPS-200 §20.3.3.4.3.2).
+/// π as the GPS, Galileo and BeiDou ICDs define it for semicircles (IS-GPS-200 §20.3.3.4.3.2);
+/// RINEX writers (RTKLIB's `SC2RAD`) convert with this value, not with `f64::consts::PI`.
+#[allow(clippy::approx_constant)]
 pub const GPS_PI: f64 = 3.141_592_653_589_8;
 /// GST week 0 is GPS week 1024 (Galileo OS SIS ICD §5.1.2; RINEX 3.05 writes GAL weeks so).
 pub const GST_WEEK_OFFSET: i64 = 1024;

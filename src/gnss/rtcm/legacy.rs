@@ -70,7 +70,7 @@ pub struct LegacyObservations {
 }
 
 fn scaled(raw: i64, bits: usize, scale: f64) -> Option<f64> {
-    (raw != -(1i64 << (bits - 1))).then(|| raw as f64 * scale)
+    (raw != -(1i64 << (bits - 1))).then_some(raw as f64 * scale)
 }
 
 /// Decode a 1002 or 1004.
@@ -108,7 +108,7 @@ pub fn decode(payload: &[u8]) -> Result<LegacyObservations, RtcmError> {
                 pseudorange_minus_l1_m,
                 phase_minus_l1_pseudorange_m,
                 lock_time_indicator,
-                cnr_dbhz: (cnr2 != 0).then(|| f64::from(cnr2) * 0.25),
+                cnr_dbhz: (cnr2 != 0).then_some(f64::from(cnr2) * 0.25),
             })
         } else {
             None
@@ -120,7 +120,7 @@ pub fn decode(payload: &[u8]) -> Result<LegacyObservations, RtcmError> {
             l1_phase_minus_pseudorange_m,
             l1_lock_time_indicator,
             ambiguity_ms,
-            l1_cnr_dbhz: (cnr != 0).then(|| f64::from(cnr) * 0.25),
+            l1_cnr_dbhz: (cnr != 0).then_some(f64::from(cnr) * 0.25),
             l2,
         });
     }

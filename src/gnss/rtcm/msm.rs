@@ -300,7 +300,7 @@ pub fn decode_header_only(payload: &[u8]) -> Result<MsmHeader, RtcmError> {
 
 /// A signed field with its invalid marker (the most negative value) as `None`, scaled.
 fn scaled(raw: i64, bits: usize, scale: f64) -> Option<f64> {
-    (raw != -(1i64 << (bits - 1))).then(|| raw as f64 * scale)
+    (raw != -(1i64 << (bits - 1))).then_some(raw as f64 * scale)
 }
 
 /// Decode an MSM4–7 of GPS, Galileo, QZSS or BeiDou.
@@ -381,7 +381,7 @@ pub fn decode(payload: &[u8]) -> Result<MsmMessage, RtcmError> {
     }
     for s in &mut signals {
         let cnr = b.u(cnr_bits)?;
-        s.cnr_dbhz = (cnr != 0).then(|| cnr as f64 * cnr_scale);
+        s.cnr_dbhz = (cnr != 0).then_some(cnr as f64 * cnr_scale);
     }
     if kind.has_rates() {
         for s in &mut signals {

@@ -165,22 +165,22 @@ fn every_msm_field_round_trips_through_the_independent_encoder() {
                 let observations = m.observations();
                 for ((s, c), o) in m.signals.iter().zip(&cells).zip(&observations) {
                     assert_eq!((s.satellite_id, s.signal_id), (c.sat, c.sig));
-                    assert_eq!(s.fine_pseudorange_ms, (c.fine_pr != pr_invalid).then(|| c.fine_pr as f64 * pr_lsb));
-                    assert_eq!(s.fine_phase_range_ms, (c.fine_cp != cp_invalid).then(|| c.fine_cp as f64 * cp_lsb));
+                    assert_eq!(s.fine_pseudorange_ms, (c.fine_pr != pr_invalid).then_some(c.fine_pr as f64 * pr_lsb));
+                    assert_eq!(s.fine_phase_range_ms, (c.fine_cp != cp_invalid).then_some(c.fine_cp as f64 * cp_lsb));
                     assert_eq!(s.lock_time_indicator, c.lock as u16);
                     assert_eq!(s.half_cycle_ambiguity, c.half == 1);
-                    assert_eq!(s.cnr_dbhz, (c.cnr != 0).then(|| c.cnr as f64 * cnr_lsb));
+                    assert_eq!(s.cnr_dbhz, (c.cnr != 0).then_some(c.cnr as f64 * cnr_lsb));
                     assert_eq!(
                         s.fine_rate_m_per_s,
-                        (rates && c.fine_rate != -16384).then(|| c.fine_rate as f64 * 1e-4)
+                        (rates && c.fine_rate != -16384).then_some(c.fine_rate as f64 * 1e-4)
                     );
                     // The physical values: c · 1 ms · (rough + mod/1024 + fine).
                     let sat = raw.sats.iter().find(|x| x.id == c.sat).unwrap();
-                    let rough = (sat.rough_ms != 255).then(|| sat.rough_ms as f64 + sat.rough_mod as f64 / 1024.0);
+                    let rough = (sat.rough_ms != 255).then_some(sat.rough_ms as f64 + sat.rough_mod as f64 / 1024.0);
                     let expect_pr = rough.zip(s.fine_pseudorange_ms).map(|(r, f)| c_ms * (r + f));
                     assert_eq!(o.pseudorange_m, expect_pr);
                     let expect_rate = (rates && sat.rate != -8192 && c.fine_rate != -16384)
-                        .then(|| sat.rate as f64 + c.fine_rate as f64 * 1e-4);
+                        .then_some(sat.rate as f64 + c.fine_rate as f64 * 1e-4);
                     assert_eq!(o.doppler_m_per_s, expect_rate);
                     assert_eq!(o.sat, RtcmSat { constellation, prn: c.sat });
                     assert_eq!(o.code, msm::rinex_code(constellation, c.sig));
@@ -380,14 +380,14 @@ fn legacy_1004_fields_round_trip() {
         assert_eq!(d.id as i64, r[0]);
         assert_eq!(d.l1_code as i64, r[1]);
         assert_eq!(d.l1_pseudorange_m, r[2] as f64 * 0.02);
-        assert_eq!(d.l1_phase_minus_pseudorange_m, (r[3] != -(1 << 19)).then(|| r[3] as f64 * 0.0005));
+        assert_eq!(d.l1_phase_minus_pseudorange_m, (r[3] != -(1 << 19)).then_some(r[3] as f64 * 0.0005));
         assert_eq!((d.l1_lock_time_indicator as i64, d.ambiguity_ms as i64), (r[4], r[5]));
-        assert_eq!(d.l1_cnr_dbhz, (r[6] != 0).then(|| r[6] as f64 * 0.25));
+        assert_eq!(d.l1_cnr_dbhz, (r[6] != 0).then_some(r[6] as f64 * 0.25));
         let l2 = d.l2.unwrap();
         assert_eq!(l2.code as i64, r[7]);
-        assert_eq!(l2.pseudorange_minus_l1_m, (r[8] != -(1 << 13)).then(|| r[8] as f64 * 0.02));
+        assert_eq!(l2.pseudorange_minus_l1_m, (r[8] != -(1 << 13)).then_some(r[8] as f64 * 0.02));
         assert_eq!(l2.phase_minus_l1_pseudorange_m, Some(r[9] as f64 * 0.0005));
-        assert_eq!((l2.lock_time_indicator as i64, l2.cnr_dbhz), (r[10], (r[11] != 0).then(|| r[11] as f64 * 0.25)));
+        assert_eq!((l2.lock_time_indicator as i64, l2.cnr_dbhz), (r[10], (r[11] != 0).then_some(r[11] as f64 * 0.25)));
     }
     // Satellite 40 is SBAS: not a GPS observation.
     let obs = l.observations();
@@ -407,9 +407,9 @@ fn station_1005_example_of_the_standard_and_1006() {
     assert_eq!(stats.framer.frames_ok, 1);
     let Some(Event::Station(s)) = events.first() else { panic!("{events:?}") };
     assert_eq!((s.message_type, s.station_id), (1005, 2003));
-    assert!((s.arp_ecef_m[0] - 1_114_104.5999).abs() < 1e-9, "{s:?}");
-    assert!((s.arp_ecef_m[1] + 4_850_729.7108).abs() < 1e-9, "{s:?}");
-    assert!((s.arp_ecef_m[2] - 3_975_521.4643).abs() < 1e-9, "{s:?}");
+    assert!((s.arp_ecef_m[0] - 1_114_104.599_9).abs() < 1e-9, "{s:?}");
+    assert!((s.arp_ecef_m[1] + 4_850_729.710_8).abs() < 1e-9, "{s:?}");
+    assert!((s.arp_ecef_m[2] - 3_975_521.464_3).abs() < 1e-9, "{s:?}");
     assert_eq!(s.systems, [true, false, false]);
     let payload = encoder::fields(
         1006,
@@ -994,7 +994,7 @@ fn testglo_legacy_1004_station_1005_and_leading_garbage() {
     assert_eq!(stats.epochs, 186);
     // The ARP of 1005 is the RINEX header's APPROX POSITION XYZ.
     let Some(Event::Station(s)) = events.iter().find(|e| matches!(e, Event::Station(_))) else { panic!() };
-    for (a, b) in s.arp_ecef_m.iter().zip([-3_869_297.5138, 3_436_571.3345, 3_717_369.3757]) {
+    for (a, b) in s.arp_ecef_m.iter().zip([-3_869_297.513_8, 3_436_571.334_5, 3_717_369.375_7]) {
         assert!((a - b).abs() < 1e-6, "{a} {b}");
     }
     let e = epochs(&events);
