@@ -44,7 +44,7 @@ impl<'a> Frame<'a> {
 
 /// DF002 of a message (its first 12 bits), if it has 2 bytes.
 pub fn message_type(payload: &[u8]) -> Option<u16> {
-    (payload.len() >= 2).then_some((u16::from(payload[0]) << 4) | (u16::from(payload[1]) >> 4))
+    (payload.len() >= 2).then(|| (u16::from(payload[0]) << 4) | (u16::from(payload[1]) >> 4))
 }
 
 /// What a [`Framer`] has seen.
@@ -74,7 +74,7 @@ pub struct Framer {
 
 /// The length of the frame starting at `bytes[0]` (a preamble), once its 3-byte header is there.
 fn frame_len(bytes: &[u8]) -> Option<usize> {
-    (bytes.len() >= 3).then_some(((usize::from(bytes[1]) & 0x3) << 8 | usize::from(bytes[2])) + 6)
+    (bytes.len() >= 3).then(|| ((usize::from(bytes[1]) & 0x3) << 8 | usize::from(bytes[2])) + 6)
 }
 
 /// Count an intact frame.
