@@ -37,10 +37,13 @@
 //! assembly to the caller; its ephemerides are raw fields in semicircles with 10-bit weeks,
 //! so the conversion into `nav::Ephemeris` (radians, GPS time, week roll-over, BeiDou's 14 s
 //! and 1356 weeks, Galileo's data sources and BGD choice, URA/SISA in metres, RINEX health
-//! layout) is ours either way; and its fixed-capacity containers make every message type a
-//! large value (`Message` is an enum of all of them). The bit-level decoding it would save
-//! is the smallest part — about 600 lines written here from the 10403.3 tables — and having
-//! two independent decoders agree on a real stream is worth more than one.
+//! layout) is ours either way; its fixed-capacity containers make every message type a
+//! large value (`Message` is an enum of all of them); it keeps several ephemeris fields
+//! (a_f1, a_f2, Δn, C_rs, C_rc, …) in `f32`; and it rejects a whole MSM as `Corrupt` when one
+//! signal id is reserved in its table (the real QZSS 1117s of `fixtures/rtcm/` carry id 6:
+//! RTKLIB and this decoder keep the other five signals). The bit-level decoding it would save
+//! is the smaller part (about 1 000 of the module's 2 400 non-test lines, written here from
+//! the 10403.3 tables), and a second, independent decoder is worth more as a check.
 //!
 //! **Time.** MSMs and 1002/1004 carry only a time of week in their system's time scale
 //! (DF004 GPS, DF248 Galileo, DF427 BeiDou BDT = GPS − 14 s, DF428 QZSS; §3.5.16 Table

@@ -139,8 +139,7 @@ fn s(b: &mut Bits<'_>, n: usize, exp: i32) -> Result<f64, RtcmError> {
     Ok(b.s(n)? as f64 * 2f64.powi(exp))
 }
 
-/// The orbit block common to all five messages, in the order of 1019/1044/1045:
-/// C_rs … Ω̇ after the clock terms (a closure to keep each message's order visible).
+/// The orbit block common to all five messages, C_rs … Ω̇, in the same order in each.
 struct Orbit {
     crs_m: f64,
     delta_n: f64,

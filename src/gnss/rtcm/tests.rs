@@ -1008,3 +1008,110 @@ fn testglo_legacy_1004_station_1005_and_leading_garbage() {
     }
     assert!(compared > 5_000, "{compared}");
 }
+
+/// The MSM7 fields of an rtcm-rs message against ours (same field names for 1077/1117/1127).
+macro_rules! same_msm7 {
+    ($theirs:expr, $time:ident, $ours:expr) => {{
+        let (t, m) = ($theirs, $ours);
+        assert_eq!(t.reference_station_id, m.header.station_id);
+        assert_eq!(t.$time, m.header.epoch_time_ms);
+        assert_eq!(t.msm_multiple_message_flag == 1, m.header.multiple_message);
+        assert_eq!(t.data_segment.satellite_data.len(), m.satellites.len());
+        for (a, b) in t.data_segment.satellite_data.iter().zip(&m.satellites) {
+            assert_eq!(a.satellite_id, b.id);
+            assert_eq!(a.gnss_satellite_rough_range_integer_ms, b.rough_range_ms);
+            assert_eq!(a.gnss_satellite_rough_range_mod1ms_ms, b.rough_range_mod_ms);
+            assert_eq!(a.gnss_satellite_rough_phaserange_rates_m_s, b.rough_rate_m_per_s);
+        }
+        assert_eq!(t.data_segment.signal_data.len(), m.signals.len());
+        for (a, b) in t.data_segment.signal_data.iter().zip(&m.signals) {
+            assert_eq!(
+                (a.satellite_id, a.signal_id.band()),
+                (b.satellite_id, {
+                    let code = msm::rinex_code(m.constellation, b.signal_id);
+                    code.map_or(a.signal_id.band(), |c| c.as_bytes()[0] - b'0')
+                })
+            );
+            assert_eq!(a.gnss_signal_fine_pseudorange_ext_ms, b.fine_pseudorange_ms);
+            assert_eq!(a.gnss_signal_fine_phaserange_ext_ms, b.fine_phase_range_ms);
+            assert_eq!(a.gnss_phaserange_lock_time_ext_ind, b.lock_time_indicator);
+            assert_eq!(a.half_cycle_ambiguity_ind == 1, b.half_cycle_ambiguity);
+            assert_eq!(a.gnss_signal_cnr_ext_dbhz, b.cnr_dbhz);
+            assert_eq!(a.gnss_signal_fine_phaserange_rate_m_s, b.fine_rate_m_per_s);
+        }
+    }};
+}
+
+#[test]
+fn rtcm_rs_decodes_the_real_recordings_as_we_do() {
+    use rtcm_rs::{Message as R, MessageFrame};
+    let mut checked: BTreeMap<u16, usize> = BTreeMap::new();
+    for bytes in [GMSD7, TESTGLO] {
+        let mut framer = Framer::new();
+        framer.push(bytes, |f| {
+            let theirs = MessageFrame::new(f.bytes()).expect("rtcm-rs accepts the frame").get_message();
+            let ours = decode_message(f.payload());
+            let kind = f.message_type().unwrap();
+            match (theirs, ours) {
+                (R::Msg1077(t), Ok(Message::Msm(m))) => same_msm7!(t, gps_epoch_time_ms, m),
+                (R::Msg1117(t), Ok(Message::Msm(m))) => same_msm7!(t, qzss_epoch_time_ms, m),
+                // rtcm-rs rejects the whole 1117: its signal id 6 is reserved in the 10403.3
+                // QZSS table. We keep the five known signals and give id 6 no code.
+                (R::Corrupt, Ok(Message::Msm(m))) if kind == 1117 => {
+                    assert!(m.observations().iter().any(|o| o.signal_id == 6 && o.code.is_none()));
+                }
+                (R::Msg1127(t), Ok(Message::Msm(m))) => same_msm7!(t, bds_epoch_time_ms, m),
+                (R::Msg1019(t), Ok(Message::Ephemeris(e))) => {
+                    assert_eq!((t.gps_satellite_id, t.gps_week_number, t.iode), (e.sat.prn, e.week, e.iode as u8));
+                    assert_eq!((t.toc_s as f64, t.toe_s as f64), (e.toc_s, e.toe_s));
+                    // rtcm-rs keeps the 16-bit fields in f32: exact for them.
+                    let pairs: [(f64, f64); 19] = [
+                        (t.af0_s.into(), e.af0_s),
+                        (t.af1_s_s.into(), e.af1_s_per_s),
+                        (t.af2_s_s2.into(), e.af2_s_per_s2),
+                        (t.m0_sc.into(), e.m0_semicircles),
+                        (t.delta_n_sc_s.into(), e.delta_n_semicircles_per_s),
+                        (t.eccentricity.into(), e.e),
+                        (t.sqrt_a_sqrt_m.into(), e.sqrt_a_sqrt_m),
+                        (t.omega0_sc.into(), e.omega0_semicircles),
+                        (t.i0_sc.into(), e.i0_semicircles),
+                        (t.omega_sc.into(), e.omega_semicircles),
+                        (t.omegadot_sc_s.into(), e.omega_dot_semicircles_per_s),
+                        (t.idot_sc_s.into(), e.idot_semicircles_per_s),
+                        (t.crs_m.into(), e.crs_m),
+                        (t.crc_m.into(), e.crc_m),
+                        (t.cuc_rad.into(), e.cuc_rad),
+                        (t.cus_rad.into(), e.cus_rad),
+                        (t.cic_rad.into(), e.cic_rad),
+                        (t.cis_rad.into(), e.cis_rad),
+                        (t.tgd_s.into(), e.group_delay_s),
+                    ];
+                    for (a, b) in pairs {
+                        assert_eq!(a, b, "{}", e.sat);
+                    }
+                }
+                (R::Msg1004(t), Ok(Message::Legacy(l))) => {
+                    assert_eq!((t.gps_epoch_time_ms, t.satellites.len()), (l.tow_ms, l.satellites.len()));
+                    for (a, b) in t.satellites.iter().zip(&l.satellites) {
+                        assert_eq!(a.gps_satellite_id, b.id);
+                        let pr = a.l1_pseudorange_m.map(|p| p + f64::from(a.l1_pseudorange_amb_m) * 0.0);
+                        assert_eq!(pr, Some(b.l1_pseudorange_m));
+                    }
+                }
+                (R::Msg1005(t), Ok(Message::Station(s))) => {
+                    assert_eq!(t.reference_station_id, s.station_id);
+                    assert!((t.antenna_ref_point_ecef_x_m - s.arp_ecef_m[0]).abs() < 1e-9);
+                }
+                (theirs, ours) => {
+                    // Other message numbers (not enabled in rtcm-rs here, or not decoded by us).
+                    let compared = [1004, 1005, 1019, 1077, 1117, 1127];
+                    assert!(!compared.contains(&kind), "{kind}: rtcm-rs {theirs:?}, ours {ours:?}");
+                    return;
+                }
+            }
+            *checked.entry(kind).or_default() += 1;
+        });
+    }
+    let counts: Vec<(u16, usize)> = checked.into_iter().collect();
+    assert_eq!(counts, [(1004, 186), (1005, 19), (1019, 34), (1077, 257), (1117, 257), (1127, 257)]);
+}
