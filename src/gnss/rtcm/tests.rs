@@ -1066,18 +1066,18 @@ fn rtcm_rs_decodes_the_real_recordings_as_we_do() {
                     assert_eq!((t.toc_s as f64, t.toe_s as f64), (e.toc_s, e.toe_s));
                     // rtcm-rs keeps the 16-bit fields in f32: exact for them.
                     let pairs: [(f64, f64); 19] = [
-                        (t.af0_s.into(), e.af0_s),
+                        (t.af0_s, e.af0_s),
                         (t.af1_s_s.into(), e.af1_s_per_s),
                         (t.af2_s_s2.into(), e.af2_s_per_s2),
-                        (t.m0_sc.into(), e.m0_semicircles),
+                        (t.m0_sc, e.m0_semicircles),
                         (t.delta_n_sc_s.into(), e.delta_n_semicircles_per_s),
-                        (t.eccentricity.into(), e.e),
-                        (t.sqrt_a_sqrt_m.into(), e.sqrt_a_sqrt_m),
-                        (t.omega0_sc.into(), e.omega0_semicircles),
-                        (t.i0_sc.into(), e.i0_semicircles),
-                        (t.omega_sc.into(), e.omega_semicircles),
-                        (t.omegadot_sc_s.into(), e.omega_dot_semicircles_per_s),
-                        (t.idot_sc_s.into(), e.idot_semicircles_per_s),
+                        (t.eccentricity, e.e),
+                        (t.sqrt_a_sqrt_m, e.sqrt_a_sqrt_m),
+                        (t.omega0_sc, e.omega0_semicircles),
+                        (t.i0_sc, e.i0_semicircles),
+                        (t.omega_sc, e.omega_semicircles),
+                        (t.omegadot_sc_s, e.omega_dot_semicircles_per_s),
+                        (t.idot_sc_s, e.idot_semicircles_per_s),
                         (t.crs_m.into(), e.crs_m),
                         (t.crc_m.into(), e.crc_m),
                         (t.cuc_rad.into(), e.cuc_rad),
@@ -1094,8 +1094,8 @@ fn rtcm_rs_decodes_the_real_recordings_as_we_do() {
                     assert_eq!((t.gps_epoch_time_ms, t.satellites.len()), (l.tow_ms, l.satellites.len()));
                     for (a, b) in t.satellites.iter().zip(&l.satellites) {
                         assert_eq!(a.gps_satellite_id, b.id);
-                        let pr = a.l1_pseudorange_m.map(|p| p + f64::from(a.l1_pseudorange_amb_m) * 0.0);
-                        assert_eq!(pr, Some(b.l1_pseudorange_m));
+                        assert_eq!(a.l1_pseudorange_m, Some(b.l1_pseudorange_m));
+                        assert_eq!(a.l1_pseudorange_amb_m, f64::from(b.ambiguity_ms) * 299_792.458);
                     }
                 }
                 (R::Msg1005(t), Ok(Message::Station(s))) => {
