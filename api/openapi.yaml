@@ -415,6 +415,10 @@ components:
         velocity: {$ref: '#/components/schemas/Vector'}
         range: {type: number, description: 'Range (m): biased for `clock_bias`, geometric for the `range` models; required by them.'}
         direction: {$ref: '#/components/schemas/Vector', description: 'Unit vector from the source to the body; required by the direction models.'}
+        sigma: {type: number, exclusiveMinimum: 0, description: '1-σ of `range` (m); absent: the session''s `range_sigma_m`. Both stages weigh the range with it; residuals are standardised with it.'}
+        range_rate: {type: number, description: 'Pseudorange rate (m/s) as receivers report it (Doppler), `d/dt` of `range`, the receiver clock drift included. Used with the source''s `velocity`.'}
+        range_rate_sigma: {type: number, exclusiveMinimum: 0, description: '1-σ of `range_rate` (m/s); absent: 0.1 m/s.'}
+        system: {type: string, enum: [G, R, E, C, J, I, S], description: 'Satellite system: which receiver clock the range is biased by (`clock_groups`). Absent: the letter of a GNSS id (`G05`).'}
     Truth:
       description: Simulation truth; ignored by the observer.
       type: object
@@ -537,6 +541,26 @@ components:
         diagnostics: {$ref: '#/components/schemas/DiagnosticsConfig'}
         refinement: {$ref: '#/components/schemas/Refinement'}
         output: {$ref: '#/components/schemas/Output'}
+        dynamics:
+          type: string
+          enum: [auto, static, pedestrian, vehicle, airborne]
+          default: auto
+          description: >-
+            How the receiver may move (clock_bias): the second stage's motion model. `static`:
+            it does not; `pedestrian` / `vehicle` / `airborne`: constant velocity with white
+            acceleration of 0.5 / 4 / 25 m²/s³ per axis; `auto`: static and vehicle at once (an
+            interacting multiple model), so a static receiver is averaged as one and a moving
+            one followed.
+        clock_groups:
+          type: string
+          enum: [auto, single, by_system]
+          default: auto
+          description: >-
+            Which receiver clocks the ranges are biased by (clock_bias). `by_system`: one clock
+            per satellite system (GPS with QZSS and SBAS; GLONASS; Galileo; BeiDou; NavIC), from
+            `system` or the id's letter; fixes then report `inter_system_biases`. `single`: one
+            clock. `auto`: by system for GNSS ids, one clock otherwise. The paper's tuning has one
+            clock.
     SessionCreated:
       type: object
       required: [id, token, config]
@@ -593,6 +617,8 @@ components:
         id: {type: string}
         innovation: {type: number, description: 'Range minus prediction before the epoch (m).'}
         residual: {type: number, description: 'Range minus prediction after (m).'}
+        standardised: {type: number, description: '`residual` over the range''s σ (its `sigma`, or the session''s).'}
+        range_rate_residual: {type: number, description: 'Post-fit range-rate residual (m/s), for a satellite with a `range_rate`.'}
     Sigma:
       type: object
       required: [position, clock_bias]
@@ -600,6 +626,13 @@ components:
         position: {$ref: '#/components/schemas/Vector'}
         clock_bias: {type: number}
         clock_drift: {type: number}
+        velocity: {$ref: '#/components/schemas/Vector', description: '1-σ of the velocity per axis (m/s), second stage.'}
+    InterSystemBias:
+      type: object
+      required: [bias, sigma]
+      properties:
+        bias: {type: number, description: 'This system''s clock minus the reference system''s (m).'}
+        sigma: {type: number, description: '1-σ (m).'}
     Geodetic:
       type: object
       required: [latitude_deg, longitude_deg, height_m]
@@ -641,6 +674,8 @@ components:
         criteria_agree: {type: boolean}
         tolerance: {type: number}
         satellites: {type: integer}
+        clock_groups: {type: integer, description: 'Receiver clocks (systems) the test used: those seen by two satellites or more.'}
+        unused_satellites: {type: integer, description: 'Satellites alone in their system: their range fixes only their clock, not the position (absent when none).'}
     RefinementDiagnostics:
       type: object
       required: [engaged, applied, resets, clock_reacquisitions, exclusions, riccati_position, riccati_clock_bias]
@@ -655,6 +690,8 @@ components:
         exclusions: {type: integer, description: 'Satellite-epochs excluded as faulty so far.'}
         riccati_position: {$ref: '#/components/schemas/Vector'}
         riccati_clock_bias: {type: number}
+        riccati_clock_steps: {type: integer, description: 'Receiver clock steps the first stage took out so far.'}
+        static_probability: {type: number, description: 'Probability of the static motion mode (dynamics auto).'}
     Diagnostics:
       type: object
       required: [p_eigen_min, p_eigen_max, p_condition, rate_bound, innovation_rms, scale]
@@ -685,12 +722,27 @@ components:
         uniformly_observable: {type: boolean, description: 'False: the run is not uniformly observable over the window.'}
     Fix:
       type: object
-      required: [t, position, clock_bias, stage, satellites_used, residuals, sigma, diagnostics]
+      required: [t, position, clock_bias, stage, quality, applied, satellites_used, residuals, sigma, diagnostics]
       properties:
         t: {type: number}
         position: {$ref: '#/components/schemas/Vector'}
-        clock_bias: {type: number}
+        clock_bias: {type: number, description: 'Clock bias of the reference system (GPS when seen) (m).'}
         clock_drift: {type: number}
+        velocity: {$ref: '#/components/schemas/Vector', description: 'Velocity (m/s): the second stage''s estimate, or the first stage''s measured/Doppler velocity.'}
+        inter_system_biases:
+          type: object
+          description: Each other system's clock against the reference system's, by system letter (absent with one clock).
+          additionalProperties: {$ref: '#/components/schemas/InterSystemBias'}
+        quality:
+          type: string
+          enum: [refined, coasting, predicted, riccati]
+          description: >-
+            `refined`: the second stage applied the epoch; `coasting`: it applied it with fewer
+            pseudoranges than a snapshot needs (the position leans on the motion model, σ says
+            how much); `predicted`: the epoch was not applied (refused by the χ² gate) and the fix
+            is the prediction, its σ grown; `riccati`: the Riccati observer's fix. NMEA marks
+            coasting and predicted fixes as estimates.
+        applied: {type: boolean, description: 'Whether the epoch''s measurements were applied (false: a prediction).'}
         velocity_bias: {$ref: '#/components/schemas/Vector', description: 'Velocity-bias estimate (m/s), *_velocity_bias models.'}
         stage: {type: string, enum: [riccati, refined]}
         covariance:
@@ -709,9 +761,10 @@ components:
             without its CR LF. Talker GP/GL/GA/GB when every satellite used is of one system, GN
             otherwise; HDOP/PDOP/VDOP are the fix's own; GGA's altitude is above mean sea level
             with the EGM96 geoid separation (geodetic.height_msl_m, geoid_undulation_m); a fix on
-            fewer than 4 satellites is flagged as an estimate (GGA quality 6, RMC status V mode
-            E, GSA mode 1); time is UTC, a leap second as second 60; RMC's speed and course come
-            from the previous fix (empty on the first).
+            fewer than 4 satellites, coasting or predicted, is flagged as an estimate (GGA quality
+            6, RMC status V mode E, GSA mode 1); time is UTC, a leap second as second 60; RMC's
+            speed and course come from the fix's velocity, else from the previous fix (empty on
+            the first).
           type: array
           items: {type: string, pattern: '^\$[A-Z]{5},[^*]*\*[0-9A-F]{2}$'}
         diagnostics: {$ref: '#/components/schemas/Diagnostics'}
@@ -819,11 +872,11 @@ components:
       value: {"epochs": [{"t": 0.0, "satellites": [{"id": "A1", "position": [0.0, 1.5], "range": 7.8786}, {"id": "A2", "position": [0.0, 6.2], "range": 6.9765}, {"id": "A3", "position": [4.7, 8.0], "range": 6.5354}, {"id": "A4", "position": [10.0, 6.6], "range": 9.6394}, {"id": "A5", "position": [10.0, 2.1], "range": 9.8254}, {"id": "A6", "position": [3.9, 0.0], "velocity": [0.0, 0.0], "range": 7.5755}]}]}
     FixesReply:
       x-type: FixesReply
-      value: {"fixes": [{"t": 0.0, "position": [3.6747, 4.6183], "clock_bias": 3.0027, "clock_drift": 0.0, "stage": "refined", "covariance": [[0.00078, -0.000097], [-0.000097, 0.00094]], "satellites_used": ["A1", "A2", "A3", "A4", "A5", "A6"], "residuals": [{"id": "A1", "innovation": 6.3786, "residual": 0.0564}, {"id": "A2", "innovation": 0.7765, "residual": -0.0269}, {"id": "A3", "innovation": -2.743, "residual": -0.001}, {"id": "A4", "innovation": -2.3423, "residual": 0.0081}, {"id": "A5", "innovation": -0.3928, "residual": 0.0144}, {"id": "A6", "innovation": 3.6755, "residual": -0.0511}], "sigma": {"position": [0.028, 0.0307], "clock_bias": 0.0207, "clock_drift": 1000.0}, "diagnostics": {"p_eigen_min": 7.34e-07, "p_eigen_max": 0.000558, "p_condition": 759.7, "rate_bound": 1.25e-05, "innovation_rms": 3.366, "scale": 11.98, "dop": {"gdop": 0.9275, "pdop": 0.8302, "tdop": 0.4136}, "uniqueness": {"verdict": "unique", "margin": 1.786, "rank": 2, "singular_values": [16.557, 7.491], "minimiser": [0.1963, -0.1886], "observability_sigma_min": 0.087, "criteria_agree": true, "tolerance": 1e-09, "satellites": 6}, "refinement": {"engaged": true, "applied": true, "disagreement_m": 0.0233, "resets": 0, "clock_reacquisitions": 0, "exclusions": 0, "riccati_position": [3.6934, 4.6045], "riccati_clock_bias": 3.0905}}}]}
+      value: {"fixes": [{"t": 0.0, "position": [3.6747, 4.6183], "clock_bias": 3.0027, "clock_drift": 0.0, "stage": "refined", "quality": "refined", "applied": true, "covariance": [[0.00078, -0.000097], [-0.000097, 0.00094]], "satellites_used": ["A1", "A2", "A3", "A4", "A5", "A6"], "residuals": [{"id": "A1", "innovation": 6.3786, "residual": 0.0564}, {"id": "A2", "innovation": 0.7765, "residual": -0.0269}, {"id": "A3", "innovation": -2.743, "residual": -0.001}, {"id": "A4", "innovation": -2.3423, "residual": 0.0081}, {"id": "A5", "innovation": -0.3928, "residual": 0.0144}, {"id": "A6", "innovation": 3.6755, "residual": -0.0511}], "sigma": {"position": [0.028, 0.0307], "clock_bias": 0.0207, "clock_drift": 1000.0}, "diagnostics": {"p_eigen_min": 7.34e-07, "p_eigen_max": 0.000558, "p_condition": 759.7, "rate_bound": 1.25e-05, "innovation_rms": 3.366, "scale": 11.98, "dop": {"gdop": 0.9275, "pdop": 0.8302, "tdop": 0.4136}, "uniqueness": {"verdict": "unique", "margin": 1.786, "rank": 2, "singular_values": [16.557, 7.491], "minimiser": [0.1963, -0.1886], "observability_sigma_min": 0.087, "criteria_agree": true, "tolerance": 1e-09, "satellites": 6}, "refinement": {"engaged": true, "applied": true, "disagreement_m": 0.0233, "resets": 0, "clock_reacquisitions": 0, "exclusions": 0, "riccati_position": [3.6934, 4.6045], "riccati_clock_bias": 3.0905}}}]}
     FixPage:
       summary: NYA1's second fix, session with output.reference_position (the station) and output.nmea
       x-type: FixPage
-      value: {"fixes": [{"t": 1398729630.0, "position": [1202433.8762, 252631.9436, 6237772.1821], "clock_bias": -0.970248, "clock_drift": 0.000795881, "stage": "refined", "covariance": [[0.626897, 0.123285, 0.593129], [0.123285, 0.715433, 0.3244], [0.593129, 0.3244, 4.46476]], "satellites_used": ["G05", "G07", "G08", "G13", "G14", "G15", "G16", "G18", "G20", "G27", "G30"], "residuals": [{"id": "G05", "innovation": -11.6211, "residual": 0.59578}, {"id": "G07", "innovation": -12.5526, "residual": -0.294316}, {"id": "G08", "innovation": -10.6583, "residual": 0.758283}, {"id": "G13", "innovation": -12.9999, "residual": -0.592168}, {"id": "G14", "innovation": -11.4678, "residual": -0.641697}, {"id": "G15", "innovation": -12.2204, "residual": -0.497979}, {"id": "G16", "innovation": -11.133, "residual": -0.0398018}, {"id": "G18", "innovation": -11.7283, "residual": 0.42009}, {"id": "G20", "innovation": -10.6969, "residual": 0.555289}, {"id": "G27", "innovation": -12.4328, "residual": -0.531145}, {"id": "G30", "innovation": -12.2089, "residual": 0.267664}], "sigma": {"position": [0.791768, 0.845833, 2.113], "clock_bias": 1.24774, "clock_drift": 3.21469}, "geodetic": {"latitude_deg": 78.929554421, "longitude_deg": 11.86529334, "height_m": 83.8287, "geoid_undulation_m": 36.6235, "height_msl_m": 47.2052}, "enu_error": {"east": -0.219392, "north": 0.251414, "up": -0.307036, "horizontal": 0.33368, "distance": 0.453446}, "nmea": ["$GPGGA,000012.00,7855.77327,N,01151.91760,E,1,11,0.74,47.205,M,36.623,M,,*6E", "$GPRMC,000012.00,A,7855.77327,N,01151.91760,E,0.004,,030524,,,A,V*09", "$GPGSA,A,3,05,07,08,13,14,15,16,18,20,27,30,,1.67,0.74,1.50,1*1B"], "diagnostics": {"p_eigen_min": 1.62721e-16, "p_eigen_max": 9.26041e-12, "p_condition": 56909.6, "rate_bound": 1.4924e-10, "innovation_rms": 11.8153, "scale": 26899382.2321, "dop": {"gdop": 1.86522, "pdop": 1.67372, "tdop": 0.823219, "hdop": 0.743883, "vdop": 1.49933}, "uniqueness": {"verdict": "unique", "margin": 572704.572, "rank": 3, "singular_values": [69836103.8468, 40968136.9963, 14541165.4502], "minimiser": [-0.047381, 8.50187e-05, -0.26227], "observability_sigma_min": 0.0082786, "criteria_agree": true, "tolerance": 1e-09, "satellites": 11}, "refinement": {"engaged": true, "nis": 0.721777, "nis_gate": 37.7517, "applied": true, "disagreement_m": 2.06, "resets": 0, "clock_reacquisitions": 0, "exclusions": 0, "riccati_position": [1202433.5183, 252631.9407, 6237770.1534], "riccati_clock_bias": 6.8641}}}], "more": false, "oldest_t": 1398729600.0}
+      value: {"fixes": [{"t": 1398729630.0, "position": [1202433.8762, 252631.9436, 6237772.1821], "clock_bias": -0.970248, "clock_drift": 0.000795881, "stage": "refined", "quality": "refined", "applied": true, "covariance": [[0.626897, 0.123285, 0.593129], [0.123285, 0.715433, 0.3244], [0.593129, 0.3244, 4.46476]], "satellites_used": ["G05", "G07", "G08", "G13", "G14", "G15", "G16", "G18", "G20", "G27", "G30"], "residuals": [{"id": "G05", "innovation": -11.6211, "residual": 0.59578}, {"id": "G07", "innovation": -12.5526, "residual": -0.294316}, {"id": "G08", "innovation": -10.6583, "residual": 0.758283}, {"id": "G13", "innovation": -12.9999, "residual": -0.592168}, {"id": "G14", "innovation": -11.4678, "residual": -0.641697}, {"id": "G15", "innovation": -12.2204, "residual": -0.497979}, {"id": "G16", "innovation": -11.133, "residual": -0.0398018}, {"id": "G18", "innovation": -11.7283, "residual": 0.42009}, {"id": "G20", "innovation": -10.6969, "residual": 0.555289}, {"id": "G27", "innovation": -12.4328, "residual": -0.531145}, {"id": "G30", "innovation": -12.2089, "residual": 0.267664}], "sigma": {"position": [0.791768, 0.845833, 2.113], "clock_bias": 1.24774, "clock_drift": 3.21469}, "geodetic": {"latitude_deg": 78.929554421, "longitude_deg": 11.86529334, "height_m": 83.8287, "geoid_undulation_m": 36.6235, "height_msl_m": 47.2052}, "enu_error": {"east": -0.219392, "north": 0.251414, "up": -0.307036, "horizontal": 0.33368, "distance": 0.453446}, "nmea": ["$GPGGA,000012.00,7855.77327,N,01151.91760,E,1,11,0.74,47.205,M,36.623,M,,*6E", "$GPRMC,000012.00,A,7855.77327,N,01151.91760,E,0.004,,030524,,,A,V*09", "$GPGSA,A,3,05,07,08,13,14,15,16,18,20,27,30,,1.67,0.74,1.50,1*1B"], "diagnostics": {"p_eigen_min": 1.62721e-16, "p_eigen_max": 9.26041e-12, "p_condition": 56909.6, "rate_bound": 1.4924e-10, "innovation_rms": 11.8153, "scale": 26899382.2321, "dop": {"gdop": 1.86522, "pdop": 1.67372, "tdop": 0.823219, "hdop": 0.743883, "vdop": 1.49933}, "uniqueness": {"verdict": "unique", "margin": 572704.572, "rank": 3, "singular_values": [69836103.8468, 40968136.9963, 14541165.4502], "minimiser": [-0.047381, 8.50187e-05, -0.26227], "observability_sigma_min": 0.0082786, "criteria_agree": true, "tolerance": 1e-09, "satellites": 11}, "refinement": {"engaged": true, "nis": 0.721777, "nis_gate": 37.7517, "applied": true, "disagreement_m": 2.06, "resets": 0, "clock_reacquisitions": 0, "exclusions": 0, "riccati_position": [1202433.5183, 252631.9407, 6237770.1534], "riccati_clock_bias": 6.8641}}}], "more": false, "oldest_t": 1398729600.0}
     CheckQuery:
       x-type: CheckQuery
       value: {"position": [1.0, 2.0, 1.5], "clock_bias": 0.3, "satellites": [{"position": [0.0, 0.0, 3.0]}, {"position": [8.0, 0.0, 2.5]}, {"position": [8.0, 6.0, 0.2]}, {"position": [0.0, 6.0, 2.8]}, {"position": [4.0, 3.0, 3.0], "id": "A5"}, {"position": [0.5, 5.0, 0.1]}]}

@@ -77,11 +77,13 @@ fn ring_of(rng: &mut Rng, body: &Vector3<f64>, sources: &[Vector3<f64>], sigma_m
             satellites: sources
                 .iter()
                 .enumerate()
-                .map(|(i, z)| Satellite {
-                    id: format!("G{i:02}"),
-                    position: *z,
-                    velocity: None,
-                    range_m: (body - z).norm() + CLOCK_BIAS_M + sigma_m * rng.gaussian(),
+                .map(|(i, z)| {
+                    Satellite::new(
+                        format!("G{i:02}"),
+                        *z,
+                        None,
+                        (body - z).norm() + CLOCK_BIAS_M + sigma_m * rng.gaussian(),
+                    )
                 })
                 .collect(),
         })
@@ -128,7 +130,7 @@ fn clock_bias(c: &mut Criterion) {
             let refine = RefineTuning::for_ranges(tuning.range_sigma_m, tuning.position_random_walk_m2_per_s);
             let start = InitialEstimate { position: receiver, clock_bias_m: CLOCK_BIAS_M };
             let mut estimator =
-                SupervisedClockBias::<3, 5>::new(start, Parameterisation::Physical(tuning), Some(refine)).unwrap();
+                SupervisedClockBias::<3, 5, 8>::new(start, Parameterisation::Physical(tuning), Some(refine)).unwrap();
             for e in &ring {
                 estimator.process(e).unwrap();
             }

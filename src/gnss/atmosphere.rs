@@ -55,16 +55,16 @@ const TROPOSPHERE_HEIGHT_RANGE_M: (f64, f64) = (-100.0, 1.0e4);
 /// for the troposphere and stratosphere in radio ranging of satellites", Geophysical
 /// Monograph 15, 1972) with a standard atmosphere: pressure 1013.25 hPa × (1 − 2.2557e-5 h)^5.2568,
 /// temperature 15 °C − 6.5 °C/km, relative humidity 0.7 (RTKLIB `tropmodel`; the zenith
-/// hydrostatic and wet delays mapped by 1/cos z). Zero below the horizon or outside
-/// −100 m … 10 km.
+/// hydrostatic and wet delays mapped by 1/cos z). Zero below the horizon. The standard
+/// atmosphere holds from −100 m to 10 km; a site outside (an iterate of a solve, a position
+/// thrown off by a faulty range, an aircraft) is evaluated at the nearest end of that range
+/// rather than given no troposphere at all — a delay that vanished for every satellite at once
+/// would bias the whole fix by metres.
 pub fn saastamoinen_delay_m(site: &Site, elevation_rad: f64) -> f64 {
-    if site.height_m < TROPOSPHERE_HEIGHT_RANGE_M.0
-        || site.height_m > TROPOSPHERE_HEIGHT_RANGE_M.1
-        || elevation_rad <= 0.0
-    {
+    if elevation_rad <= 0.0 || !site.height_m.is_finite() {
         return 0.0;
     }
-    let h = site.height_m.max(0.0);
+    let h = site.height_m.clamp(TROPOSPHERE_HEIGHT_RANGE_M.0, TROPOSPHERE_HEIGHT_RANGE_M.1).max(0.0);
     let pressure_hpa = 1013.25 * (1.0 - 2.2557e-5 * h).powf(5.2568);
     let temperature_k = 15.0 - 6.5e-3 * h + 273.16;
     let vapour_hpa =
@@ -90,7 +90,12 @@ mod tests {
         let low = saastamoinen_delay_m(&SEA_LEVEL, 10f64.to_radians());
         assert!((low / zenith - 1.0 / 10f64.to_radians().sin()).abs() < 1e-9);
         assert_eq!(saastamoinen_delay_m(&SEA_LEVEL, -0.1), 0.0);
-        assert_eq!(saastamoinen_delay_m(&Site { height_m: -6.4e6, ..SEA_LEVEL }, 1.0), 0.0);
+        // Outside the standard atmosphere's heights: the nearest end of its range, never 0.
+        let at = |height_m| saastamoinen_delay_m(&Site { height_m, ..SEA_LEVEL }, 1.0);
+        assert_eq!(at(-6.4e6), at(0.0));
+        assert_eq!(at(-500.0), at(0.0));
+        assert_eq!(at(3.0e4), at(1.0e4));
+        assert!(at(1.0e4) > 0.0);
     }
 
     #[test]

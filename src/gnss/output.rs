@@ -105,10 +105,12 @@ fn talker(fix: &wire::Fix) -> &'static str {
     if systems.all(|s| s == first) { first } else { "GN" }
 }
 
-/// Whether the fix is an estimate (the observer propagating with fewer satellites than a
-/// position solution needs, so no DOP) rather than a GNSS fix.
+/// Whether the fix is an estimate rather than a GNSS fix: a prediction (the epoch not applied),
+/// a fix coasting on fewer satellites than unknowns, or one without a DOP.
 fn is_estimate(fix: &wire::Fix) -> bool {
-    fix.diagnostics.dop.is_none() || fix.satellites_used.len() < 4
+    matches!(fix.quality, wire::Quality::Predicted | wire::Quality::Coasting)
+        || fix.diagnostics.dop.is_none()
+        || fix.satellites_used.len() < 4
 }
 
 /// GGA: time, position, fix quality (1 autonomous GNSS, 6 estimated), satellites used, HDOP,
@@ -137,21 +139,30 @@ pub fn gga(fix: &wire::Fix) -> Option<String> {
     Some(sentence(&body))
 }
 
-/// Speed over ground (knots) and course (degrees true) from the previous fix to this one,
-/// both geodetic; `None` without a previous fix or with a non-positive interval.
-/// The course is `None` when the horizontal movement is within the two fixes' combined 1-σ
-/// (a direction of noise is no course).
+/// Speed over ground (knots) and course (degrees true): from the fix's estimated velocity when
+/// it has one (the course `None` when the horizontal speed is within 3σ of zero), else from the
+/// previous fix to this one, both geodetic (`None` without a previous fix or with a
+/// non-positive interval; the course `None` when the horizontal movement is within the two
+/// fixes' combined 1-σ: a direction of noise is no course).
 fn speed_and_course(previous: Option<&wire::Fix>, fix: &wire::Fix) -> Option<(f64, Option<f64>)> {
+    let g = fix.geodetic.as_ref()?;
+    let geodetic =
+        crate::geodesy::Geodetic { latitude_deg: g.latitude_deg, longitude_deg: g.longitude_deg, height_m: g.height_m };
+    if let (Some(v), Some(sigma)) = (fix.velocity.as_ref().filter(|v| v.len() == 3), fix.sigma.velocity.as_ref()) {
+        let enu = crate::geodesy::enu_rotation(&geodetic) * nalgebra::Vector3::new(v[0], v[1], v[2]);
+        let speed = enu.x.hypot(enu.y);
+        let noise = sigma.iter().map(|s| s * s).sum::<f64>().sqrt();
+        let course = enu.x.atan2(enu.y).to_degrees().rem_euclid(360.0);
+        let course = (speed > 3.0 * noise).then_some(if course >= 359.95 { 0.0 } else { course });
+        return Some((speed / METRES_PER_SECOND_PER_KNOT, course));
+    }
     let previous = previous?;
     let dt = fix.t - previous.t;
-    let g = fix.geodetic.as_ref()?;
     if dt.is_nan() || dt <= 0.0 || previous.position.len() != 3 || fix.position.len() != 3 {
         return None;
     }
     let here = nalgebra::Vector3::new(fix.position[0], fix.position[1], fix.position[2]);
     let there = nalgebra::Vector3::new(previous.position[0], previous.position[1], previous.position[2]);
-    let geodetic =
-        crate::geodesy::Geodetic { latitude_deg: g.latitude_deg, longitude_deg: g.longitude_deg, height_m: g.height_m };
     let enu = crate::geodesy::enu_rotation(&geodetic) * (here - there);
     let moved = enu.x.hypot(enu.y);
     let noise = fix.sigma.position.iter().chain(&previous.sigma.position).map(|s| s * s).sum::<f64>().sqrt();
@@ -325,7 +336,7 @@ mod tests {
     fn fix(t: f64, latitude_deg: f64, longitude_deg: f64) -> wire::Fix {
         let text = format!(
             r#"{{"t": {t}, "position": [1202433.9, 252632.0, 6237772.3], "clock_bias": -0.92, "clock_drift": 0.01,
-            "stage": "refined", "satellites_used": ["G05", "G07", "G13", "G30"], "residuals": [],
+            "stage": "refined", "quality": "refined", "applied": true, "satellites_used": ["G05", "G07", "G13", "G30"], "residuals": [],
             "sigma": {{"position": [0.5, 0.4, 1.2], "clock_bias": 1.1, "clock_drift": 0.05}},
             "geodetic": {{"latitude_deg": {latitude_deg}, "longitude_deg": {longitude_deg}, "height_m": 83.991}},
             "diagnostics": {{"p_eigen_min": 1.0, "p_eigen_max": 2.0, "p_condition": 2.0, "rate_bound": 0.1,

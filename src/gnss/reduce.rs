@@ -42,6 +42,12 @@ pub const MAX_EPHEMERIS_AGE_S: f64 = 4.0 * 3600.0;
 const SNAPSHOT_CONVERGED_M: f64 = 1e-4;
 /// At most this many snapshot iterations (from the Earth's centre it takes ~6).
 const SNAPSHOT_MAX_ITERATIONS: usize = 20;
+/// The snapshot's fault gate: weighted post-fit χ² per degree of freedom above this is a fault.
+/// RTKLIB's error model is conservative (its weighted χ²/dof on the fixtures is ≲ 0.3); 10
+/// leaves real multipath alone and catches a 30 m blunder on an overhead satellite.
+const SNAPSHOT_CHI2_PER_DOF: f64 = 10.0;
+/// Satellites the snapshot's fault exclusion may leave out of one epoch.
+const SNAPSHOT_MAX_EXCLUSIONS: usize = 3;
 /// Below this height (m) an iterate is not near the Earth's surface: elevations, the mask and
 /// the delay models are not applied (the first iterations of a solve from the centre).
 const NEAR_SURFACE_MIN_HEIGHT_M: f64 = -1.0e5;
@@ -108,6 +114,9 @@ pub struct Snapshot {
     pub satellites: usize,
     /// Iterations taken.
     pub iterations: usize,
+    /// Weighted post-fit χ² of the satellites used (the residuals of the last iterate, a
+    /// correction of less than [`SNAPSHOT_CONVERGED_M`] away from the solution).
+    pub chi2: f64,
 }
 
 /// Where an epoch's corrections were evaluated.
@@ -191,6 +200,8 @@ struct Candidate<'a> {
     eph: &'a Ephemeris,
     /// Position at transmit time, Earth-fixed frame of the transmit time.
     position_tx: Vector3<f64>,
+    /// Velocity in that frame (m/s), by a central difference of the orbit over ±0.5 s.
+    velocity_tx: Vector3<f64>,
     /// P − c·T_GD + c·Δt_sv (m).
     range_without_delays_m: f64,
     satellite_clock_m: f64,
@@ -283,6 +294,8 @@ impl<'a> Reducer<'a> {
             };
             let t_tx = t_sv.plus_seconds(-clock_polynomial_s(eph, t_sv));
             let (position_tx, clock_s) = position_and_clock(eph, t_tx);
+            let velocity_tx =
+                position_and_clock(eph, t_tx.plus_seconds(0.5)).0 - position_and_clock(eph, t_tx.plus_seconds(-0.5)).0;
             let satellite_clock_m = SPEED_OF_LIGHT_M_PER_S * clock_s;
             let group_delay_m = SPEED_OF_LIGHT_M_PER_S * eph.group_delay_s;
             let iono_scale = if p.sat.system == System::BeiDou { (F_L1_HZ / F_B1I_HZ).powi(2) } else { 1.0 };
@@ -290,6 +303,7 @@ impl<'a> Reducer<'a> {
                 sat: p.sat,
                 eph,
                 position_tx,
+                velocity_tx,
                 range_without_delays_m: p.range_m - group_delay_m + satellite_clock_m,
                 satellite_clock_m,
                 group_delay_m,
@@ -328,10 +342,42 @@ impl<'a> Reducer<'a> {
         }
     }
 
-    /// The snapshot weighted least-squares solution (RTKLIB `estpos`): Gauss–Newton on
-    /// `(x, b)`, every delay and the mask re-evaluated at each iterate, weights from RTKLIB's
-    /// default error model ([`pseudorange_variance_m2`]).
-    fn snapshot(&self, candidates: &[Candidate<'_>], start: Vector3<f64>, tow_s: f64) -> Option<Snapshot> {
+    /// The snapshot solution with fault exclusion: when the weighted post-fit χ² fails its
+    /// gate ([`SNAPSHOT_CHI2_PER_DOF`] per degree of freedom), the satellite with the largest
+    /// weighted residual is left out and the epoch solved again, up to
+    /// [`SNAPSHOT_MAX_EXCLUSIONS`] satellites and never below 5 — so one wild range can move
+    /// neither the position the delays are evaluated at nor the mask. Every satellite is still
+    /// reduced (the estimator decides for itself); only the correction position is protected.
+    fn protected_snapshot(&self, candidates: &[Candidate<'_>], start: Vector3<f64>, tow_s: f64) -> Option<Snapshot> {
+        let mut used = vec![true; candidates.len()];
+        let mut best = None;
+        for _ in 0..=SNAPSHOT_MAX_EXCLUSIONS {
+            let (snapshot, worst) = self.snapshot(candidates, &used, start, tow_s)?;
+            let dof = snapshot.satellites.saturating_sub(4);
+            let passes = dof == 0 || snapshot.chi2 <= SNAPSHOT_CHI2_PER_DOF * dof as f64;
+            best = Some(snapshot);
+            if passes || snapshot.satellites <= 5 {
+                break;
+            }
+            match worst {
+                Some(i) => used[i] = false,
+                None => break,
+            }
+        }
+        best
+    }
+
+    /// The snapshot weighted least-squares solution (RTKLIB `estpos`) with the candidates where
+    /// `used` is true: Gauss–Newton on `(x, b)`, every delay and the mask re-evaluated at each
+    /// iterate, weights from RTKLIB's default error model ([`pseudorange_variance_m2`]); and the
+    /// candidate with the largest weighted post-fit residual.
+    fn snapshot(
+        &self,
+        candidates: &[Candidate<'_>],
+        used_candidates: &[bool],
+        start: Vector3<f64>,
+        tow_s: f64,
+    ) -> Option<(Snapshot, Option<usize>)> {
         let mask_rad = self.options.elevation_mask_deg.to_radians();
         let mut x = start;
         let mut b = 0.0;
@@ -340,7 +386,8 @@ impl<'a> Reducer<'a> {
             let mut normal = Matrix4::<f64>::zeros();
             let mut rhs = Vector4::<f64>::zeros();
             let mut used = 0;
-            for c in candidates {
+            let (mut chi2, mut worst, mut worst_score) = (0.0, None, 0.0);
+            for (i, c) in candidates.iter().enumerate().filter(|(i, _)| used_candidates[*i]) {
                 let seen = self.see(c, &receiver, tow_s);
                 if receiver.local.is_some() && seen.elevation_rad < mask_rad {
                     continue;
@@ -356,6 +403,12 @@ impl<'a> Reducer<'a> {
                 normal += row * row.transpose() * weight;
                 rhs += row * (weight * residual);
                 used += 1;
+                // At the converged iterate these are the post-fit residuals.
+                let score = weight * residual * residual;
+                chi2 += score;
+                if score > worst_score {
+                    (worst, worst_score) = (Some(i), score);
+                }
             }
             if used < 4 {
                 return None;
@@ -367,7 +420,9 @@ impl<'a> Reducer<'a> {
             x += dx.fixed_rows::<3>(0);
             b += dx[3];
             if dx.norm() < SNAPSHOT_CONVERGED_M {
-                return Some(Snapshot { position_m: x, clock_bias_m: b, satellites: used, iterations: iteration });
+                let snapshot =
+                    Snapshot { position_m: x, clock_bias_m: b, satellites: used, iterations: iteration, chi2 };
+                return Some((snapshot, worst));
             }
         }
         None
@@ -383,7 +438,7 @@ impl<'a> Reducer<'a> {
             (true, Some(h)) => (h, PositionSource::Header, None),
             _ => {
                 let start = self.previous.or(self.header_position).unwrap_or_else(Vector3::zeros);
-                match self.snapshot(&candidates, start, tow_s) {
+                match self.protected_snapshot(&candidates, start, tow_s) {
                     Some(s) => (s.position_m, PositionSource::Snapshot, Some(s)),
                     None => match (self.previous, self.header_position) {
                         (Some(p), _) => (p, PositionSource::PreviousEpoch, None),
@@ -416,12 +471,15 @@ impl<'a> Reducer<'a> {
                 excluded.push((c.sat, Exclusion::BelowMask { elevation_deg }));
                 continue;
             }
-            satellites.push(observer::Satellite {
-                id: c.sat.to_string(),
-                position: seen.position,
-                velocity: None,
-                range_m: c.range_without_delays_m - seen.ionosphere_m - seen.troposphere_m,
-            });
+            let tau_s = (c.position_tx - receiver.position).norm() / SPEED_OF_LIGHT_M_PER_S;
+            let mut satellite = observer::Satellite::new(
+                c.sat.to_string(),
+                seen.position,
+                Some(rotate_for_flight_time(&c.velocity_tx, tau_s)),
+                c.range_without_delays_m - seen.ionosphere_m - seen.troposphere_m,
+            );
+            satellite.range_sigma_m = Some(range_sigma_m(c.eph, seen.elevation_rad, seen.ionosphere_m));
+            satellites.push(satellite);
             details.push(SatelliteDetail {
                 sat: c.sat,
                 elevation_deg,
@@ -444,6 +502,23 @@ impl<'a> Reducer<'a> {
             line: epoch.line,
         })
     }
+}
+
+/// The σ a reduced pseudorange carries to the estimator (m):
+/// `√(1.8² + (0.3/sin el)² + (0.3·URA)²)` — a floor for what the broadcast models leave
+/// (orbit, clock, ionosphere and troposphere model errors: 1.8 m), code noise and multipath
+/// growing as 1/sin(el) (0.3 m at the zenith), and a third of the ephemeris URA/SISA (a
+/// conservative broadcast bound). Calibrated on the two fixture stations: RTKLIB's own model
+/// ([`pseudorange_variance_m2`], σ ≈ 2.5–4 m) and elevation terms of 0.5–1 m at the zenith both
+/// made their last-half-hour RMS worse (NYA1 1.10 → 1.19–1.23 m, 0759 1.42 → 1.59–1.76 m), this
+/// one leaves them within ±4% of uniform weights while telling low satellites apart.
+pub fn range_sigma_m(eph: &Ephemeris, elevation_rad: f64, _ionosphere_m: f64) -> f64 {
+    const FLOOR_M: f64 = 1.8;
+    const ZENITH_NOISE_M: f64 = 0.3;
+    const URA_FRACTION: f64 = 0.3;
+    let sin_el = elevation_rad.sin().max(0.05);
+    let ura = eph.accuracy_m.clamp(0.0, 6144.0);
+    (FLOOR_M * FLOOR_M + (ZENITH_NOISE_M / sin_el).powi(2) + (URA_FRACTION * ura).powi(2)).sqrt()
 }
 
 /// RTKLIB's default pseudorange error model (m²), used to weight the snapshot solution:

@@ -15,7 +15,7 @@ pub struct Conditioning {
     pub p_eigen_min: f64,
     /// Largest eigenvalue of P.
     pub p_eigen_max: f64,
-    /// `p_eigen_max / p_eigen_min` (∞ if P is singular to working precision).
+    /// `p_eigen_max / p_eigen_min`, at most `1/(N ε)` (P singular to working precision).
     pub p_condition: f64,
     /// `v_m / p_M` (1/s), with `v_m` the smallest eigenvalue of `V`.
     pub rate_bound: f64,
@@ -81,13 +81,38 @@ pub fn symmetric_eigenvalues<const N: usize>(m: &Matrix<N>) -> [f64; N] {
 pub fn conditioning<const N: usize>(p: &Matrix<N>, v: &Matrix<N>) -> Conditioning {
     let ep = symmetric_eigenvalues(p);
     let ev = symmetric_eigenvalues(v);
-    let (p_min, p_max) = (ep[0], ep[N - 1]);
+    spectrum(ep[0], ep[N - 1], ev[0], N)
+}
+
+/// The figures from the extreme eigenvalues of `P` and the smallest of `V`, for `n` states.
+/// Below `n ε p_M` an eigenvalue is round-off (it may even come out negative): `P` is singular
+/// to working precision there, so the smallest eigenvalue is reported as at least 0 and the
+/// condition number as at most `1/(n ε)` — a finite number that says "singular", never ∞.
+fn spectrum(p_min: f64, p_max: f64, v_min: f64, n: usize) -> Conditioning {
+    let floor = p_max * n as f64 * f64::EPSILON;
     Conditioning {
-        p_eigen_min: p_min,
+        p_eigen_min: p_min.max(0.0),
         p_eigen_max: p_max,
-        p_condition: if p_min > 0.0 { p_max / p_min } else { f64::INFINITY },
-        rate_bound: if p_max > 0.0 { ev[0].max(0.0) / p_max } else { 0.0 },
+        p_condition: if p_max > 0.0 { p_max / p_min.max(floor) } else { 1.0 },
+        rate_bound: if p_max > 0.0 { v_min.max(0.0) / p_max } else { 0.0 },
     }
+}
+
+/// [`conditioning`] of the states where `active` is true: the others' rows and columns are
+/// zeroed (their eigenvalues are then exactly 0) and left out of the spectrum.
+pub fn conditioning_masked<const N: usize>(p: &Matrix<N>, v: &Matrix<N>, active: &[bool; N]) -> Conditioning {
+    let mask = |m: &Matrix<N>| Matrix::<N>::from_fn(|i, j| if active[i] && active[j] { m[(i, j)] } else { 0.0 });
+    let inactive = active.iter().filter(|a| !**a).count();
+    if inactive == N {
+        return conditioning(p, v);
+    }
+    let (ep, ev) = (symmetric_eigenvalues(&mask(p)), symmetric_eigenvalues(&mask(v)));
+    // The inactive states' eigenvalues are exact zeros, the smallest of a positive semi-definite
+    // spectrum: drop that many from the bottom.
+    // The active states' eigenvalues sit above them but for round-off, which may put a tiny
+    // one below 0: take the smallest after the zeros' count, and the floor does the rest.
+    let p_min = if ep[0] < 0.0 { ep[0] } else { ep[inactive] };
+    spectrum(p_min, ep[N - 1], ev[inactive], N - inactive)
 }
 
 #[cfg(test)]

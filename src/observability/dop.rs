@@ -5,7 +5,12 @@
 //! Owns [`dop`] and [`Dop`]. Pure math, allocation-free: the normal matrix is
 //! accumulated in a fixed 4×4 for every dimension `D ≤ 3`.
 
-use nalgebra::{Cholesky, Matrix4, SMatrix, SVector, Vector4};
+use nalgebra::{Cholesky, SMatrix, SVector};
+
+use crate::observer::epoch::MAX_CLOCK_GROUPS;
+
+/// Unknowns of the padded normal matrix: three position components and every clock.
+const UNKNOWNS: usize = 3 + MAX_CLOCK_GROUPS;
 
 /// Largest accepted condition number of the normal matrix `GᵀG`.
 ///
@@ -19,9 +24,10 @@ pub const MAX_CONDITION: f64 = 1e12;
 /// ~1e-15; `1e-6` only rejects frames that are not rotations at all.
 pub const LOCAL_FRAME_TOLERANCE: f64 = 1e-6;
 
-/// Index of the clock unknown in the padded 4×4 normal matrix. Position
-/// unknowns occupy `0..D`; indices `D..CLOCK` (for `D < 3`) carry an identity
-/// pad, decoupled from the rest, so inverting the 4×4 inverts the real block.
+/// Index of the first clock unknown in the padded normal matrix. Position
+/// unknowns occupy `0..D`; indices `D..CLOCK` (for `D < 3`), and the clocks no
+/// satellite is biased by, carry an identity pad, decoupled from the rest, so
+/// inverting the padded matrix inverts the real block.
 const CLOCK: usize = 3;
 
 /// Dilution-of-precision factors (dimensionless: σ of the estimate per unit σ
@@ -60,14 +66,43 @@ pub fn dop<const D: usize>(
     satellites: &[SVector<f64, D>],
     local_frame: Option<&SMatrix<f64, D, D>>,
 ) -> Option<Dop> {
-    if D > CLOCK || satellites.len() < D + 1 || !position.iter().all(|v| v.is_finite()) {
+    dop_with_clocks(position, satellites, None, 0, local_frame)
+}
+
+/// [`dop`] with several receiver clocks: satellite `i`'s range is biased by clock `clocks[i]`
+/// (`< MAX_CLOCK_GROUPS`; `None`: one clock), each clock an unknown of `G` (row `[−eᵢᵀ, 1 at
+/// its clock]`); TDOP and GDOP are of clock `reference`. `None` also with fewer satellites than
+/// unknowns (`D` + the clocks seen).
+pub fn dop_with_clocks<const D: usize>(
+    position: &SVector<f64, D>,
+    satellites: &[SVector<f64, D>],
+    clocks: Option<&[usize]>,
+    reference: usize,
+    local_frame: Option<&SMatrix<f64, D, D>>,
+) -> Option<Dop> {
+    let clock_of = |i: usize| clocks.map_or(0, |c| c[i]);
+    if clocks.is_some_and(|c| c.len() != satellites.len() || c.iter().any(|g| *g >= MAX_CLOCK_GROUPS)) {
         return None;
     }
-    let mut normal = Matrix4::<f64>::zeros();
+    let mut seen = [false; MAX_CLOCK_GROUPS];
+    (0..satellites.len()).for_each(|i| seen[clock_of(i)] = true);
+    let clocks_seen = seen.iter().filter(|s| **s).count();
+    if D > CLOCK
+        || reference >= MAX_CLOCK_GROUPS
+        || !seen[reference]
+        || satellites.len() < D + clocks_seen
+        || !position.iter().all(|v| v.is_finite())
+    {
+        return None;
+    }
+    let mut normal = SMatrix::<f64, UNKNOWNS, UNKNOWNS>::zeros();
     for k in D..CLOCK {
         normal[(k, k)] = 1.0;
     }
-    for z in satellites {
+    for (g, _) in seen.iter().enumerate().filter(|(_, s)| !**s) {
+        normal[(CLOCK + g, CLOCK + g)] = 1.0;
+    }
+    for (i, z) in satellites.iter().enumerate() {
         let line_of_sight = z - position;
         // A non-finite satellite, or one whose offset overflows, is unusable.
         if !line_of_sight.iter().all(|v| v.is_finite()) {
@@ -81,17 +116,17 @@ pub fn dop<const D: usize>(
         }
         let direction = line_of_sight / largest;
         let direction = direction / direction.norm();
-        let mut row = Vector4::<f64>::zeros();
+        let mut row = SVector::<f64, UNKNOWNS>::zeros();
         for k in 0..D {
             row[k] = -direction[k];
         }
-        row[CLOCK] = 1.0;
+        row[CLOCK + clock_of(i)] = 1.0;
         normal += row * row.transpose();
     }
     let covariance = Cholesky::new(normal)?.inverse();
 
     let position_variance: f64 = (0..D).map(|k| covariance[(k, k)]).sum();
-    let clock_variance = covariance[(CLOCK, CLOCK)];
+    let clock_variance = covariance[(CLOCK + reference, CLOCK + reference)];
     // trace(GᵀG) over the real block is Σ(|eᵢ|² + 1) = 2l.
     let trace_normal = 2.0 * satellites.len() as f64;
     let trace_inverse = position_variance + clock_variance;

@@ -15,5 +15,5 @@ pub mod dop;
 pub mod excitation;
 pub mod uniqueness;
 
-pub use dop::{Dop, dop};
-pub use uniqueness::{UniquenessReport, UniquenessTolerance, Verdict, uniqueness};
+pub use dop::{Dop, dop, dop_with_clocks};
+pub use uniqueness::{UniquenessReport, UniquenessTolerance, Verdict, uniqueness, uniqueness_with_clocks};

@@ -123,6 +123,11 @@ pub struct UniquenessReport {
     pub observability_sigma_min: f64,
     /// The relative tolerance used (see [`UniquenessTolerance`]).
     pub tolerance: f64,
+    /// Receiver clocks (satellite systems) the test used: those with two satellites or more.
+    pub clock_groups: usize,
+    /// Satellites of clock groups seen by that one satellite alone: their range only fixes
+    /// their own clock and contributes nothing to the position.
+    pub unused_satellites: usize,
 }
 
 impl UniquenessReport {
@@ -154,6 +159,8 @@ impl UniquenessReport {
             margin_m: 0.0,
             observability_sigma_min: 0.0,
             tolerance,
+            clock_groups: 0,
+            unused_satellites: 0,
         }
     }
 }
@@ -257,6 +264,136 @@ pub fn uniqueness<const D: usize>(
         margin_m: margin * unit_m,
         observability_sigma_min: observability_sigma_ratio(&p, &d, clock_bias_m / unit_m, scale),
         tolerance: tolerance.relative,
+        clock_groups: 1,
+        unused_satellites: 0,
+    }
+}
+
+/// The static uniqueness test with several receiver clocks: satellite `i`'s range is biased by
+/// clock `clocks[i]`. Each clock cancels within its own group, so the lemma's linear system
+/// becomes `(zᵢ − z_{f(g)})ᵀ w = dᵢ − d_{f(g)}` over every group `g` (its first satellite
+/// `f(g)`), and `Δd ∉ range(G)` is again the condition. A group of one satellite gives no row:
+/// its range only fixes its clock ([`UniquenessReport::unused_satellites`]). The `M`
+/// cross-check becomes the static output matrix of the grouped embedding: per group a row
+/// `[0, 1 at s_g, mean ȳ at b_g]` and its satellites' rows centred on the group's means
+/// `[(p̄_g − pᵢ)ᵀ, (dᵢ − d̄_g) at b_g]` (lengths divided by the scene), whose smallest singular
+/// value vanishes exactly when the position is not determined. One clock: [`uniqueness`].
+pub fn uniqueness_with_clocks<const D: usize>(
+    position: &SVector<f64, D>,
+    satellites: &[SVector<f64, D>],
+    clocks: &[usize],
+    clock_bias_m: f64,
+    tolerance: UniquenessTolerance,
+) -> UniquenessReport {
+    let first_clock = clocks.first().copied().unwrap_or(0);
+    if clocks.len() != satellites.len() || clocks.iter().all(|c| *c == first_clock) {
+        return uniqueness(position, satellites, clock_bias_m, tolerance);
+    }
+    let l = satellites.len();
+    let finite = position.iter().all(|v| v.is_finite())
+        && satellites.iter().flatten().all(|v| v.is_finite())
+        && clock_bias_m.is_finite()
+        && tolerance.relative.is_finite();
+    if !finite || D == 0 {
+        return UniquenessReport::insufficient(l, tolerance.relative);
+    }
+    let p_m: Vec<SVector<f64, D>> = satellites.iter().map(|z| z - position).collect();
+    let max_abs_m = p_m.iter().flatten().fold(0.0_f64, |m, v| m.max(v.abs()));
+    if !max_abs_m.is_finite() {
+        return UniquenessReport::insufficient(l, tolerance.relative);
+    }
+    let unit_m =
+        if max_abs_m > 0.0 { 2.0_f64.powi(max_abs_m.log2().floor().clamp(-1022.0, 1023.0) as i32) } else { 1.0 };
+    let p: Vec<SVector<f64, D>> = p_m.iter().map(|pi| pi / unit_m).collect();
+    let d: Vec<f64> = p.iter().map(|pi| pi.norm()).collect();
+    let scale = d.iter().copied().fold(0.0, f64::max);
+    // The groups with two satellites or more, each with its members.
+    let mut labels: Vec<usize> = clocks.to_vec();
+    labels.sort_unstable();
+    labels.dedup();
+    let groups: Vec<Vec<usize>> =
+        labels.iter().map(|g| (0..l).filter(|i| clocks[*i] == *g).collect::<Vec<_>>()).collect();
+    let unused_satellites = groups.iter().filter(|m| m.len() == 1).count();
+    let used: Vec<&Vec<usize>> = groups.iter().filter(|m| m.len() >= 2).collect();
+    let rows: Vec<(usize, usize)> = used.iter().flat_map(|m| m[1..].iter().map(move |&i| (i, m[0]))).collect();
+    let mut report = UniquenessReport::insufficient(l, tolerance.relative);
+    report.clock_groups = used.len();
+    report.unused_satellites = unused_satellites;
+    if rows.is_empty() {
+        return report;
+    }
+    let g = Mat::<f64>::from_fn(rows.len(), D, |r, j| p[rows[r].0][j] - p[rows[r].1][j]);
+    let delta_d: Vec<f64> = rows.iter().map(|&(i, f)| d[i] - d[f]).collect();
+    let Ok(svd) = g.thin_svd() else { return report };
+    let sigma = svd.S().column_vector();
+    let sigma_max = sigma.iter().copied().next().unwrap_or(0.0);
+    let rank = sigma.iter().filter(|&&s| sigma_max > 0.0 && s > RANK_TOLERANCE * sigma_max).count();
+    let (u, v) = (svd.U(), svd.V());
+    let mut w = vec![0.0; D];
+    for j in 0..rank {
+        let coefficient = (0..rows.len()).map(|i| u[(i, j)] * delta_d[i]).sum::<f64>() / sigma[j];
+        for (k, wk) in w.iter_mut().enumerate() {
+            *wk += coefficient * v[(k, j)];
+        }
+    }
+    let margin = (0..rows.len())
+        .map(|i| ((0..D).map(|k| g[(i, k)] * w[k]).sum::<f64>() - delta_d[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    // The lemma needs one more difference than unknowns, as with one clock (l ≥ n + 2).
+    let verdict = if rows.len() < D + 1 {
+        Verdict::Insufficient
+    } else if rank < D {
+        Verdict::Coplanar
+    } else if margin <= tolerance.relative.max(0.0) * scale {
+        Verdict::Ambiguous
+    } else {
+        Verdict::Unique
+    };
+    // The grouped embedding's static output matrix, lengths over the scene.
+    let length = if scale > 0.0 { scale } else { 1.0 };
+    let members: usize = used.iter().map(|m| m.len()).sum();
+    let columns = D + 2 * used.len();
+    let bias = clock_bias_m / unit_m;
+    let mut m = Mat::<f64>::zeros(members + used.len(), columns);
+    let mut row = 0;
+    for (k, group) in used.iter().enumerate() {
+        let n = group.len() as f64;
+        let p_mean: SVector<f64, D> = group.iter().map(|&i| p[i]).sum::<SVector<f64, D>>() / n;
+        let d_mean = group.iter().map(|&i| d[i]).sum::<f64>() / n;
+        m[(row, D + 2 * k)] = 1.0;
+        m[(row, D + 2 * k + 1)] = (d_mean + bias) / length;
+        row += 1;
+        for &i in group.iter() {
+            for j in 0..D {
+                m[(row, j)] = (p_mean[j] - p[i][j]) / length;
+            }
+            m[(row, D + 2 * k + 1)] = (d[i] - d_mean) / length;
+            row += 1;
+        }
+    }
+    let observability_sigma_min = if members + used.len() < columns {
+        0.0
+    } else {
+        match m.singular_values() {
+            Ok(s) => match (s.first(), s.last()) {
+                (Some(&max), Some(&min)) if max > 0.0 && min.is_finite() => min / max,
+                _ => 0.0,
+            },
+            Err(_) => 0.0,
+        }
+    };
+    UniquenessReport {
+        verdict,
+        satellites: l,
+        rank,
+        singular_values: sigma.iter().map(|s| s * unit_m).collect(),
+        minimiser: w,
+        margin_m: margin * unit_m,
+        observability_sigma_min,
+        tolerance: tolerance.relative,
+        clock_groups: used.len(),
+        unused_satellites,
     }
 }
 

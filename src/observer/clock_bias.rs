@@ -1,5 +1,6 @@
 //! The clock-bias (biased range) model, paper §IV "Biased range measurements":
-//! `ȳᵢ = |x − zᵢ| + b`, with `b` the receiver clock offset in metres.
+//! `ȳᵢ = |x − zᵢ| + b`, with `b` the receiver clock offset in metres — and its extension to
+//! several receiver clocks (one per satellite system), each with its own exact linearisation.
 //!
 //! # State and outputs
 //! Following docs/design.md §2, the model uses a **fixed reference point** `c` and the state
@@ -19,6 +20,26 @@
 //! x-columns of the s-row and `ū = [u, −cᵀu, 0]`. Satellites rising, setting or moving only
 //! change the rows: the state keeps its meaning.
 //!
+//! # Several clocks
+//! With clock groups `g` (satellite systems whose ranges carry different biases `b_g`), the
+//! same construction gives one `s_g = ½|x|² − cᵀx − ½b_g²` per group, and the state
+//! `X = [x, s₀, b₀, s₁, b₁, …]` (`N = D + 2G`) with rows `[(c − zᵢ)ᵀ, 1 at s_g, ȳᵢ at b_g]`:
+//! still exactly linear. A group costs two states where the classical model spends one: a
+//! system seen by fewer than two satellites contributes nothing to the position. A group not
+//! seen yet is opened from a seen one (`b_g = b_f`, `s_g = s_f`, plus the prior of the
+//! inter-system bias through `∂(s_g, b_g)/∂δ = (−b_f, 1)`).
+//!
+//! # Supervisor-level events, not in the paper
+//! * **Clock steps.** When every range of an epoch moves by the same amount against the
+//!   prediction (a receiver clock step, e.g. 1 ms = 299 792 m, or a free-running clock's drift
+//!   over a long interval), the step `Δ` is taken out exactly: `b_g ← b_g + Δ`,
+//!   `s_g ← s_g − b_gΔ − ½Δ²` for every group (a linear change of coordinates), its
+//!   uncertainty added to the clocks.
+//! * **Doppler.** Without a measured velocity, the epoch's pseudorange rates give the body
+//!   velocity `u` the model is written for (§IV): a least-squares fit of `uᵢᵀv + d = ẏᵢ + uᵢᵀżᵢ`
+//!   at the observer's own position (never the second stage's), the interval's `u` the mean of
+//!   its two ends' fits.
+//!
 //! Two parameterisations share this machinery:
 //!
 //! * [`Parameterisation::Paper`] — exactly the paper's observer: `o = 0`, `c = Σ αᵢ zᵢ`
@@ -37,7 +58,10 @@
 use nalgebra::SVector;
 
 use super::engine::{Dynamics, Information, RiccatiEngine};
-use super::epoch::{Epoch, MAX_COORDINATE_M, MAX_RANGE_M, ModelError, validate_time_and_velocity};
+use super::epoch::{
+    Epoch, MAX_CLOCK_GROUPS, MAX_COORDINATE_M, MAX_RANGE_M, MAX_RANGE_RATE_M_PER_S, MAX_SPEED_M_PER_S, ModelError,
+    validate_time_and_velocity,
+};
 use super::linalg::{Matrix, Vector};
 use super::tuning::{Form, PaperTuning, PhysicalTuning};
 
@@ -55,7 +79,7 @@ pub enum Parameterisation {
 pub struct InitialEstimate<const D: usize> {
     /// Initial position estimate x̂(0) (metres).
     pub position: SVector<f64, D>,
-    /// Initial clock bias estimate b̂(0) (metres).
+    /// Initial clock bias estimate b̂(0) of every clock group (metres).
     pub clock_bias_m: f64,
 }
 
@@ -66,15 +90,33 @@ pub struct InitialEstimate<const D: usize> {
 /// receiver from averaging (near field: 24 cm against a 1.1 cm Cramér–Rao bound).
 pub const V_FLOOR_RELATIVE: f64 = 1e-12;
 
+/// A common-mode change of every range by more than this against the prediction (m) is taken
+/// for a receiver clock step, when the ranges move together to within [`CLOCK_STEP_SPREAD`] of
+/// it (and [`CLOCK_STEP_SPREAD_FLOOR_M`]).
+pub const CLOCK_STEP_MIN_M: f64 = 1.0e3;
+/// How far, relative to the step, the ranges may disagree about it.
+pub const CLOCK_STEP_SPREAD: f64 = 0.01;
+/// How far in metres the ranges may always disagree about a step (position error, noise).
+pub const CLOCK_STEP_SPREAD_FLOOR_M: f64 = 300.0;
+/// The first stage takes the Doppler velocity only once its position is this close (1-σ, m):
+/// further off, the lines of sight are wrong enough to spoil it.
+pub const DOPPLER_POSITION_SIGMA_MAX_M: f64 = 1.0e4;
+/// Default σ of a range rate in the first stage's Doppler fit (m/s).
+pub const DEFAULT_RANGE_RATE_SIGMA_M_PER_S: f64 = 0.1;
+/// Prior σ of an inter-system bias when a group is opened (m).
+pub const INTER_SYSTEM_PRIOR_SIGMA_M: f64 = 1.0e4;
+/// Random walk of each group's own bias on top of the common clock's (m²/s).
+pub const INTER_SYSTEM_RANDOM_WALK_M2_PER_S: f64 = 1.0e-4;
+
 /// Per-satellite result of an epoch.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SatelliteResidual {
     /// Satellite id.
     pub id: String,
     /// Innovation: measured range minus the range predicted by the estimate before the
-    /// epoch, `ȳᵢ − (|x̂⁻ − zᵢ| + b̂⁻)` (metres).
+    /// epoch, `ȳᵢ − (|x̂⁻ − zᵢ| + b̂⁻_g)` (metres).
     pub innovation_m: f64,
-    /// Post-fit residual `ȳᵢ − (|x̂ − zᵢ| + b̂)` (metres).
+    /// Post-fit residual `ȳᵢ − (|x̂ − zᵢ| + b̂_g)` (metres).
     pub residual_m: f64,
 }
 
@@ -85,9 +127,14 @@ pub struct ClockBiasFix<const D: usize> {
     pub t_s: f64,
     /// Position estimate x̂ (metres, session frame).
     pub position: SVector<f64, D>,
-    /// Clock bias estimate b̂ (metres).
+    /// Clock bias estimate b̂ of the lowest clock group seen (metres).
     pub clock_bias_m: f64,
-    /// The augmented component ŝ in the model's coordinates (m², about the reference point).
+    /// Bias and its 1-σ of every clock group seen (m).
+    pub clock_biases_m: [Option<(f64, f64)>; MAX_CLOCK_GROUPS],
+    /// Covariance of the clock biases read off `P` (m²; groups not seen: 0).
+    pub clock_covariance_m2: nalgebra::SMatrix<f64, MAX_CLOCK_GROUPS, MAX_CLOCK_GROUPS>,
+    /// The augmented component ŝ of that group in the model's coordinates (m², about the
+    /// reference point).
     pub s_m2: f64,
     /// Per-satellite innovations and residuals, in the epoch's order.
     pub satellites: Vec<SatelliteResidual>,
@@ -96,6 +143,10 @@ pub struct ClockBiasFix<const D: usize> {
     pub position_sigma_m: SVector<f64, D>,
     /// See `position_sigma_m`.
     pub clock_bias_sigma_m: f64,
+    /// The body velocity the epoch's interval was propagated with (measured, or from Doppler).
+    pub velocity: Option<SVector<f64, D>>,
+    /// A receiver clock step taken out at this epoch (m).
+    pub clock_step_m: Option<f64>,
 }
 
 /// Satellite ids seen at the previous epoch, for the paper form's fixed-set bookkeeping.
@@ -104,23 +155,24 @@ struct PaperBookkeeping {
     ids: Vec<String>,
 }
 
-/// The clock-bias Riccati observer for dimension `D` (2 or 3) with state size `N = D + 2`.
+/// The clock-bias Riccati observer for dimension `D` (2 or 3) with state size `N = D + 2G`
+/// (`G` clock groups; the paper's parameterisation has one).
 ///
 /// # Physical tuning → `Q`, `V`, `P(0)`
-/// * **Q.** A range error `δȳᵢ` moves the residual of row `i` by `dᵢ δȳᵢ` (`dᵢ = ȳᵢ − b̂`, the
-///   geometric range), so output `i` has standard deviation `σᵢ = dᵢ σ_ρ / L²` in normalised
-///   units and one epoch carries information `rowᵀ row / σᵢ²`. In the hold form that
-///   information is spread over the interval ending at the epoch (`Q = 1/(σᵢ² Δt)`), so the
-///   information per epoch is right whatever the rate; the first epoch has no interval and is
-///   applied as a measurement (the `Δt → 0` limit).
-/// * **V.** Random walks `q_x` (per axis) and `q_b` act on `x` and `b`; since
-///   `ds = (x − c)ᵀdx − b db`, they enter the state as `V = J diag(q_x I, q_b) Jᵀ` with
-///   `J = [[I, 0], [(x̂ − c)ᵀ, −b̂], [0, 1]]` at the current estimate, plus a floor of
-///   [`V_FLOOR_RELATIVE`] of the largest diagonal on every component so that `V` is positive definite (`v_m > 0`,
-///   the paper's condition for the rate bound).
-/// * **P(0).** The same `J` applied to `diag(σ_x² I, σ_b²)`, plus the spread of `s` itself
-///   under that uncertainty, `σ_s = ½(√D σ_x² + σ_b²)`, so that `P(0)` is positive definite
-///   even at a start where `x̂ = c` and `b̂ = 0`.
+/// * **Q.** A range error `δȳᵢ` moves the residual of row `i` by `dᵢ δȳᵢ` (`dᵢ = ȳᵢ − b̂_g`, the
+///   geometric range), so output `i` has standard deviation `σᵢ = dᵢ σ_ρ,ᵢ / L²` in normalised
+///   units (`σ_ρ,ᵢ` the satellite's own σ, or the tuning's) and one epoch carries information
+///   `rowᵀ row / σᵢ²`. In the hold form that information is spread over the interval ending at
+///   the epoch (`Q = 1/(σᵢ² Δt)`), so the information per epoch is right whatever the rate; the
+///   first epoch has no interval and is applied as a measurement (the `Δt → 0` limit).
+/// * **V.** Random walks `q_x` (per axis) and `q_b` act on `x` and on every clock alike (one
+///   oscillator), plus a small independent walk of each group; since
+///   `ds_g = (x − c)ᵀdx − b_g db_g`, they enter the state as `V = J W Jᵀ` at the current
+///   estimate, plus a floor of [`V_FLOOR_RELATIVE`] of the largest diagonal on every component
+///   so that `V` is positive definite (`v_m > 0`, the paper's condition for the rate bound).
+/// * **P(0).** The same `J` applied to `diag(σ_x² I, σ_b²)` per group, plus the spread of `s_g`
+///   itself under that uncertainty, `σ_s = ½(√D σ_x² + σ_b²)`, so that `P(0)` is positive
+///   definite even at a start where `x̂ = c` and `b̂ = 0`.
 ///
 /// `Clone` is written out so that `clone_from` reuses the scratch and bookkeeping buffers: the
 /// supervised estimator snapshots the first stage every epoch without allocating within a
@@ -143,31 +195,52 @@ pub struct ClockBiasObserver<const D: usize, const N: usize> {
     rows: Vec<Vector<N>>,
     outputs: Vec<f64>,
     last_v: Matrix<N>,
+    /// Clock groups opened (seen at least once).
+    groups: [bool; MAX_CLOCK_GROUPS],
+    /// The Doppler velocity fitted at the last epoch (for the interval's mean).
+    doppler_velocity: Option<SVector<f64, D>>,
+    clock_steps: u64,
 }
 
 impl<const D: usize, const N: usize> Clone for ClockBiasObserver<D, N> {
     fn clone(&self) -> Self {
-        let Self { engine, parameterisation, origin, reference, scale_m, last_t_s, paper, rows, outputs, last_v } =
-            self;
-        Self {
-            engine: engine.clone(),
-            parameterisation: std::sync::Arc::clone(parameterisation),
-            origin: *origin,
-            reference: *reference,
-            scale_m: *scale_m,
-            last_t_s: *last_t_s,
-            paper: paper.clone(),
-            rows: rows.clone(),
-            outputs: outputs.clone(),
-            last_v: *last_v,
-        }
+        let mut copy = Self {
+            engine: self.engine.clone(),
+            parameterisation: std::sync::Arc::clone(&self.parameterisation),
+            origin: self.origin,
+            reference: self.reference,
+            scale_m: self.scale_m,
+            last_t_s: self.last_t_s,
+            paper: PaperBookkeeping::default(),
+            rows: Vec::new(),
+            outputs: Vec::new(),
+            last_v: self.last_v,
+            groups: self.groups,
+            doppler_velocity: self.doppler_velocity,
+            clock_steps: self.clock_steps,
+        };
+        copy.clone_from(self);
+        copy
     }
 
     /// Field by field (the destructuring keeps it complete), `Vec`s and `String`s reusing
     /// their allocations.
     fn clone_from(&mut self, source: &Self) {
-        let Self { engine, parameterisation, origin, reference, scale_m, last_t_s, paper, rows, outputs, last_v } =
-            source;
+        let Self {
+            engine,
+            parameterisation,
+            origin,
+            reference,
+            scale_m,
+            last_t_s,
+            paper,
+            rows,
+            outputs,
+            last_v,
+            groups,
+            doppler_velocity,
+            clock_steps,
+        } = source;
         self.engine.clone_from(engine);
         self.parameterisation = std::sync::Arc::clone(parameterisation);
         self.origin = *origin;
@@ -179,18 +252,34 @@ impl<const D: usize, const N: usize> Clone for ClockBiasObserver<D, N> {
         self.rows.clone_from(rows);
         self.outputs.clone_from(outputs);
         self.last_v = *last_v;
+        self.groups = *groups;
+        self.doppler_velocity = *doppler_velocity;
+        self.clock_steps = *clock_steps;
     }
 }
 
-/// The 3-D clock-bias observer.
+/// The 3-D clock-bias observer, one clock.
 pub type ClockBias3 = ClockBiasObserver<3, 5>;
-/// The 2-D clock-bias observer.
+/// The 2-D clock-bias observer, one clock.
 pub type ClockBias2 = ClockBiasObserver<2, 4>;
 
 impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
-    const DIMENSIONS_AGREE: () = assert!(N == D + 2, "clock-bias state is [x, s, b]: N = D + 2");
-    const S: usize = D;
-    const B: usize = D + 1;
+    const DIMENSIONS_AGREE: () = assert!(
+        N > D && (N - D) % 2 == 0 && (N - D) / 2 <= MAX_CLOCK_GROUPS,
+        "clock-bias state is [x, (s_g, b_g) per group]: N = D + 2G, G ≤ MAX_CLOCK_GROUPS"
+    );
+    /// Clock groups the state has room for.
+    pub const GROUPS: usize = (N - D) / 2;
+
+    /// Index of group `g`'s `s`.
+    const fn s(g: usize) -> usize {
+        D + 2 * g
+    }
+
+    /// Index of group `g`'s `b`.
+    const fn b(g: usize) -> usize {
+        D + 2 * g + 1
+    }
 
     /// A new observer. In the physical parameterisation the scale `L` is fixed at the first
     /// epoch, so the engine is (re)initialised there; until then it holds the initial estimate.
@@ -204,6 +293,11 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         }
         let (origin, k, p0) = match &parameterisation {
             Parameterisation::Paper(t) => {
+                if Self::GROUPS != 1 {
+                    return Err(ModelError::PaperShape {
+                        problem: "the paper's parameterisation has one clock".into(),
+                    });
+                }
                 t.validate(N)?;
                 (SVector::<f64, D>::zeros(), t.k, t.p0.to_matrix::<N>())
             }
@@ -215,7 +309,8 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         };
         // Paper: the reference point is Σαz of the first epoch; until then c = 0.
         let reference = SVector::<f64, D>::zeros();
-        let x0 = Self::augmented(&(initial.position - origin), initial.clock_bias_m, &reference, 1.0);
+        let x0 =
+            Self::augmented(&(initial.position - origin), &[initial.clock_bias_m; MAX_CLOCK_GROUPS], &reference, 1.0);
         let engine = RiccatiEngine::new(x0, p0, k)?;
         Ok(Self {
             engine,
@@ -228,18 +323,23 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             rows: Vec::new(),
             outputs: Vec::new(),
             last_v: Matrix::zeros(),
+            groups: [false; MAX_CLOCK_GROUPS],
+            doppler_velocity: None,
+            clock_steps: 0,
         })
     }
 
-    /// `X = [x/L, s/L², b/L]` with `s = ½|x|² − cᵀx − ½b²` — the augmented components start
-    /// consistent with the position and clock bias.
-    fn augmented(x: &SVector<f64, D>, b: f64, c: &SVector<f64, D>, scale: f64) -> Vector<N> {
+    /// `X = [x/L, (s_g/L², b_g/L) per group]` with `s_g = ½|x|² − cᵀx − ½b_g²` — the augmented
+    /// components start consistent with the position and clock biases.
+    fn augmented(x: &SVector<f64, D>, b: &[f64; MAX_CLOCK_GROUPS], c: &SVector<f64, D>, scale: f64) -> Vector<N> {
         let mut v = Vector::<N>::zeros();
         for j in 0..D {
             v[j] = x[j] / scale;
         }
-        v[Self::S] = (0.5 * x.norm_squared() - c.dot(x) - 0.5 * b * b) / (scale * scale);
-        v[Self::B] = b / scale;
+        for g in 0..Self::GROUPS {
+            v[Self::s(g)] = (0.5 * x.norm_squared() - c.dot(x) - 0.5 * b[g] * b[g]) / (scale * scale);
+            v[Self::b(g)] = b[g] / scale;
+        }
         v
     }
 
@@ -254,14 +354,35 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         SVector::<f64, D>::from_fn(|j, _| x[j] * l) + self.origin
     }
 
-    /// Clock bias estimate (metres).
+    /// Clock bias estimate of group `g` (metres).
+    pub fn group_clock_bias_m(&self, g: usize) -> f64 {
+        self.engine.state()[Self::b(g)] * self.scale()
+    }
+
+    /// Clock bias estimate of the lowest group seen (metres).
     pub fn clock_bias_m(&self) -> f64 {
-        self.engine.state()[Self::B] * self.scale()
+        self.group_clock_bias_m(self.reference_group())
+    }
+
+    /// Clock bias estimates of every group (metres; unseen groups: the reference's).
+    pub fn clock_biases_m(&self) -> [f64; MAX_CLOCK_GROUPS] {
+        let reference = self.clock_bias_m();
+        std::array::from_fn(|g| if g < Self::GROUPS && self.groups[g] { self.group_clock_bias_m(g) } else { reference })
+    }
+
+    /// The lowest clock group seen (0 before any).
+    fn reference_group(&self) -> usize {
+        self.groups.iter().position(|g| *g).unwrap_or(0)
     }
 
     /// The engine (state in the model's coordinates, P, k).
     pub fn engine(&self) -> &RiccatiEngine<N> {
         &self.engine
+    }
+
+    /// Which state components are in use (the groups not seen yet are not).
+    pub fn active_states(&self) -> [bool; N] {
+        std::array::from_fn(|i| i < D || self.groups[(i - D) / 2])
     }
 
     /// The process weight `V` used over the last interval (model coordinates).
@@ -279,6 +400,11 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         self.last_t_s
     }
 
+    /// Receiver clock steps taken out so far.
+    pub fn clock_steps(&self) -> u64 {
+        self.clock_steps
+    }
+
     /// Check an epoch without changing anything.
     pub fn validate(&self, epoch: &Epoch<D>) -> Result<(), ModelError> {
         validate_time_and_velocity(epoch.t_s, self.last_t_s, epoch.velocity.as_ref())?;
@@ -286,22 +412,44 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             return Err(ModelError::NoSatellites);
         }
         for (index, sat) in epoch.satellites.iter().enumerate() {
+            let bad = |field, problem| Err(ModelError::BadSatellite { index, field, problem });
             if !sat.position.iter().all(|v| v.is_finite()) {
-                return Err(ModelError::BadSatellite { index, field: "position", problem: "not finite" });
+                return bad("position", "not finite");
             }
             if sat.position.amax() > MAX_COORDINATE_M {
-                return Err(ModelError::BadSatellite { index, field: "position", problem: "absurd (beyond 4e9 m)" });
+                return bad("position", "absurd (beyond 4e9 m)");
             }
             if !sat.range_m.is_finite() {
-                return Err(ModelError::BadSatellite { index, field: "range", problem: "not finite" });
+                return bad("range", "not finite");
             }
             if sat.range_m.abs() > MAX_RANGE_M {
-                return Err(ModelError::BadSatellite { index, field: "range", problem: "absurd (beyond 4e9 m)" });
+                return bad("range", "absurd (beyond 4e9 m)");
             }
             if let Some(v) = &sat.velocity {
                 if !v.iter().all(|c| c.is_finite()) {
-                    return Err(ModelError::BadSatellite { index, field: "velocity", problem: "not finite" });
+                    return bad("velocity", "not finite");
                 }
+                if v.norm() > MAX_SPEED_M_PER_S {
+                    return bad("velocity", "absurd (faster than 100 km/s)");
+                }
+            }
+            if let Some(sigma) = sat.range_sigma_m {
+                if !(sigma.is_finite() && sigma > 0.0 && sigma <= MAX_RANGE_M) {
+                    return bad("sigma", "not a positive finite number");
+                }
+            }
+            if let Some(rate) = sat.range_rate_m_per_s {
+                if !(rate.is_finite() && rate.abs() <= MAX_RANGE_RATE_M_PER_S) {
+                    return bad("range_rate", "not finite or absurd (beyond 1e5 m/s)");
+                }
+            }
+            if let Some(sigma) = sat.range_rate_sigma_m_per_s {
+                if !(sigma.is_finite() && sigma > 0.0 && sigma <= MAX_RANGE_RATE_M_PER_S) {
+                    return bad("range_rate_sigma", "not a positive finite number");
+                }
+            }
+            if sat.clock >= Self::GROUPS {
+                return bad("system", "a clock group beyond the session's (more systems than it tells apart)");
             }
             if let Some(first) = epoch.satellites[..index].iter().position(|o| o.id == sat.id) {
                 return Err(ModelError::DuplicateSatellite { index, first, id: sat.id.clone() });
@@ -331,35 +479,45 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         Ok(())
     }
 
-    /// Process one epoch: validate, propagate over the interval ending at the epoch, apply its
-    /// measurements, report.
+    /// Process one epoch: validate, take out a clock step, propagate over the interval ending at
+    /// the epoch (with the measured or Doppler velocity), apply its measurements, report.
     pub fn process(&mut self, epoch: &Epoch<D>) -> Result<ClockBiasFix<D>, ModelError> {
         self.validate(epoch)?;
-        let prior_position = self.position();
-        let prior_bias = self.clock_bias_m();
         let first = self.last_t_s.is_none();
         if first {
             self.first_epoch(epoch)?;
         }
+        self.open_groups(epoch)?;
+        let clock_step_m = if first { None } else { self.take_out_clock_step(epoch)? };
+        let prior_position = self.position();
+        let prior_biases = self.clock_biases_m();
+        let velocity = self.interval_velocity(epoch);
         let dt_s = self.last_t_s.map(|t| epoch.t_s - t).unwrap_or(0.0);
         let parameterisation = std::sync::Arc::clone(&self.parameterisation);
         match &*parameterisation {
-            Parameterisation::Paper(t) => self.paper_epoch(epoch, t, dt_s)?,
-            Parameterisation::Physical(t) => self.physical_epoch(epoch, t, dt_s, first)?,
+            Parameterisation::Paper(t) => self.paper_epoch(epoch, t, dt_s, velocity.as_ref())?,
+            Parameterisation::Physical(t) => self.physical_epoch(epoch, t, dt_s, first, velocity.as_ref())?,
         }
         self.last_t_s = Some(epoch.t_s);
-        Ok(self.fix(epoch, &prior_position, prior_bias))
+        let mut fix = self.fix(epoch, &prior_position, &prior_biases);
+        fix.velocity = velocity;
+        fix.clock_step_m = clock_step_m;
+        Ok(fix)
     }
 
-    /// First epoch: fix `L`, and (physical) the prior `P(0)` in normalised coordinates.
+    /// First epoch: fix `L`, and (physical) the prior `P(0)` in normalised coordinates, with
+    /// the epoch's clock groups opened.
     fn first_epoch(&mut self, epoch: &Epoch<D>) -> Result<(), ModelError> {
         let position = self.position();
         let bias = self.clock_bias_m();
+        for s in &epoch.satellites {
+            self.groups[s.clock] = true;
+        }
         match &*self.parameterisation {
             Parameterisation::Paper(_) => {
                 self.scale_m = Some(1.0);
                 let c = self.paper_reference(epoch);
-                let x0 = Self::augmented(&position, bias, &c, 1.0);
+                let x0 = Self::augmented(&position, &[bias; MAX_CLOCK_GROUPS], &c, 1.0);
                 let p0 = *self.engine.covariance();
                 self.reference = c;
                 self.engine.reset(x0, p0)?;
@@ -369,12 +527,110 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
                 let far = epoch.satellites.iter().map(|s| (s.position - self.origin).norm()).fold(0.0_f64, f64::max);
                 let scale = far.max(t.range_sigma_m).max(1e-3);
                 self.scale_m = Some(scale);
-                let x0 = Self::augmented(&(position - self.origin), bias, &self.reference, scale);
+                let x0 = Self::augmented(&(position - self.origin), &[bias; MAX_CLOCK_GROUPS], &self.reference, scale);
                 let p0 = self.physical_prior(t, &x0);
                 self.engine.reset(x0, p0)?;
             }
         }
         Ok(())
+    }
+
+    /// Open the clock groups of the epoch not seen before: `b_g = b_f`, `s_g = s_f` from the
+    /// reference group `f`, plus the prior of the inter-system bias `δ` through
+    /// `∂(s_g, b_g)/∂δ = (−b_f, 1)` and the spread of `−½δ²` in `s_g`.
+    fn open_groups(&mut self, epoch: &Epoch<D>) -> Result<(), ModelError> {
+        for s in &epoch.satellites {
+            let g = s.clock;
+            if self.groups[g] {
+                continue;
+            }
+            let f = self.reference_group();
+            let mut t = Matrix::<N>::identity();
+            for (to, from) in [(Self::s(g), Self::s(f)), (Self::b(g), Self::b(f))] {
+                t[(to, to)] = 0.0;
+                t[(to, from)] = 1.0;
+            }
+            self.engine.transform(&t, &Vector::zeros())?;
+            let l = self.scale();
+            let sigma = INTER_SYSTEM_PRIOR_SIGMA_M / l;
+            let b_f = self.engine.state()[Self::b(f)];
+            let mut q = Matrix::<N>::zeros();
+            q[(Self::s(g), Self::s(g))] = sigma * sigma * b_f * b_f + 0.5 * sigma.powi(4);
+            q[(Self::s(g), Self::b(g))] = -sigma * sigma * b_f;
+            q[(Self::b(g), Self::s(g))] = -sigma * sigma * b_f;
+            q[(Self::b(g), Self::b(g))] = sigma * sigma;
+            self.engine.predict(&Matrix::identity(), &Vector::zeros(), &q)?;
+            self.groups[g] = true;
+        }
+        Ok(())
+    }
+
+    /// A receiver clock step: every range moved by the same `Δ` against the prediction (beyond
+    /// [`CLOCK_STEP_MIN_M`], the ranges agreeing about it). Taken out exactly for every group
+    /// (`b ← b + Δ`, `s ← s − bΔ − ½Δ²`), the disagreement added to the clocks' uncertainty.
+    fn take_out_clock_step(&mut self, epoch: &Epoch<D>) -> Result<Option<f64>, ModelError> {
+        if epoch.satellites.len() < 3 {
+            return Ok(None);
+        }
+        let position = self.position();
+        let mut innovations: Vec<f64> = epoch
+            .satellites
+            .iter()
+            .map(|s| s.range_m - ((position - s.position).norm() + self.group_clock_bias_m(s.clock)))
+            .collect();
+        innovations.sort_by(|a, b| a.total_cmp(b));
+        let step = innovations[innovations.len() / 2];
+        let spread = innovations.iter().map(|v| (v - step).abs()).fold(0.0, f64::max);
+        if !(step.abs() > CLOCK_STEP_MIN_M && spread <= (CLOCK_STEP_SPREAD * step.abs()).max(CLOCK_STEP_SPREAD_FLOOR_M))
+        {
+            return Ok(None);
+        }
+        let l = self.scale();
+        let delta = step / l;
+        let mut t = Matrix::<N>::identity();
+        let mut offset = Vector::<N>::zeros();
+        let mut q = Matrix::<N>::zeros();
+        let sigma = spread.max(1.0) / l;
+        for g in (0..Self::GROUPS).filter(|g| self.groups[*g]) {
+            t[(Self::s(g), Self::b(g))] = -delta;
+            offset[Self::s(g)] = -0.5 * delta * delta;
+            offset[Self::b(g)] = delta;
+        }
+        self.engine.transform(&t, &offset)?;
+        // The step's own uncertainty, common to every clock, through ∂(s_g, b_g)/∂Δ = (−b_g, 1).
+        for g in (0..Self::GROUPS).filter(|g| self.groups[*g]) {
+            for h in (0..Self::GROUPS).filter(|h| self.groups[*h]) {
+                let (bg, bh) = (self.engine.state()[Self::b(g)], self.engine.state()[Self::b(h)]);
+                q[(Self::s(g), Self::s(h))] = sigma * sigma * bg * bh;
+                q[(Self::s(g), Self::b(h))] = -sigma * sigma * bg;
+                q[(Self::b(g), Self::s(h))] = -sigma * sigma * bh;
+                q[(Self::b(g), Self::b(h))] = sigma * sigma;
+            }
+        }
+        self.engine.predict(&Matrix::identity(), &Vector::zeros(), &q)?;
+        self.clock_steps += 1;
+        Ok(Some(step))
+    }
+
+    /// The velocity the interval ending at `epoch` is propagated with: the measured one, else
+    /// the mean of the Doppler fits at its two ends (once the position is close enough for the
+    /// lines of sight), else none (a static body).
+    fn interval_velocity(&mut self, epoch: &Epoch<D>) -> Option<SVector<f64, D>> {
+        if epoch.velocity.is_some() {
+            return epoch.velocity;
+        }
+        let l = self.scale();
+        let p = self.engine.covariance();
+        let position_sigma = (0..D).map(|j| p[(j, j)].max(0.0)).sum::<f64>().sqrt() * l;
+        let fitted = (self.last_t_s.is_some() && position_sigma <= DOPPLER_POSITION_SIGMA_MAX_M)
+            .then(|| doppler_velocity(epoch, &self.position()))
+            .flatten();
+        let previous = std::mem::replace(&mut self.doppler_velocity, fitted);
+        match (previous, fitted) {
+            (Some(a), Some(b)) => Some((a + b) * 0.5),
+            (None, Some(b)) => Some(b),
+            _ => None,
+        }
     }
 
     /// `c = Σ αᵢ zᵢ` (paper form).
@@ -392,38 +648,73 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             .sum()
     }
 
-    /// `J diag(qx I, qb) Jᵀ` in normalised units, plus a relative floor.
-    fn spread(x: &Vector<N>, qx: f64, qb: f64, floor_relative: f64) -> Matrix<N> {
+    /// `J W Jᵀ` in normalised units for position walk `qx`, common clock walk `qb` and each
+    /// group's own walk `q_own`, on the opened groups; plus a relative floor.
+    fn spread(&self, x: &Vector<N>, qx: f64, qb: f64, q_own: f64, floor_relative: f64) -> Matrix<N> {
         let mut m = Matrix::<N>::zeros();
-        // Position block and its coupling into s: ds = xᵀ dx.
+        let open: Vec<usize> = (0..Self::GROUPS).filter(|g| self.groups[*g]).collect();
+        // Position block and its coupling into every s_g: ds_g = xᵀ dx.
         for j in 0..D {
             m[(j, j)] += qx;
-            m[(Self::S, j)] += qx * x[j];
-            m[(j, Self::S)] += qx * x[j];
-            m[(Self::S, Self::S)] += qx * x[j] * x[j];
+            for &g in &open {
+                m[(Self::s(g), j)] += qx * x[j];
+                m[(j, Self::s(g))] += qx * x[j];
+                for &h in &open {
+                    m[(Self::s(g), Self::s(h))] += qx * x[j] * x[j];
+                }
+            }
         }
-        // Clock random walk and its coupling into s: ds = −b db.
-        let b = x[Self::B];
-        m[(Self::S, Self::S)] += qb * b * b;
-        m[(Self::S, Self::B)] -= qb * b;
-        m[(Self::B, Self::S)] -= qb * b;
-        m[(Self::B, Self::B)] += qb;
+        // The clocks' random walk, common to every group (and each group's own), with its
+        // coupling into s: ds_g = −b_g db_g.
+        for &g in &open {
+            let bg = x[Self::b(g)];
+            for &h in &open {
+                let bh = x[Self::b(h)];
+                let q = qb + if g == h { q_own } else { 0.0 };
+                m[(Self::s(g), Self::s(h))] += q * bg * bh;
+                m[(Self::s(g), Self::b(h))] -= q * bg;
+                m[(Self::b(g), Self::s(h))] -= q * bh;
+                m[(Self::b(g), Self::b(h))] += q;
+            }
+        }
         let largest = (0..N).map(|i| m[(i, i)]).fold(0.0_f64, f64::max);
-        m + Matrix::<N>::identity() * (floor_relative * largest)
+        let active = self.active_states();
+        for i in (0..N).filter(|i| active[*i]) {
+            m[(i, i)] += floor_relative * largest;
+        }
+        m
     }
 
     fn physical_prior(&self, t: &PhysicalTuning, x0: &Vector<N>) -> Matrix<N> {
         let l = self.scale();
         let sx2 = (t.initial_position_sigma_m / l).powi(2);
         let sb2 = (t.initial_clock_sigma_m / l).powi(2);
-        let mut p0 = Self::spread(x0, sx2, sb2, 0.0);
+        // Each group's bias independently uncertain at the start (the inter-system biases are
+        // not known either); groups not seen yet get a placeholder they are opened over.
+        let mut p0 = Matrix::<N>::zeros();
+        for j in 0..D {
+            p0[(j, j)] = sx2;
+        }
         let sigma_s = 0.5 * ((D as f64).sqrt() * sx2 + sb2);
-        p0[(Self::S, Self::S)] += sigma_s * sigma_s;
+        for g in 0..Self::GROUPS {
+            let b = x0[Self::b(g)];
+            for j in 0..D {
+                p0[(Self::s(g), j)] = sx2 * x0[j];
+                p0[(j, Self::s(g))] = sx2 * x0[j];
+            }
+            for h in 0..Self::GROUPS {
+                p0[(Self::s(g), Self::s(h))] += sx2 * (0..D).map(|j| x0[j] * x0[j]).sum::<f64>();
+            }
+            p0[(Self::s(g), Self::s(g))] += sb2 * b * b + sigma_s * sigma_s;
+            p0[(Self::s(g), Self::b(g))] = -sb2 * b;
+            p0[(Self::b(g), Self::s(g))] = -sb2 * b;
+            p0[(Self::b(g), Self::b(g))] = sb2;
+        }
         p0
     }
 
-    /// Rows `[(c − zᵢ)ᵀ, 1, ȳᵢ]` and outputs `mᵢ` in the model's (normalised) coordinates,
-    /// into the scratch buffers.
+    /// Rows `[(c − zᵢ)ᵀ, 1 at s_g, ȳᵢ at b_g]` and outputs `mᵢ` in the model's (normalised)
+    /// coordinates, into the scratch buffers.
     fn fill_rows(&mut self, epoch: &Epoch<D>) {
         let l = self.scale();
         self.rows.clear();
@@ -434,8 +725,8 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             for j in 0..D {
                 row[j] = (self.reference[j] - z[j]) / l;
             }
-            row[Self::S] = 1.0;
-            row[Self::B] = sat.range_m / l;
+            row[Self::s(sat.clock)] = 1.0;
+            row[Self::b(sat.clock)] = sat.range_m / l;
             // ½ȳ² − ½|z|², factored to avoid cancellation when ȳ ≈ |z| (origin near the body).
             let rho = z.norm();
             let m = 0.5 * (sat.range_m - rho) * (sat.range_m + rho) / (l * l);
@@ -444,16 +735,20 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         }
     }
 
-    /// `A` and `ū` for the held velocity `u` (normalised): `ẋ = u`, `ṡ = (x − c)ᵀ u`.
-    fn dynamics(&self, epoch: &Epoch<D>, v: Matrix<N>) -> Dynamics<N> {
+    /// `A` and `ū` for the held velocity `u` (normalised): `ẋ = u`, `ṡ_g = (x − c)ᵀ u`.
+    fn dynamics(&self, velocity: Option<&SVector<f64, D>>, v: Matrix<N>) -> Dynamics<N> {
         let mut dynamics = Dynamics::still(v);
-        if let Some(u) = &epoch.velocity {
+        if let Some(u) = velocity {
             let l = self.scale();
             for j in 0..D {
-                dynamics.a[(Self::S, j)] = u[j] / l;
                 dynamics.u_bar[j] = u[j] / l;
             }
-            dynamics.u_bar[Self::S] = -self.reference.dot(u) / (l * l);
+            for g in 0..Self::GROUPS {
+                for j in 0..D {
+                    dynamics.a[(Self::s(g), j)] = u[j] / l;
+                }
+                dynamics.u_bar[Self::s(g)] = -self.reference.dot(u) / (l * l);
+            }
         }
         dynamics
     }
@@ -464,16 +759,18 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         t: &PhysicalTuning,
         dt_s: f64,
         first: bool,
+        velocity: Option<&SVector<f64, D>>,
     ) -> Result<(), ModelError> {
         self.fill_rows(epoch);
         let l = self.scale();
-        let bias = self.clock_bias_m();
         let mut info = Information::<N>::zero();
         for (i, sat) in epoch.satellites.iter().enumerate() {
-            // dᵢ = ȳᵢ − b̂, kept within [½ȳᵢ, ∞) and above σ_ρ so a wild b̂ cannot make a
+            let sigma_rho = sat.range_sigma_m.unwrap_or(t.range_sigma_m);
+            // dᵢ = ȳᵢ − b̂_g, kept within [½ȳᵢ, ∞) and above σ so a wild b̂ cannot make a
             // weight explode.
-            let d = (sat.range_m - bias).max(0.5 * sat.range_m.abs()).max(t.range_sigma_m);
-            let sigma = d * t.range_sigma_m / (l * l);
+            let bias = self.group_clock_bias_m(sat.clock);
+            let d = (sat.range_m - bias).max(0.5 * sat.range_m.abs()).max(sigma_rho);
+            let sigma = d * sigma_rho / (l * l);
             let weight = 1.0 / (sigma * sigma);
             info.add_row(&self.rows[i], self.outputs[i], weight);
             // Errors in variables: ȳᵢ is noisy and sits in the row (b column) as well as in the
@@ -482,20 +779,21 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             // σ = 5 cm in a room). Subtracting the expectation from h removes the bias
             // (bias-compensated least squares) when σ is the true noise level.
             if t.bias_compensation {
-                let variance = t.range_sigma_m * t.range_sigma_m;
+                let variance = sigma_rho * sigma_rho;
                 info.vector.axpy(-weight * variance / (2.0 * l * l), &self.rows[i], 1.0);
-                info.vector[Self::B] -= weight * d * variance / (l * l * l);
+                info.vector[Self::b(sat.clock)] -= weight * d * variance / (l * l * l);
             }
         }
         let x = *self.engine.state();
-        let v = Self::spread(
+        let v = self.spread(
             &x,
             t.position_random_walk_m2_per_s / (l * l),
             t.clock_random_walk_m2_per_s / (l * l),
+            INTER_SYSTEM_RANDOM_WALK_M2_PER_S / (l * l),
             V_FLOOR_RELATIVE,
         );
         self.last_v = v;
-        let dynamics = self.dynamics(epoch, v);
+        let dynamics = self.dynamics(velocity, v);
         if first || dt_s == 0.0 {
             self.engine.update(&info)?;
         } else {
@@ -510,7 +808,13 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         Ok(())
     }
 
-    fn paper_epoch(&mut self, epoch: &Epoch<D>, t: &PaperTuning, dt_s: f64) -> Result<(), ModelError> {
+    fn paper_epoch(
+        &mut self,
+        epoch: &Epoch<D>,
+        t: &PaperTuning,
+        dt_s: f64,
+        velocity: Option<&SVector<f64, D>>,
+    ) -> Result<(), ModelError> {
         // A moved reference point (moving satellites, or a changed set with uniform α) is an
         // exact linear change of the s coordinate: s_new = s_old + (c_old − c_new)ᵀ x.
         let c_new = self.paper_reference(epoch);
@@ -518,7 +822,7 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         if shift.amax() > 0.0 {
             let mut transform = Matrix::<N>::identity();
             for j in 0..D {
-                transform[(Self::S, j)] = shift[j];
+                transform[(Self::s(0), j)] = shift[j];
             }
             self.engine.transform(&transform, &Vector::zeros())?;
             self.reference = c_new;
@@ -530,14 +834,14 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             return Ok(());
         }
         let info = self.paper_information(epoch, t);
-        let dynamics = self.dynamics(epoch, t.v.to_matrix::<N>());
+        let dynamics = self.dynamics(velocity, t.v.to_matrix::<N>());
         self.last_v = dynamics.v;
         self.engine.propagate(dt_s, &dynamics, &info)?;
         Ok(())
     }
 
     /// The paper's `l + 1` outputs and `C` (with `c = Σαz` of this epoch), weighted by its `Q`:
-    /// `H = CᵀQC`, `h = CᵀQy`.
+    /// `H = CᵀQC`, `h = CᵀQy` (one clock).
     pub fn paper_information(&mut self, epoch: &Epoch<D>, t: &PaperTuning) -> Information<N> {
         let l = epoch.satellites.len();
         let uniform = 1.0 / l as f64;
@@ -552,8 +856,8 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         self.rows.clear();
         self.outputs.clear();
         let mut first = Vector::<N>::zeros();
-        first[Self::S] = 1.0;
-        first[Self::B] = alpha_ybar;
+        first[Self::s(0)] = 1.0;
+        first[Self::b(0)] = alpha_ybar;
         self.rows.push(first);
         self.outputs.push(y0);
         for s in &epoch.satellites {
@@ -562,7 +866,7 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             for j in 0..D {
                 row[j] = c[j] - z[j];
             }
-            row[Self::B] = s.range_m - alpha_ybar;
+            row[Self::b(0)] = s.range_m - alpha_ybar;
             self.rows.push(row);
             self.outputs.push(half_sq(s) - y0);
         }
@@ -572,30 +876,104 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         info
     }
 
-    fn fix(&self, epoch: &Epoch<D>, prior_position: &SVector<f64, D>, prior_bias: f64) -> ClockBiasFix<D> {
+    fn fix(
+        &self,
+        epoch: &Epoch<D>,
+        prior_position: &SVector<f64, D>,
+        prior_biases: &[f64; MAX_CLOCK_GROUPS],
+    ) -> ClockBiasFix<D> {
         let position = self.position();
-        let bias = self.clock_bias_m();
+        let biases = self.clock_biases_m();
         let satellites = epoch
             .satellites
             .iter()
             .map(|s| SatelliteResidual {
                 id: s.id.clone(),
-                innovation_m: s.range_m - ((prior_position - s.position).norm() + prior_bias),
-                residual_m: s.range_m - ((position - s.position).norm() + bias),
+                innovation_m: s.range_m - ((prior_position - s.position).norm() + prior_biases[s.clock]),
+                residual_m: s.range_m - ((position - s.position).norm() + biases[s.clock]),
             })
             .collect();
         let l = self.scale();
         let p = self.engine.covariance();
+        let sigma = |i: usize| p[(i, i)].max(0.0).sqrt() * l;
+        let reference = self.reference_group();
+        let mut clock_biases_m = [None; MAX_CLOCK_GROUPS];
+        let mut clock_covariance_m2 = nalgebra::SMatrix::<f64, MAX_CLOCK_GROUPS, MAX_CLOCK_GROUPS>::zeros();
+        for g in (0..Self::GROUPS).filter(|g| self.groups[*g]) {
+            clock_biases_m[g] = Some((biases[g], sigma(Self::b(g))));
+            for h in (0..Self::GROUPS).filter(|h| self.groups[*h]) {
+                clock_covariance_m2[(g, h)] = p[(Self::b(g), Self::b(h))] * l * l;
+            }
+        }
         ClockBiasFix {
             t_s: epoch.t_s,
             position,
-            clock_bias_m: bias,
-            s_m2: self.engine.state()[Self::S] * l * l,
+            clock_bias_m: biases[reference],
+            clock_biases_m,
+            clock_covariance_m2,
+            s_m2: self.engine.state()[Self::s(reference)] * l * l,
             satellites,
-            position_sigma_m: SVector::<f64, D>::from_fn(|j, _| p[(j, j)].max(0.0).sqrt() * l),
-            clock_bias_sigma_m: p[(Self::B, Self::B)].max(0.0).sqrt() * l,
+            position_sigma_m: SVector::<f64, D>::from_fn(|j, _| sigma(j)),
+            clock_bias_sigma_m: sigma(Self::b(reference)),
+            velocity: None,
+            clock_step_m: None,
         }
     }
+}
+
+/// The body velocity from an epoch's pseudorange rates at `position`: weighted least squares of
+/// `uᵢᵀv + d = ẏᵢ + uᵢᵀżᵢ` over the satellites with a rate and a known velocity (`uᵢ` the unit
+/// line of sight from the satellite); `None` with fewer than `D + 2` of them (one redundant) or
+/// a singular geometry.
+pub fn doppler_velocity<const D: usize>(epoch: &Epoch<D>, position: &SVector<f64, D>) -> Option<SVector<f64, D>> {
+    // Normal equations of the D + 1 unknowns [v, d], at most 4: a fixed 4 × 4 system.
+    let n = D + 1;
+    let mut a = [[0.0_f64; 5]; 4];
+    let mut count = 0;
+    for s in &epoch.satellites {
+        let (Some(rate), Some(zv)) = (s.range_rate_m_per_s, s.velocity.as_ref()) else { continue };
+        let los = position - s.position;
+        let distance = los.norm();
+        if distance == 0.0 {
+            continue;
+        }
+        let u = los / distance;
+        let w = 1.0 / s.range_rate_sigma_m_per_s.unwrap_or(DEFAULT_RANGE_RATE_SIGMA_M_PER_S).powi(2);
+        let mut row = [0.0_f64; 4];
+        for j in 0..D {
+            row[j] = u[j];
+        }
+        row[D] = 1.0;
+        let y = rate + u.dot(zv);
+        for i in 0..n {
+            for k in 0..n {
+                a[i][k] += w * row[i] * row[k];
+            }
+            a[i][4] += w * row[i] * y;
+        }
+        count += 1;
+    }
+    if count < D + 2 {
+        return None;
+    }
+    // Gauss–Jordan with partial pivoting on the augmented system.
+    for col in 0..n {
+        let pivot = (col..n).max_by(|&i, &k| a[i][col].abs().total_cmp(&a[k][col].abs()))?;
+        // A NaN pivot fails this too.
+        if a[pivot][col].abs().partial_cmp(&(1e-12 * (1.0 + a[col][col].abs()))) != Some(std::cmp::Ordering::Greater) {
+            return None;
+        }
+        a.swap(col, pivot);
+        let d = a[col][col];
+        a[col][col..].iter_mut().for_each(|v| *v /= d);
+        let pivot_row = a[col];
+        for (_, row) in a.iter_mut().enumerate().take(n).filter(|(i, _)| *i != col) {
+            let f = row[col];
+            row[col..].iter_mut().zip(&pivot_row[col..]).for_each(|(v, p)| *v -= f * p);
+        }
+    }
+    let v = SVector::<f64, D>::from_fn(|j, _| a[j][4]);
+    (v.iter().all(|c| c.is_finite()) && v.norm() <= MAX_SPEED_M_PER_S).then_some(v)
 }
 
 fn same_ids<const D: usize>(ids: &[String], epoch: &Epoch<D>) -> bool {

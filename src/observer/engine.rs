@@ -323,6 +323,19 @@ impl<const N: usize> RiccatiEngine<N> {
         Ok(Self { x: x0, p: symmetrize(&p0), k })
     }
 
+    /// Start from a positive *semi*-definite `P(0)` (a filter whose prior pins some states
+    /// exactly, e.g. a static receiver's velocity); `k = 1`. Updates work in square-root form,
+    /// so a singular `P` stays well defined.
+    pub fn new_semidefinite(x0: Vector<N>, p0: Matrix<N>) -> Result<Self, EngineError> {
+        if !x0.iter().chain(p0.iter()).all(|v| v.is_finite()) {
+            return Err(EngineError::NonFinite { what: "initial state" });
+        }
+        if (p0 - p0.transpose()).amax() > 1e-9 * p0.amax() || (0..N).any(|i| p0[(i, i)] < 0.0) {
+            return Err(EngineError::InitialCovarianceNotPositiveDefinite);
+        }
+        Ok(Self { x: x0, p: symmetrize(&p0), k: 1.0 })
+    }
+
     /// Current estimate `X̂`.
     pub fn state(&self) -> &Vector<N> {
         &self.x
@@ -380,6 +393,15 @@ impl<const N: usize> RiccatiEngine<N> {
             // Over a unit "pseudo-time" with rate = information, exactly as a hold.
             return self.propagate(1.0, &Dynamics::still(Matrix::zeros()), information);
         };
+        self.commit(x, p)
+    }
+
+    /// Discrete-time propagation of a linear system: `X ← Φ X + o`, `P ← Φ P Φᵀ + Q` (`Q`
+    /// symmetric positive semi-definite; the Kalman filter's prediction with an exactly
+    /// discretised process noise).
+    pub fn predict(&mut self, phi: &Matrix<N>, offset: &Vector<N>, q: &Matrix<N>) -> Result<(), EngineError> {
+        let x = phi * self.x + offset;
+        let p = symmetrize(&(phi * self.p * phi.transpose() + q));
         self.commit(x, p)
     }
 

@@ -20,6 +20,12 @@ pub const MAX_RANGE_M: f64 = 4.0e9;
 pub const MAX_COORDINATE_M: f64 = 4.0e9;
 /// Velocities beyond this are rejected as absurd (m/s).
 pub const MAX_SPEED_M_PER_S: f64 = 1.0e5;
+/// Range rates beyond this are rejected as absurd (m/s): satellite plus receiver speeds plus a
+/// free-running clock's drift stay far below it.
+pub const MAX_RANGE_RATE_M_PER_S: f64 = 1.0e5;
+/// Receiver clocks a session tells apart at most (one per satellite system: GPS with QZSS and
+/// SBAS, GLONASS, Galileo, BeiDou, NavIC).
+pub const MAX_CLOCK_GROUPS: usize = 5;
 
 /// One source (satellite, anchor, beacon) seen at an epoch.
 #[derive(Clone, Debug, PartialEq)]
@@ -30,8 +36,39 @@ pub struct Satellite<const D: usize> {
     pub position: SVector<f64, D>,
     /// Source velocity żᵢ (m/s), when known.
     pub velocity: Option<SVector<f64, D>>,
-    /// Biased range ȳᵢ = |x − zᵢ| + b (metres).
+    /// Biased range ȳᵢ = |x − zᵢ| + b (metres), `b` the bias of this source's clock group.
     pub range_m: f64,
+    /// 1-σ of the range (m); `None`: the session's σ_ρ.
+    pub range_sigma_m: Option<f64>,
+    /// Pseudorange rate (m/s) as receivers report it, `d/dt (|x − zᵢ| + b)`: the receiver
+    /// clock drift included.
+    pub range_rate_m_per_s: Option<f64>,
+    /// 1-σ of the range rate (m/s); `None`: the estimator's default.
+    pub range_rate_sigma_m_per_s: Option<f64>,
+    /// The receiver clock (group) this range is biased by, `< MAX_CLOCK_GROUPS`: one per
+    /// satellite system when the session tells systems apart, 0 otherwise.
+    pub clock: usize,
+}
+
+impl<const D: usize> Satellite<D> {
+    /// A source with a range and nothing else: the session's σ_ρ, no range rate, clock 0.
+    pub fn new(
+        id: impl Into<String>,
+        position: SVector<f64, D>,
+        velocity: Option<SVector<f64, D>>,
+        range_m: f64,
+    ) -> Self {
+        Self {
+            id: id.into(),
+            position,
+            velocity,
+            range_m,
+            range_sigma_m: None,
+            range_rate_m_per_s: None,
+            range_rate_sigma_m_per_s: None,
+            clock: 0,
+        }
+    }
 }
 
 /// The measurements of one epoch.

@@ -7,7 +7,9 @@
 //! * [`epoch`] — the measurements of one epoch in core types, the limits every model holds
 //!   them to, and [`ModelError`];
 //! * [`model`] — what a position model is (state layout, dynamics, outputs);
-//! * [`refine`] — the supervised second stage on the original model (locally optimal);
+//! * [`kinematic`] — the second stage's filter: motion, clocks and drift as states, Doppler;
+//! * [`refine`] — the supervised second stage on the original model (locally optimal): an
+//!   interacting multiple model of [`kinematic`] filters, gated and supervised;
 //! * [`supervised`] — first and second stage together, the default estimator;
 //! * [`reference`] — an independent adaptive integration of the same ODE, for validation;
 //! * [`tuning`] — the paper's raw tuning and the physical one.
@@ -15,6 +17,7 @@ pub mod clock_bias;
 pub mod direction;
 pub mod engine;
 pub mod epoch;
+pub mod kinematic;
 pub mod linalg;
 pub mod model;
 pub mod position;

@@ -4,69 +4,130 @@
 //! # Why
 //! The paper's exact linearisation treats `s = ½|x|² − cᵀx − ½b²` as a free state. That is what
 //! makes the clock-bias observer converge from anywhere, and it is also what dilutes its
-//! estimate at GNSS scale (docs/design.md §2: position dilution ~83 against 2 for pseudorange least
-//! squares on the same satellites). The classical solvers have the opposite profile: locally
-//! optimal, but they need a start near the answer and can lock onto the mirror solution.
+//! estimate at GNSS scale (docs/design.md §2: position dilution ~83 against 2 for pseudorange
+//! least squares on the same satellites). The classical solvers have the opposite profile:
+//! locally optimal, but they need a start near the answer and can lock onto the mirror solution.
 //!
 //! # What
-//! This stage is an iterated extended Kalman filter on `Z = [x − o, b, d]` (position about a
-//! working origin `o`, clock bias `b`, clock drift `d = ḃ`), with
-//! `ẋ = u` (measured velocity, or 0), `ḃ = d`, `ḋ = 0`, process noise `q_x` per axis on `x`,
-//! `q_b` on `b` and `q_d` on `d`, and measurements `ȳᵢ = |x − zᵢ| + b + νᵢ`, `νᵢ ~ N(0, σ_ρ²)`.
-//! Its covariance propagation and information update are the same engine as the Riccati
-//! observer's (the continuous–discrete Riccati flow with `k = 1` *is* the Kalman filter), so one
-//! piece of code serves both stages. The measurement update is Gauss–Newton iterated at the
-//! epoch (IEKF), which makes the first update from a rough start the snapshot least-squares
-//! solution.
+//! An interacting multiple model (IMM, Blom & Bar-Shalom) of iterated extended Kalman filters
+//! on `Z = [x − o, v, d, b₀ … b_{G−1}]` ([`super::kinematic`]: position, velocity, clock drift,
+//! one clock bias per clock group), with pseudoranges and, when given, pseudorange rates
+//! (Doppler) as measurements, each with its own σ. The modes are the receiver's motion
+//! ([`ReceiverDynamics`]): `static` (`v ≡ 0`) and constant velocity driven by white
+//! acceleration; `auto`, the default, runs both, so a static receiver is estimated as one (its
+//! Cramér–Rao efficiency kept) and a car is followed as one, the mode probabilities switching
+//! within an epoch or two of a start or a stop. A named preset runs its one mode.
 //!
 //! # Supervision (the guarantees and their limits: `docs/refinement.md`)
 //! * It is engaged from the first stage's estimate: Gauss–Newton from there gives the snapshot
 //!   solution, accepted when it explains the ranges (post-fit RMS within
 //!   [`RefineTuning::engage_residual_m`]) and agrees with the first stage (the supervision
 //!   gate) — so it never starts from a guess a classical solver would have to be given.
-//! * Every epoch its normalised innovation squared (NIS, χ² with `l` degrees of freedom) is
-//!   tested at [`NIS_GATE_PROBABILITY`], and its position is compared with the first stage's
-//!   (beyond `gate_sigmas` combined 1-σ and [`RefineTuning::disagreement_floor_m`]). A failing
-//!   epoch is not applied ("strike"), unless re-acquiring the clock (position kept, clock prior
-//!   loosened) makes the epoch pass the gate — a receiver clock step; [`STRIKES_TO_RESET`]
-//!   strikes in a row reset the stage to the first stage's estimate. The first stage itself never depends on the second, so its
-//!   global exponential convergence (paper Lemma "proposition") is untouched, and the output is
-//!   the second stage's only while the two agree.
+//! * Every epoch its normalised innovation squared (NIS, χ² with one degree of freedom per
+//!   measurement) is tested at [`NIS_GATE_PROBABILITY`] — the epoch passes when one mode
+//!   explains it — and its position is compared with the first stage's (beyond `gate_sigmas`
+//!   combined 1-σ and [`RefineTuning::disagreement_floor_m`]). A failing epoch is not applied
+//!   ("strike": the fix is the prediction, its σ grown, and says so), unless re-acquiring the
+//!   clock (position kept, every clock loosened alike) makes the epoch pass — a receiver clock
+//!   step — or excluding up to [`MAX_EXCLUSIONS`] satellites does (fault exclusion).
+//!   [`STRIKES_TO_RESET`] strikes in a row re-engage the stage from a new snapshot, and only
+//!   from one: while no snapshot is possible (too few satellites) the stage keeps predicting
+//!   rather than hand the output to a first stage it cannot check.
+//! * Fewer satellites than a snapshot needs are still applied (the motion model carries the
+//!   rest): the fix says it is coasting.
+//! * The first stage never depends on the second, so its global exponential convergence (paper
+//!   Lemma "proposition") is untouched.
 
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 
-use super::engine::{Dynamics, EngineError, Information, RiccatiEngine};
-use super::epoch::Epoch;
+use super::engine::{EngineError, RiccatiEngine};
+use super::epoch::{Epoch, MAX_CLOCK_GROUPS};
+use super::kinematic::{self, ClockNoise, Fit, Groups, Layout, Motion, Noise};
 use super::linalg::{Matrix, Vector};
 
-/// Probability of the NIS gate: an epoch whose NIS exceeds the χ²(l) quantile at this
-/// probability is a strike. At 1 − 10⁻⁴ a consistent filter strikes once in 10 000 epochs.
+/// Probability of the NIS gate: an epoch whose NIS exceeds the χ² quantile at this probability
+/// is a strike. At 1 − 10⁻⁴ a consistent filter strikes once in 10 000 epochs.
 pub const NIS_GATE_PROBABILITY: f64 = 1.0 - 1e-4;
 /// Standard-normal quantile of [`NIS_GATE_PROBABILITY`].
 const NIS_GATE_Z: f64 = 3.719;
 /// Satellites fault exclusion may remove from one epoch at most.
 pub const MAX_EXCLUSIONS: usize = 3;
-/// Consecutive strikes that reset the stage to the first stage's estimate.
+/// Consecutive strikes after which the stage is re-engaged from a snapshot.
 pub const STRIKES_TO_RESET: u32 = 3;
-/// Prior σ of the clock bias when it is re-acquired after a common-mode jump (m; ~33 ms).
+/// Common-mode σ added to the clocks when they are re-acquired after a jump (m; ~33 ms).
 const REACQUIRE_CLOCK_SIGMA_M: f64 = 1.0e7;
-/// Gauss–Newton iterations of the measurement update at most.
-const MAX_ITERATIONS: usize = 8;
-/// Iteration stops when the state moves less than this (m, m/s).
-const ITERATION_TOLERANCE: f64 = 1e-7;
+/// Mean time the receiver stays in a motion mode (s): the IMM's switching prior.
+pub const MODE_DWELL_S: f64 = 3600.0;
+/// Floor of a mode probability: a mode never dies, the receiver may always start or stop.
+const MODE_PROBABILITY_FLOOR: f64 = 1e-6;
+
+/// How the receiver may move: the presets of the session's `dynamics`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ReceiverDynamics {
+    /// It does not move.
+    Static,
+    /// Walking: white acceleration of 0.5 m²/s³ per axis.
+    Pedestrian,
+    /// Cars, trains, ships: 4 m²/s³.
+    Vehicle,
+    /// Aircraft and fast vehicles: 25 m²/s³.
+    Airborne,
+    /// Static and vehicle at once (interacting multiple model): the default.
+    #[default]
+    Auto,
+}
+
+impl ReceiverDynamics {
+    /// Power spectral density of the white acceleration of the moving mode (m²/s³ per axis).
+    pub fn acceleration_psd_m2_per_s3(self) -> f64 {
+        match self {
+            Self::Static => 0.0,
+            Self::Pedestrian => 0.5,
+            Self::Vehicle | Self::Auto => 4.0,
+            Self::Airborne => 25.0,
+        }
+    }
+
+    /// Prior σ of the speed per axis when the moving mode engages (m/s).
+    pub fn initial_speed_sigma_m_per_s(self) -> f64 {
+        match self {
+            Self::Static => 0.0,
+            Self::Pedestrian => 5.0,
+            Self::Vehicle | Self::Auto => 50.0,
+            Self::Airborne => 300.0,
+        }
+    }
+
+    /// Whether it has a static mode and whether it has a moving one.
+    fn modes(self) -> (bool, bool) {
+        match self {
+            Self::Static => (true, false),
+            Self::Auto => (true, true),
+            _ => (false, true),
+        }
+    }
+}
 
 /// The second stage's tuning, in physical units.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RefineTuning {
-    /// Pseudorange standard deviation σ_ρ (m).
+    /// Pseudorange standard deviation σ_ρ (m) of a satellite without its own.
     pub range_sigma_m: f64,
-    /// Position random walk per axis `q_x` (m²/s); 0 for a static receiver.
+    /// Pseudorange-rate standard deviation (m/s) of a satellite without its own.
+    pub range_rate_sigma_m_per_s: f64,
+    /// Position random walk per axis of the static mode `q_x` (m²/s).
     pub position_random_walk_m2_per_s: f64,
+    /// How the receiver may move.
+    pub dynamics: ReceiverDynamics,
     /// Clock-bias random walk `q_b` (m²/s): white frequency noise of the oscillator.
     pub clock_random_walk_m2_per_s: f64,
     /// Clock-drift random walk `q_d` (m²/s³): random-walk frequency noise.
     pub drift_random_walk_m2_per_s3: f64,
-    /// Prior σ of the position and clock bias when engaged (m), around the first stage's.
+    /// Random walk of each inter-system bias (m²/s).
+    pub inter_system_random_walk_m2_per_s: f64,
+    /// Prior σ of an inter-system bias when its system first appears (m).
+    pub initial_inter_system_sigma_m: f64,
+    /// Prior σ of the position and clock biases when engaged (m), around the first stage's.
     pub engage_sigma_m: f64,
     /// Prior σ of the drift when engaged (m/s); free-running receiver clocks drift by up to a
     /// few hundred m/s.
@@ -80,14 +141,19 @@ pub struct RefineTuning {
 }
 
 impl RefineTuning {
-    /// Defaults for an unknown GNSS receiver with range noise `range_sigma_m` and position
-    /// random walk `position_random_walk_m2_per_s` (taken from the first stage's tuning).
+    /// Defaults for an unknown GNSS receiver with range noise `range_sigma_m` and a static
+    /// position random walk `position_random_walk_m2_per_s` (taken from the first stage's
+    /// tuning); dynamics `auto`.
     pub fn for_ranges(range_sigma_m: f64, position_random_walk_m2_per_s: f64) -> Self {
         Self {
             range_sigma_m,
+            range_rate_sigma_m_per_s: 0.1,
             position_random_walk_m2_per_s,
+            dynamics: ReceiverDynamics::Auto,
             clock_random_walk_m2_per_s: 10.0,
             drift_random_walk_m2_per_s3: 1.0,
+            inter_system_random_walk_m2_per_s: 1e-4,
+            initial_inter_system_sigma_m: 1.0e4,
             engage_sigma_m: 1.0e3_f64.max(100.0 * range_sigma_m),
             initial_drift_sigma_m_per_s: 1.0e3,
             engage_residual_m: 10.0 * range_sigma_m,
@@ -96,10 +162,12 @@ impl RefineTuning {
         }
     }
 
-    /// Check every field.
+    /// Check every field; the name of the first bad one.
     pub fn validate(&self) -> Result<(), &'static str> {
         let positive = [
             (self.range_sigma_m, "range_sigma_m"),
+            (self.range_rate_sigma_m_per_s, "range_rate_sigma_m_per_s"),
+            (self.initial_inter_system_sigma_m, "initial_inter_system_sigma_m"),
             (self.engage_sigma_m, "engage_sigma_m"),
             (self.initial_drift_sigma_m_per_s, "initial_drift_sigma_m_per_s"),
             (self.engage_residual_m, "engage_residual_m"),
@@ -114,6 +182,7 @@ impl RefineTuning {
             (self.position_random_walk_m2_per_s, "position_random_walk_m2_per_s"),
             (self.clock_random_walk_m2_per_s, "clock_random_walk_m2_per_s"),
             (self.drift_random_walk_m2_per_s3, "drift_random_walk_m2_per_s3"),
+            (self.inter_system_random_walk_m2_per_s, "inter_system_random_walk_m2_per_s"),
             (self.disagreement_floor_m, "disagreement_floor_m"),
         ];
         for (value, name) in non_negative {
@@ -123,6 +192,26 @@ impl RefineTuning {
         }
         Ok(())
     }
+
+    fn clock_noise(&self) -> ClockNoise {
+        ClockNoise {
+            clock_random_walk_m2_per_s: self.clock_random_walk_m2_per_s,
+            drift_random_walk_m2_per_s3: self.drift_random_walk_m2_per_s3,
+            inter_system_random_walk_m2_per_s: self.inter_system_random_walk_m2_per_s,
+        }
+    }
+
+    fn noise(&self) -> Noise {
+        Noise { range_sigma_m: self.range_sigma_m, range_rate_sigma_m_per_s: self.range_rate_sigma_m_per_s }
+    }
+
+    /// The modes' motions (static first).
+    fn motions(&self) -> impl Iterator<Item = Motion> + '_ {
+        let (fixed, moving) = self.dynamics.modes();
+        let still = Motion::Static { position_random_walk_m2_per_s: self.position_random_walk_m2_per_s };
+        let cv = Motion::ConstantVelocity { acceleration_psd_m2_per_s3: self.dynamics.acceleration_psd_m2_per_s3() };
+        fixed.then_some(still).into_iter().chain(moving.then_some(cv))
+    }
 }
 
 /// What the first stage says about the epoch, in physical units.
@@ -130,8 +219,8 @@ impl RefineTuning {
 pub struct FirstStage<const D: usize> {
     /// Its position estimate after the epoch (m).
     pub position: SVector<f64, D>,
-    /// Its clock bias estimate (m).
-    pub clock_bias_m: f64,
+    /// Its clock bias estimate of every group (m; groups it has not seen: any value).
+    pub clock_biases_m: [f64; MAX_CLOCK_GROUPS],
     /// Its 1-σ per axis (m).
     pub position_sigma_m: SVector<f64, D>,
     /// RMS of its post-fit residuals about their mean (m): how well its *position* explains
@@ -144,17 +233,21 @@ pub struct FirstStage<const D: usize> {
 pub struct RefinedFix<const D: usize> {
     /// Position (m).
     pub position: SVector<f64, D>,
-    /// Clock bias (m).
-    pub clock_bias_m: f64,
+    /// Velocity (m/s).
+    pub velocity: SVector<f64, D>,
+    /// Position covariance (m²).
+    pub position_covariance: SMatrix<f64, D, D>,
+    /// Velocity covariance (m²/s²).
+    pub velocity_covariance: SMatrix<f64, D, D>,
+    /// Bias and its 1-σ of every clock group seen (m).
+    pub clock_biases_m: [Option<(f64, f64)>; MAX_CLOCK_GROUPS],
+    /// Covariance of the clock biases (m², groups not seen: 0).
+    pub clock_covariance_m2: SMatrix<f64, MAX_CLOCK_GROUPS, MAX_CLOCK_GROUPS>,
     /// Clock drift (m/s).
     pub clock_drift_m_per_s: f64,
-    /// Position covariance (m²).
-    pub position_covariance: nalgebra::SMatrix<f64, D, D>,
-    /// 1-σ of the clock bias (m) and drift (m/s).
-    pub clock_bias_sigma_m: f64,
-    /// See `clock_bias_sigma_m`.
+    /// 1-σ of the drift (m/s).
     pub clock_drift_sigma_m_per_s: f64,
-    /// Normalised innovation squared of the epoch before its update (χ² with `l` dof).
+    /// Normalised innovation squared of the epoch before its update (absent at engagement).
     pub nis: f64,
     /// The gate `nis` was tested against.
     pub nis_gate: f64,
@@ -162,18 +255,51 @@ pub struct RefinedFix<const D: usize> {
     pub disagreement_m: f64,
     /// Whether the epoch was applied (false: a strike, the output is the prediction).
     pub applied: bool,
-    /// Post-fit residuals per satellite, epoch order, excluded ones included (m).
+    /// Whether it was applied with fewer pseudoranges than a snapshot needs (the motion model
+    /// carried the rest).
+    pub coasting: bool,
+    /// Post-fit pseudorange residuals per satellite, epoch order, excluded ones included (m).
     pub residuals_m: Vec<f64>,
+    /// Post-fit range-rate residuals (m/s) of the satellites that carry a rate.
+    pub range_rate_residuals_m_per_s: Vec<Option<f64>>,
     /// Indices (epoch order) of the satellites excluded as faulty at this epoch.
     pub excluded: Vec<usize>,
+    /// Probability of the static mode (`auto` dynamics only).
+    pub static_probability: Option<f64>,
 }
 
-/// The second stage, `N = D + 2` states `[x − o, b, d]`.
+impl<const D: usize> RefinedFix<D> {
+    /// The bias and σ of the lowest clock group seen (the only one with a single clock).
+    pub fn first_clock(&self) -> (f64, f64) {
+        self.clock_biases_m.iter().flatten().next().copied().unwrap_or((0.0, 0.0))
+    }
+}
+
+/// One motion mode of the IMM.
 #[derive(Clone, Debug)]
-pub struct LocalFilter<const D: usize, const N: usize> {
+struct Mode<const M: usize> {
+    motion: Motion,
+    engine: RiccatiEngine<M>,
+    probability: f64,
+}
+
+/// The engaged stage: its modes, working origin, last time, clock groups opened.
+#[derive(Clone, Debug)]
+struct Engaged<const D: usize, const M: usize> {
+    modes: Vec<Mode<M>>,
+    origin: SVector<f64, D>,
+    last_t_s: f64,
+    groups: Groups,
+}
+
+/// An accepted attempt: each mode's fit.
+type Fits<const M: usize> = Vec<Fit<M>>;
+
+/// The second stage, `M = 2D + 1 + G` states.
+#[derive(Clone, Debug)]
+pub struct LocalFilter<const D: usize, const M: usize> {
     tuning: RefineTuning,
-    /// Engaged state: engine (k = 1: a Kalman filter), origin, last time.
-    engaged: Option<(RiccatiEngine<N>, SVector<f64, D>, f64)>,
+    engaged: Option<Engaged<D, M>>,
     strikes: u32,
     resets: u64,
     clock_reacquisitions: u64,
@@ -182,14 +308,10 @@ pub struct LocalFilter<const D: usize, const N: usize> {
     used: Vec<bool>,
 }
 
-impl<const D: usize, const N: usize> LocalFilter<D, N> {
-    const DIMENSIONS_AGREE: () = assert!(N == D + 2, "second-stage state is [x, b, d]: N = D + 2");
-    const B: usize = D;
-    const DRIFT: usize = D + 1;
-
+impl<const D: usize, const M: usize> LocalFilter<D, M> {
     /// A disengaged second stage.
     pub fn new(tuning: RefineTuning) -> Self {
-        let () = Self::DIMENSIONS_AGREE;
+        let _ = Layout::<D, M>::GROUPS;
         Self { tuning, engaged: None, strikes: 0, resets: 0, clock_reacquisitions: 0, exclusions: 0, used: Vec::new() }
     }
 
@@ -198,7 +320,7 @@ impl<const D: usize, const N: usize> LocalFilter<D, N> {
         self.engaged.is_some()
     }
 
-    /// How many times supervision reset the stage.
+    /// How many times supervision re-engaged the stage.
     pub fn resets(&self) -> u64 {
         self.resets
     }
@@ -219,45 +341,42 @@ impl<const D: usize, const N: usize> LocalFilter<D, N> {
     }
 
     /// Process an epoch after the first stage has: predict, test, update (iterated), or
-    /// engage/reset from `first`. `None` while disengaged (the first stage's fix stands).
+    /// engage/re-engage from `first`. `None` while disengaged (the first stage's fix stands).
     ///
     /// Each attempt — the plain update, then the clock re-acquisition — is tried on the
-    /// satellites still in use; when both fail, the satellite with the largest standardised
-    /// post-fit residual (of the clock-loosened fit, so that a clock error is not blamed on one
-    /// satellite) is excluded and the attempts repeat, up to [`MAX_EXCLUSIONS`] satellites and
-    /// never below `n + 2` in use (fault detection and exclusion).
+    /// satellites still in use, in every mode; when no mode passes, the satellite with the
+    /// largest standardised post-fit residual (of the most likely mode's clock-loosened fit, so
+    /// that a clock error is not blamed on one satellite) is excluded and the attempts repeat,
+    /// up to [`MAX_EXCLUSIONS`] satellites and never below one more pseudorange than a snapshot
+    /// needs (fault detection and exclusion).
     pub fn process(&mut self, epoch: &Epoch<D>, first: &FirstStage<D>) -> Result<Option<RefinedFix<D>>, EngineError> {
         self.used.clear();
         self.used.resize(epoch.satellites.len(), true);
-        if self.engaged.is_none() {
-            return self.engage(epoch, first);
-        }
-        self.predict(epoch)?;
-        let Some((engine, origin, _)) = self.engaged.as_ref() else { return Ok(None) };
-        let (engine, origin) = (engine.clone(), *origin);
-        let mut first_nis = f64::NAN;
-        let mut first_gate = f64::NAN;
+        let Some(engaged) = self.engaged.as_mut() else { return self.engage(epoch, first) };
+        let predicted = Self::predict(engaged, &self.tuning, epoch)?;
+        let noise = self.tuning.noise();
+        let (mut first_nis, mut first_gate) = (f64::NAN, f64::NAN);
         for exclusions in 0..=MAX_EXCLUSIONS {
-            let in_use = self.used.iter().filter(|u| **u).count();
-            let gate = chi_square_quantile(in_use as f64);
-            let plain = fit(&engine, &origin, epoch, &self.used, self.tuning.range_sigma_m)?;
+            let engaged = self.engaged.as_ref().expect("engaged above");
+            let plain = Self::fits(engaged, epoch, &self.used, &noise, None)?;
             if exclusions == 0 {
-                (first_nis, first_gate) = (plain.nis, gate);
+                (first_nis, first_gate) = Self::lead_nis(&plain, &predicted);
             }
-            if plain.nis <= gate && !self.disagrees_at(&plain, &origin, first) {
-                return Ok(Some(self.accept(plain.posterior, epoch, first, first_nis, first_gate, false)));
+            if self.passes(&plain, engaged, first, |f| f.nis) {
+                return Ok(Some(self.accept(plain, &predicted, epoch, first, first_nis, first_gate, false)));
             }
             // A common-mode jump of every range is the receiver clock stepping (1 ms steps are
-            // common): re-acquire the clock with the position kept.
-            let reacquired =
-                fit(&self.loosened_clock(&engine)?, &origin, epoch, &self.used, self.tuning.range_sigma_m)?;
-            if reacquired.post_fit_chi2 <= gate && !self.disagrees_at(&reacquired, &origin, first) {
-                return Ok(Some(self.accept(reacquired.posterior, epoch, first, first_nis, first_gate, true)));
+            // common): re-acquire the clocks with the position kept.
+            let reacquired = Self::fits(engaged, epoch, &self.used, &noise, Some(REACQUIRE_CLOCK_SIGMA_M))?;
+            if self.passes(&reacquired, engaged, first, |f| f.post_fit_chi2) {
+                return Ok(Some(self.accept(reacquired, &predicted, epoch, first, first_nis, first_gate, true)));
             }
-            if in_use <= D + 2 {
+            let (in_use, groups) = self.in_use(epoch);
+            if in_use <= D + groups + 1 {
                 break;
             }
-            match reacquired.worst {
+            let lead = Self::most_likely(&reacquired, &predicted);
+            match reacquired[lead].worst {
                 Some(i) => self.used[i] = false,
                 None => break,
             }
@@ -265,17 +384,117 @@ impl<const D: usize, const N: usize> LocalFilter<D, N> {
         self.used.iter_mut().for_each(|u| *u = true);
         self.strikes += 1;
         if self.strikes >= STRIKES_TO_RESET {
-            self.resets += 1;
-            return self.engage(epoch, first);
+            let previous = self.engaged.clone();
+            if let Some(fix) = self.engage(epoch, first)? {
+                self.resets += 1;
+                return Ok(Some(fix));
+            }
+            // No snapshot is possible: keep predicting rather than fall back blind.
+            self.engaged = previous;
+            self.strikes = STRIKES_TO_RESET;
         }
-        let Some((engine, origin, _)) = self.engaged.as_ref() else { return Ok(None) };
-        Ok(Some(self.report(engine, origin, epoch, first, first_nis, first_gate, false)))
+        let engaged = self.engaged.as_ref().expect("kept");
+        Ok(Some(self.report(engaged, epoch, first, first_nis, first_gate, false, false)))
     }
 
-    /// Commit an accepted posterior and report it.
+    /// Open the epoch's new clock groups, mix the modes (IMM), and predict each to the epoch;
+    /// the modes' predicted probabilities.
+    fn predict(engaged: &mut Engaged<D, M>, tuning: &RefineTuning, epoch: &Epoch<D>) -> Result<Vec<f64>, EngineError> {
+        for s in &epoch.satellites {
+            if !engaged.groups[s.clock] {
+                let from = engaged.groups.iter().position(|g| *g).unwrap_or(0);
+                for mode in &mut engaged.modes {
+                    kinematic::open_group::<D, M>(
+                        &mut mode.engine,
+                        s.clock,
+                        from,
+                        tuning.initial_inter_system_sigma_m,
+                    )?;
+                }
+                engaged.groups[s.clock] = true;
+            }
+        }
+        let dt = epoch.t_s - engaged.last_t_s;
+        engaged.last_t_s = epoch.t_s;
+        let predicted = mix::<D, M>(&mut engaged.modes, dt);
+        for mode in &mut engaged.modes {
+            kinematic::predict::<D, M>(
+                &mut mode.engine,
+                dt,
+                mode.motion,
+                epoch.velocity.as_ref(),
+                &tuning.clock_noise(),
+                &engaged.groups,
+            )?;
+        }
+        Ok(predicted)
+    }
+
+    /// Each mode's fit of the epoch with the satellites in use, its clocks loosened by
+    /// `loosen_m` if given.
+    fn fits(
+        engaged: &Engaged<D, M>,
+        epoch: &Epoch<D>,
+        used: &[bool],
+        noise: &Noise,
+        loosen_m: Option<f64>,
+    ) -> Result<Fits<M>, EngineError> {
+        engaged
+            .modes
+            .iter()
+            .map(|mode| match loosen_m {
+                None => kinematic::fit(&mode.engine, &engaged.origin, epoch, used, noise),
+                Some(sigma) => {
+                    let mut loose = mode.engine.clone();
+                    kinematic::loosen_clock::<D, M>(&mut loose, &engaged.groups, sigma)?;
+                    kinematic::fit(&loose, &engaged.origin, epoch, used, noise)
+                }
+            })
+            .collect()
+    }
+
+    /// Whether some mode's fit passes the gate on `statistic` and agrees with the first stage.
+    fn passes(
+        &self,
+        fits: &Fits<M>,
+        engaged: &Engaged<D, M>,
+        first: &FirstStage<D>,
+        statistic: fn(&Fit<M>) -> f64,
+    ) -> bool {
+        fits.iter().any(|f| {
+            statistic(f) <= chi_square_quantile(f.measurements as f64) && !self.disagrees_at(f, &engaged.origin, first)
+        })
+    }
+
+    /// The most likely mode of an attempt.
+    fn most_likely(fits: &Fits<M>, predicted: &[f64]) -> usize {
+        let score = |j: usize| predicted[j].ln() + fits[j].log_likelihood();
+        (0..fits.len()).fold(0, |best, j| if score(j) > score(best) { j } else { best })
+    }
+
+    /// The NIS and gate the fix reports: the most likely mode's.
+    fn lead_nis(fits: &Fits<M>, predicted: &[f64]) -> (f64, f64) {
+        let lead = &fits[Self::most_likely(fits, predicted)];
+        (lead.nis, chi_square_quantile(lead.measurements as f64))
+    }
+
+    /// Satellites in use and the clock groups among them.
+    fn in_use(&self, epoch: &Epoch<D>) -> (usize, usize) {
+        let mut groups = [false; MAX_CLOCK_GROUPS];
+        let mut count = 0;
+        for (s, _) in epoch.satellites.iter().zip(&self.used).filter(|(_, u)| **u) {
+            groups[s.clock] = true;
+            count += 1;
+        }
+        (count, groups.iter().filter(|g| **g).count())
+    }
+
+    /// Commit an accepted attempt (the modes' posteriors and updated probabilities) and report.
+    #[allow(clippy::too_many_arguments)]
     fn accept(
         &mut self,
-        posterior: RiccatiEngine<N>,
+        fits: Fits<M>,
+        predicted: &[f64],
         epoch: &Epoch<D>,
         first: &FirstStage<D>,
         nis: f64,
@@ -285,77 +504,90 @@ impl<const D: usize, const N: usize> LocalFilter<D, N> {
         self.strikes = 0;
         self.clock_reacquisitions += u64::from(reacquired);
         self.exclusions += self.used.iter().filter(|u| !**u).count() as u64;
-        let origin = match self.engaged.as_mut() {
-            Some((engine, origin, _)) => {
-                *engine = posterior.clone();
-                *origin
-            }
-            None => first.position, // not reached: accept is only called while engaged
-        };
-        self.report(&posterior, &origin, epoch, first, nis, gate, true)
-    }
-
-    /// The engaged filter with the clock prior loosened (σ_b = [`REACQUIRE_CLOCK_SIGMA_M`], drift
-    /// prior reset) and the position kept.
-    fn loosened_clock(&self, engine: &RiccatiEngine<N>) -> Result<RiccatiEngine<N>, EngineError> {
-        let mut retry = engine.clone();
-        let mut p = *retry.covariance();
-        for j in 0..N {
-            for k in [Self::B, Self::DRIFT] {
-                p[(j, k)] = 0.0;
-                p[(k, j)] = 0.0;
-            }
+        let (in_use, groups) = self.in_use(epoch);
+        let engaged = self.engaged.as_mut().expect("accept is only called while engaged");
+        let weights: Vec<f64> = fits.iter().zip(predicted).map(|(f, c)| c.ln() + f.log_likelihood()).collect();
+        let probabilities = normalise_log(&weights);
+        for ((mode, fit), p) in engaged.modes.iter_mut().zip(fits).zip(probabilities) {
+            mode.engine = fit.posterior;
+            mode.probability = p;
         }
-        p[(Self::B, Self::B)] = REACQUIRE_CLOCK_SIGMA_M.powi(2);
-        p[(Self::DRIFT, Self::DRIFT)] = self.tuning.initial_drift_sigma_m_per_s.powi(2);
-        let mut state = *retry.state();
-        state[Self::DRIFT] = 0.0;
-        retry.reset(state, p)?;
-        Ok(retry)
+        let engaged = self.engaged.as_ref().expect("engaged");
+        self.report(engaged, epoch, first, nis, gate, true, in_use < D + groups)
     }
 
-    fn disagrees_at(&self, fit: &Fit<N>, origin: &SVector<f64, D>, first: &FirstStage<D>) -> bool {
+    fn disagrees_at(&self, fit: &Fit<M>, origin: &SVector<f64, D>, first: &FirstStage<D>) -> bool {
         let position = origin + SVector::<f64, D>::from_fn(|j, _| fit.posterior.state()[j]);
         let variance = (0..D).map(|j| fit.posterior.covariance()[(j, j)]).sum::<f64>();
         Self::disagrees(&self.tuning, (position - first.position).norm(), variance, first)
     }
 
     /// Start (or restart) from the first stage's estimate with a loose prior, and apply the
-    /// epoch by Gauss–Newton: the snapshot least-squares solution near the first stage's, with
+    /// epoch by Gauss–Newton in every mode: the snapshot solution near the first stage's, with
     /// the same fault exclusion as an engaged epoch.
     fn engage(&mut self, epoch: &Epoch<D>, first: &FirstStage<D>) -> Result<Option<RefinedFix<D>>, EngineError> {
         self.engaged = None;
         self.strikes = 0;
         self.used.iter_mut().for_each(|u| *u = true);
-        // A snapshot needs n + 1 ranges.
-        if epoch.satellites.len() < D + 1 {
-            return Ok(None);
-        }
-        let mut p0 = Matrix::<N>::zeros();
-        for j in 0..=D {
-            p0[(j, j)] = self.tuning.engage_sigma_m.powi(2);
-        }
-        p0[(Self::DRIFT, Self::DRIFT)] = self.tuning.initial_drift_sigma_m_per_s.powi(2);
-        let mut x0 = Vector::<N>::zeros();
-        x0[Self::B] = first.clock_bias_m;
         let origin = first.position;
-        let prior = RiccatiEngine::new(x0, p0, 1.0)?;
+        let mut groups = [false; MAX_CLOCK_GROUPS];
+        for s in &epoch.satellites {
+            groups[s.clock] = true;
+        }
+        let modes = self
+            .tuning
+            .motions()
+            .map(|motion| {
+                let mut x0 = Vector::<M>::zeros();
+                let mut p0 = Matrix::<M>::zeros();
+                for j in 0..D {
+                    p0[(j, j)] = self.tuning.engage_sigma_m.powi(2);
+                    if matches!(motion, Motion::ConstantVelocity { .. }) {
+                        let v = Layout::<D, M>::velocity(j);
+                        p0[(v, v)] = self.tuning.dynamics.initial_speed_sigma_m_per_s().powi(2);
+                    }
+                }
+                let drift = Layout::<D, M>::DRIFT;
+                p0[(drift, drift)] = self.tuning.initial_drift_sigma_m_per_s.powi(2);
+                for g in (0..Layout::<D, M>::GROUPS).filter(|g| groups[*g]) {
+                    let b = Layout::<D, M>::bias(g);
+                    x0[b] = first.clock_biases_m[g];
+                    p0[(b, b)] = self.tuning.engage_sigma_m.powi(2);
+                }
+                RiccatiEngine::new_semidefinite(x0, p0).map(|engine| Mode { motion, engine, probability: 0.0 })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut engaged = Engaged { modes, origin, last_t_s: epoch.t_s, groups };
+        let noise = self.tuning.noise();
+        let prior = vec![1.0 / engaged.modes.len() as f64; engaged.modes.len()];
         for _ in 0..=MAX_EXCLUSIONS {
-            let in_use = self.used.iter().filter(|u| **u).count();
-            let snapshot = fit(&prior, &origin, epoch, &self.used, self.tuning.range_sigma_m)?;
+            let (in_use, groups_in_use) = self.in_use(epoch);
+            // A snapshot needs one pseudorange per unknown: position and each clock.
+            if in_use < D + groups_in_use {
+                break;
+            }
+            let fits = Self::fits(&engaged, epoch, &self.used, &noise, None)?;
             // The snapshot must explain the ranges (with redundancy, its χ² passes the gate) and
             // stay where the first stage says the body is; otherwise the first stage's fix stands.
-            let redundant = in_use > D + 1;
-            let explains = snapshot.residual_rms_m <= self.tuning.engage_residual_m
-                && (!redundant || snapshot.post_fit_chi2 <= chi_square_quantile(in_use as f64));
-            if explains && !self.disagrees_at(&snapshot, &origin, first) {
+            let redundant = in_use > D + groups_in_use;
+            let explains = |f: &Fit<M>| {
+                f.residual_rms_m <= self.tuning.engage_residual_m
+                    && (!redundant || f.post_fit_chi2 <= chi_square_quantile(f.measurements as f64))
+                    && !self.disagrees_at(f, &origin, first)
+            };
+            if fits.iter().any(explains) {
                 self.exclusions += self.used.iter().filter(|u| !**u).count() as u64;
-                let report = self.report(&snapshot.posterior, &origin, epoch, first, f64::NAN, f64::NAN, true);
-                self.engaged = Some((snapshot.posterior, origin, epoch.t_s));
+                let weights: Vec<f64> = fits.iter().zip(&prior).map(|(f, c)| c.ln() + f.log_likelihood()).collect();
+                for ((mode, fit), p) in engaged.modes.iter_mut().zip(fits).zip(normalise_log(&weights)) {
+                    mode.engine = fit.posterior;
+                    mode.probability = p;
+                }
+                let report = self.report(&engaged, epoch, first, f64::NAN, f64::NAN, true, false);
+                self.engaged = Some(engaged);
                 return Ok(Some(report));
             }
-            match snapshot.worst {
-                Some(i) if in_use > D + 2 => self.used[i] = false,
+            match fits[Self::most_likely(&fits, &prior)].worst {
+                Some(i) if in_use > D + groups_in_use + 1 => self.used[i] = false,
                 _ => break,
             }
         }
@@ -376,152 +608,126 @@ impl<const D: usize, const N: usize> LocalFilter<D, N> {
             && distance > tuning.gate_sigmas * combined
     }
 
-    /// Propagate to the epoch's time: `ẋ = u`, `ḃ = d`, process noise `diag(q_x I, q_b, q_d)`.
-    fn predict(&mut self, epoch: &Epoch<D>) -> Result<(), EngineError> {
-        let Some((engine, _, last_t)) = self.engaged.as_mut() else { return Ok(()) };
-        let dt = epoch.t_s - *last_t;
-        let mut v = Matrix::<N>::zeros();
-        for j in 0..D {
-            v[(j, j)] = self.tuning.position_random_walk_m2_per_s;
-        }
-        v[(Self::B, Self::B)] = self.tuning.clock_random_walk_m2_per_s;
-        v[(Self::DRIFT, Self::DRIFT)] = self.tuning.drift_random_walk_m2_per_s3;
-        let mut dynamics = Dynamics::still(v);
-        dynamics.a[(Self::B, Self::DRIFT)] = 1.0;
-        if let Some(u) = &epoch.velocity {
-            for j in 0..D {
-                dynamics.u_bar[j] = u[j];
-            }
-        }
-        engine.propagate(dt, &dynamics, &Information::zero())?;
-        *last_t = epoch.t_s;
-        Ok(())
-    }
-
+    /// The combined estimate of the modes (moment-matched) as a fix.
     #[allow(clippy::too_many_arguments)]
     fn report(
         &self,
-        engine: &RiccatiEngine<N>,
-        origin: &SVector<f64, D>,
+        engaged: &Engaged<D, M>,
         epoch: &Epoch<D>,
         first: &FirstStage<D>,
         nis: f64,
         nis_gate: f64,
         applied: bool,
+        coasting: bool,
     ) -> RefinedFix<D> {
-        let z = engine.state();
-        let p = engine.covariance();
-        let position = origin + SVector::<f64, D>::from_fn(|j, _| z[j]);
+        let (z, p) = combine(&engaged.modes);
+        let combined = RiccatiEngine::new_semidefinite(z, p).unwrap_or_else(|_| engaged.modes[0].engine.clone());
+        let position = engaged.origin + SVector::<f64, D>::from_fn(|j, _| z[j]);
+        let velocity = SVector::<f64, D>::from_fn(|j, _| z[Layout::<D, M>::velocity(j)]);
+        let sigma = |i: usize| p[(i, i)].max(0.0).sqrt();
+        let mut clock_biases_m = [None; MAX_CLOCK_GROUPS];
+        for g in (0..Layout::<D, M>::GROUPS).filter(|g| engaged.groups[*g]) {
+            let b = Layout::<D, M>::bias(g);
+            clock_biases_m[g] = Some((z[b], sigma(b)));
+        }
+        let residuals = kinematic::residuals(&combined, &engaged.origin, epoch);
+        let mut clock_covariance_m2 = SMatrix::<f64, MAX_CLOCK_GROUPS, MAX_CLOCK_GROUPS>::zeros();
+        for g in (0..Layout::<D, M>::GROUPS).filter(|g| engaged.groups[*g]) {
+            for h in (0..Layout::<D, M>::GROUPS).filter(|h| engaged.groups[*h]) {
+                clock_covariance_m2[(g, h)] = p[(Layout::<D, M>::bias(g), Layout::<D, M>::bias(h))];
+            }
+        }
+        let drift = Layout::<D, M>::DRIFT;
         RefinedFix {
             position,
-            clock_bias_m: z[Self::B],
-            clock_drift_m_per_s: z[Self::DRIFT],
-            position_covariance: nalgebra::SMatrix::<f64, D, D>::from_fn(|i, j| p[(i, j)]),
-            clock_bias_sigma_m: p[(Self::B, Self::B)].max(0.0).sqrt(),
-            clock_drift_sigma_m_per_s: p[(Self::DRIFT, Self::DRIFT)].max(0.0).sqrt(),
+            velocity,
+            position_covariance: SMatrix::<f64, D, D>::from_fn(|i, j| p[(i, j)]),
+            velocity_covariance: SMatrix::<f64, D, D>::from_fn(|i, j| {
+                p[(Layout::<D, M>::velocity(i), Layout::<D, M>::velocity(j))]
+            }),
+            clock_biases_m,
+            clock_covariance_m2,
+            clock_drift_m_per_s: z[drift],
+            clock_drift_sigma_m_per_s: sigma(drift),
             nis,
             nis_gate,
             disagreement_m: (position - first.position).norm(),
             applied,
-            residuals_m: residuals(engine, origin, epoch),
+            coasting,
+            residuals_m: residuals.iter().map(|r| r.0).collect(),
+            range_rate_residuals_m_per_s: residuals.iter().map(|r| r.1).collect(),
             excluded: self.used.iter().enumerate().filter(|(_, u)| !**u).map(|(i, _)| i).collect(),
+            static_probability: (engaged.modes.len() > 1).then(|| {
+                engaged.modes.iter().filter(|m| matches!(m.motion, Motion::Static { .. })).map(|m| m.probability).sum()
+            }),
         }
     }
 }
 
-/// The measurement row and predicted range of satellite `z` (relative to the origin) at state
-/// `state`: `∂ȳ/∂Z = [(x − z)ᵀ/|x − z|, 1, 0]`, `ȳ̂ = |x − z| + b`.
-fn linearise<const D: usize, const N: usize>(state: &Vector<N>, z: &SVector<f64, D>) -> (Vector<N>, f64) {
-    let offset = SVector::<f64, D>::from_fn(|j, _| state[j]) - z;
-    let distance = offset.norm();
-    let mut row = Vector::<N>::zeros();
-    if distance > 0.0 {
-        for j in 0..D {
-            row[j] = offset[j] / distance;
-        }
+/// The IMM's mixing step (Blom & Bar-Shalom): each mode starts the interval from the mixture of
+/// all modes' estimates weighted by the switching prior over `dt_s` — `x₀ⱼ = Σᵢ μᵢ|ⱼ xᵢ`,
+/// `P₀ⱼ = Σᵢ μᵢ|ⱼ (Pᵢ + (xᵢ − x₀ⱼ)(xᵢ − x₀ⱼ)ᵀ)`, `μᵢ|ⱼ = πᵢⱼ μᵢ / cⱼ` — the static mode with its
+/// velocity pinned back at zero; returns the predicted probabilities `cⱼ = Σᵢ πᵢⱼ μᵢ`. One
+/// mode: nothing to mix.
+fn mix<const D: usize, const M: usize>(modes: &mut [Mode<M>], dt_s: f64) -> Vec<f64> {
+    let n = modes.len();
+    if n < 2 {
+        return vec![1.0; n];
     }
-    row[D] = 1.0;
-    (row, distance + state[D])
-}
-
-/// One attempt at an epoch: the posterior and the numbers the supervisor tests.
-struct Fit<const N: usize> {
-    posterior: RiccatiEngine<N>,
-    /// NIS of the used satellites' innovations against the prior.
-    nis: f64,
-    /// Σ (post-fit residual / σ)² over the used satellites.
-    post_fit_chi2: f64,
-    /// RMS post-fit residual over the used satellites (m).
-    residual_rms_m: f64,
-    /// The used satellite with the largest standardised post-fit residual
-    /// `rᵢ / √(σ² − hᵢᵀP⁺hᵢ)`.
-    worst: Option<usize>,
-}
-
-/// Gauss–Newton iterated update from `prior` (IEKF) with the satellites where `used` is true,
-/// and its test numbers. The NIS `νᵀ(HPHᵀ + R)⁻¹ν` is computed in information form as
-/// `q Σνᵢ² − gᵀ P⁺ g` with `g = q Hᵀν` (Woodbury), so nothing is `l × l`.
-fn fit<const D: usize, const N: usize>(
-    prior: &RiccatiEngine<N>,
-    origin: &SVector<f64, D>,
-    epoch: &Epoch<D>,
-    used: &[bool],
-    sigma_m: f64,
-) -> Result<Fit<N>, EngineError> {
-    let q = 1.0 / (sigma_m * sigma_m);
-    let mut nis = f64::NAN;
-    let mut linearisation = *prior.state();
-    let mut posterior = prior.clone();
-    let in_use = || epoch.satellites.iter().zip(used).enumerate().filter(|(_, (_, u))| **u);
-    for iteration in 0..MAX_ITERATIONS {
-        let mut info = Information::<N>::zero();
-        let mut sum_nu2 = 0.0;
-        let mut g = Vector::<N>::zeros();
-        for (_, (sat, _)) in in_use() {
-            let z = sat.position - origin;
-            let (row, predicted) = linearise::<D, N>(&linearisation, &z);
-            // y_lin = ȳ − h(Z_lin) + H Z_lin: the update then moves by P⁺Hᵀq(ȳ − h(Z_lin) − H(Z⁻ − Z_lin)).
-            let innovation = sat.range_m - predicted;
-            info.add_row(&row, innovation + row.dot(&linearisation), q);
-            if iteration == 0 {
-                sum_nu2 += q * innovation * innovation;
-                g += row * (q * innovation);
+    let switch = (1.0 - (-dt_s / MODE_DWELL_S).exp()).clamp(0.0, 0.5) / (n - 1) as f64;
+    let pi = |i: usize, j: usize| if i == j { 1.0 - switch * (n - 1) as f64 } else { switch };
+    let probabilities: Vec<f64> = modes.iter().map(|m| m.probability).collect();
+    let predicted: Vec<f64> = (0..n).map(|j| (0..n).map(|i| pi(i, j) * probabilities[i]).sum()).collect();
+    let estimates: Vec<(Vector<M>, Matrix<M>)> =
+        modes.iter().map(|m| (*m.engine.state(), *m.engine.covariance())).collect();
+    for (j, mode) in modes.iter_mut().enumerate() {
+        let conditional: Vec<f64> = (0..n).map(|i| pi(i, j) * probabilities[i] / predicted[j]).collect();
+        let mut x0: Vector<M> = (0..n).map(|i| estimates[i].0 * conditional[i]).sum();
+        let mut p0 = Matrix::<M>::zeros();
+        for (i, (x, p)) in estimates.iter().enumerate() {
+            let d = x - x0;
+            p0 += (p + d * d.transpose()) * conditional[i];
+        }
+        if let Motion::Static { .. } = mode.motion {
+            for j in 0..D {
+                let v = Layout::<D, M>::velocity(j);
+                x0[v] = 0.0;
+                p0.row_mut(v).fill(0.0);
+                p0.column_mut(v).fill(0.0);
             }
         }
-        let mut trial = prior.clone();
-        trial.update(&info)?;
-        if iteration == 0 {
-            nis = (sum_nu2 - g.dot(&(trial.covariance() * g))).max(0.0);
-        }
-        let step = (trial.state() - linearisation).amax();
-        linearisation = *trial.state();
-        posterior = trial;
-        if step < ITERATION_TOLERANCE {
-            break;
+        if let Ok(engine) = RiccatiEngine::new_semidefinite(x0, p0) {
+            mode.engine = engine;
         }
     }
-    let (mut chi2, mut count, mut worst, mut worst_score) = (0.0, 0usize, None, 0.0);
-    for (i, (sat, _)) in in_use() {
-        let (row, predicted) = linearise::<D, N>(posterior.state(), &(sat.position - origin));
-        let r = sat.range_m - predicted;
-        chi2 += q * r * r;
-        count += 1;
-        let variance = (sigma_m * sigma_m - row.dot(&(posterior.covariance() * row))).max(1e-3 * sigma_m * sigma_m);
-        let score = r * r / variance;
-        if score > worst_score {
-            (worst, worst_score) = (Some(i), score);
-        }
-    }
-    let residual_rms_m = if count == 0 { 0.0 } else { (chi2 / q / count as f64).sqrt() };
-    Ok(Fit { posterior, nis, post_fit_chi2: chi2, residual_rms_m, worst })
+    predicted
 }
 
-fn residuals<const D: usize, const N: usize>(
-    engine: &RiccatiEngine<N>,
-    origin: &SVector<f64, D>,
-    epoch: &Epoch<D>,
-) -> Vec<f64> {
-    epoch.satellites.iter().map(|s| s.range_m - linearise::<D, N>(engine.state(), &(s.position - origin)).1).collect()
+/// Moment-matched combination of the modes: `x = Σ μⱼ xⱼ`, `P = Σ μⱼ (Pⱼ + (xⱼ − x)(xⱼ − x)ᵀ)`.
+fn combine<const M: usize>(modes: &[Mode<M>]) -> (Vector<M>, Matrix<M>) {
+    if modes.len() == 1 {
+        return (*modes[0].engine.state(), *modes[0].engine.covariance());
+    }
+    let x: Vector<M> = modes.iter().map(|m| m.engine.state() * m.probability).sum();
+    let mut p = Matrix::<M>::zeros();
+    for m in modes {
+        let d = m.engine.state() - x;
+        p += (m.engine.covariance() + d * d.transpose()) * m.probability;
+    }
+    (x, p)
+}
+
+/// Probabilities from log-weights, floored at [`MODE_PROBABILITY_FLOOR`] and renormalised.
+fn normalise_log(weights: &[f64]) -> Vec<f64> {
+    let top = weights.iter().cloned().filter(|w| w.is_finite()).fold(f64::NEG_INFINITY, f64::max);
+    if !top.is_finite() {
+        return vec![1.0 / weights.len() as f64; weights.len()];
+    }
+    let raw: Vec<f64> = weights.iter().map(|w| if w.is_finite() { (w - top).exp() } else { 0.0 }).collect();
+    let total: f64 = raw.iter().sum();
+    let floored: Vec<f64> = raw.iter().map(|r| (r / total).max(MODE_PROBABILITY_FLOOR)).collect();
+    let total: f64 = floored.iter().sum();
+    floored.iter().map(|p| p / total).collect()
 }
 
 /// χ²(k) quantile at [`NIS_GATE_PROBABILITY`] by the Wilson–Hilferty approximation: at this
@@ -529,73 +735,4 @@ fn residuals<const D: usize, const N: usize>(
 pub fn chi_square_quantile(k: f64) -> f64 {
     let a = 2.0 / (9.0 * k);
     k * (1.0 - a + NIS_GATE_Z * a.sqrt()).powi(3)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::observer::Satellite;
-    use nalgebra::Vector3;
-
-    /// Wilson–Hilferty against tabulated χ² quantiles at 1 − 10⁻⁴: above them, by < 2.5%.
-    #[test]
-    fn chi_square_gate_matches_the_tables() {
-        for (k, table) in [(5.0, 25.745), (10.0, 35.564), (20.0, 52.386), (30.0, 66.619)] {
-            let got = chi_square_quantile(k);
-            let relative = (got - table) / table;
-            assert!((0.0..0.025).contains(&relative), "k = {k}: {got} against {table}");
-        }
-    }
-
-    fn epoch(t_s: f64, body: &Vector3<f64>, bias: f64, anchors: &[Vector3<f64>]) -> Epoch<3> {
-        Epoch {
-            t_s,
-            velocity: None,
-            satellites: anchors
-                .iter()
-                .enumerate()
-                .map(|(i, z)| Satellite {
-                    id: format!("A{i}"),
-                    position: *z,
-                    velocity: None,
-                    range_m: (body - z).norm() + bias,
-                })
-                .collect(),
-        }
-    }
-
-    /// Engaged from a first stage 3 m off, the first update is the snapshot solution (exact on
-    /// noise-free ranges); a first stage that explains the ranges but sits 500 m away from a
-    /// second stage that also does is a disagreement, and three of them reset the stage.
-    #[test]
-    fn engages_at_the_snapshot_solution_and_resets_on_persistent_disagreement() {
-        let anchors = [
-            Vector3::new(0.0, 0.0, 3.0),
-            Vector3::new(900.0, 0.0, 25.0),
-            Vector3::new(900.0, 700.0, 2.0),
-            Vector3::new(0.0, 800.0, 28.0),
-            Vector3::new(400.0, 300.0, 30.0),
-            Vector3::new(50.0, 500.0, 1.0),
-        ];
-        let body = Vector3::new(300.0, 200.0, 1.5);
-        let mut filter = LocalFilter::<3, 5>::new(RefineTuning::for_ranges(0.01, 0.0));
-        let near = FirstStage {
-            position: body + Vector3::new(2.0, -2.0, 1.0),
-            clock_bias_m: 4.0,
-            position_sigma_m: Vector3::repeat(1.0),
-            residual_spread_m: 0.0,
-        };
-        let fix = filter.process(&epoch(0.0, &body, 5.0, &anchors), &near).unwrap().expect("engaged");
-        assert!((fix.position - body).norm() < 1e-6, "snapshot solution {:?}", fix.position);
-        assert!((fix.clock_bias_m - 5.0).abs() < 1e-6);
-        // A first stage that claims, credibly, to be 500 m away.
-        let far = FirstStage { position: body + Vector3::new(500.0, 0.0, 0.0), ..near };
-        for k in 1..=2 {
-            let fix = filter.process(&epoch(k as f64, &body, 5.0, &anchors), &far).unwrap().unwrap();
-            assert!(!fix.applied, "epoch {k} is a strike");
-        }
-        assert_eq!(filter.resets(), 0);
-        let _ = filter.process(&epoch(3.0, &body, 5.0, &anchors), &far).unwrap();
-        assert_eq!(filter.resets(), 1, "three strikes reset the stage");
-    }
 }

@@ -5,23 +5,31 @@ use super::clock_bias::{ClockBiasFix, ClockBiasObserver, InitialEstimate, Parame
 use super::epoch::{Epoch, ModelError};
 use super::refine::{FirstStage, LocalFilter, RefineTuning, RefinedFix};
 
-/// First stage plus optional second stage, `N = D + 2` for both.
+/// First stage (`N = D + 2G` states) plus optional second stage (`M = 2D + 1 + G`), for `G`
+/// clock groups.
 #[derive(Clone, Debug)]
-pub struct SupervisedClockBias<const D: usize, const N: usize> {
+pub struct SupervisedClockBias<const D: usize, const N: usize, const M: usize> {
     first: ClockBiasObserver<D, N>,
     /// The second stage, with the first stage as it was before the current epoch: kept from
     /// epoch to epoch so that taking it costs no allocation once warm (within a batch: the
     /// session's per-batch copy clones it too).
-    second: Option<(LocalFilter<D, N>, ClockBiasObserver<D, N>)>,
+    second: Option<(LocalFilter<D, M>, ClockBiasObserver<D, N>)>,
 }
 
-impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
+/// One clock, 3-D.
+pub type Supervised3 = SupervisedClockBias<3, 5, 8>;
+/// One clock per satellite system (up to five), 3-D.
+pub type SupervisedMulti3 = SupervisedClockBias<3, 13, 12>;
+
+impl<const D: usize, const N: usize, const M: usize> SupervisedClockBias<D, N, M> {
+    const GROUPS_AGREE: () = assert!(N - D == 2 * (M - 2 * D - 1), "both stages have the same clock groups");
     /// The first stage alone (`refine: None`: the pure paper observer) or with a second stage.
     pub fn new(
         initial: InitialEstimate<D>,
         parameterisation: Parameterisation,
         refine: Option<RefineTuning>,
     ) -> Result<Self, ModelError> {
+        let () = Self::GROUPS_AGREE;
         let first = ClockBiasObserver::new(initial, parameterisation)?;
         let second = refine.map(|tuning| (LocalFilter::new(tuning), first.clone()));
         Ok(Self { first, second })
@@ -33,7 +41,7 @@ impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
     }
 
     /// The second stage, if configured.
-    pub fn second_stage(&self) -> Option<&LocalFilter<D, N>> {
+    pub fn second_stage(&self) -> Option<&LocalFilter<D, M>> {
         self.second.as_ref().map(|(second, _)| second)
     }
 
@@ -54,7 +62,7 @@ impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
             (fix.satellites.iter().map(|s| (s.residual_m - mean).powi(2)).sum::<f64>() / count).sqrt();
         let first = FirstStage {
             position: fix.position,
-            clock_bias_m: fix.clock_bias_m,
+            clock_biases_m: self.first.clock_biases_m(),
             position_sigma_m: fix.position_sigma_m,
             residual_spread_m,
         };
@@ -81,7 +89,8 @@ impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
                 .satellites
                 .iter()
                 .map(|s| {
-                    let predicted = (redone.position - s.position).norm() + redone.clock_bias_m;
+                    let predicted = (redone.position - s.position).norm()
+                        + redone.clock_biases_m[s.clock].map_or(redone.clock_bias_m, |(b, _)| b);
                     let kept = redone.satellites.iter().find(|k| k.id == s.id);
                     super::clock_bias::SatelliteResidual {
                         id: s.id.clone(),

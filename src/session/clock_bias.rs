@@ -14,22 +14,100 @@ use super::fix::{self, FixOutputs};
 use super::model::{EpochInput, ModelSession, Refusal};
 use crate::observability::conditioning::conditioning;
 use crate::observability::excitation::{Condition, ExcitationTracker, Sample};
+use crate::observer::epoch::MAX_CLOCK_GROUPS;
 use crate::observer::linalg::{Matrix, Vector};
 use crate::observer::refine::RefinedFix;
 use crate::observer::supervised::SupervisedClockBias;
 use crate::observer::{ClockBiasFix, Epoch};
 use crate::wire::{self, FieldError, Frame, SessionConfig};
 
-/// A clock-bias session of dimension `D`, state size `N = D + 2`.
+/// Which receiver clock a range is biased by: clock groups in order of appearance, each labelled
+/// by its satellite system (GPS with QZSS and SBAS, which keep GPS time; GLONASS; Galileo;
+/// BeiDou; NavIC), or one clock for everything.
 #[derive(Clone, Debug)]
-struct ClockBiasSession<const D: usize, const N: usize> {
-    observer: SupervisedClockBias<D, N>,
+struct ClockMap {
+    /// One clock for every range.
+    single: bool,
+    labels: [Option<char>; MAX_CLOCK_GROUPS],
+}
+
+/// The satellite systems a range may name (`system`, or the letter of a GNSS id like `G05`).
+const SYSTEMS: &str = "GRECJIS";
+/// The label of ranges with no system: sources that are not GNSS satellites.
+const NO_SYSTEM: char = '-';
+
+impl ClockMap {
+    fn new(config: &SessionConfig) -> Self {
+        let single = matches!(config.tuning, Some(wire::Tuning::Paper { .. }))
+            || config.clock_groups == Some(wire::ClockGroups::Single);
+        Self { single, labels: [None; MAX_CLOCK_GROUPS] }
+    }
+
+    /// The system of a source: its `system` field, else the letter of a GNSS id (`G05`).
+    fn system(id: &str, system: Option<&str>) -> Result<Option<char>, FieldError> {
+        match system {
+            Some(text) => {
+                let mut chars = text.chars();
+                match (chars.next(), chars.next()) {
+                    (Some(c), None) if SYSTEMS.contains(c) => Ok(Some(c)),
+                    _ => Err(FieldError::new(
+                        "system",
+                        format!("{text:?} is not a satellite system letter (one of G R E C J I S)"),
+                    )),
+                }
+            }
+            None => {
+                let bytes = id.as_bytes();
+                let gnss =
+                    bytes.len() == 3 && SYSTEMS.contains(bytes[0] as char) && bytes[1..].iter().all(u8::is_ascii_digit);
+                Ok(gnss.then(|| bytes[0] as char))
+            }
+        }
+    }
+
+    /// The clock group of a source, opening one for a new system.
+    fn group(&mut self, id: &str, system: Option<&str>) -> Result<usize, FieldError> {
+        let system = Self::system(id, system)?;
+        if self.single {
+            return Ok(0);
+        }
+        // QZSS and SBAS keep GPS time.
+        let label = match system {
+            Some('J' | 'S') => 'G',
+            Some(c) => c,
+            None => NO_SYSTEM,
+        };
+        if let Some(g) = self.labels.iter().position(|l| *l == Some(label)) {
+            return Ok(g);
+        }
+        let free = self.labels.iter().position(Option::is_none).ok_or_else(|| {
+            FieldError::new("system", format!("more than {MAX_CLOCK_GROUPS} satellite systems in one session"))
+        })?;
+        self.labels[free] = Some(label);
+        Ok(free)
+    }
+
+    /// The group `clock_bias` is reported for: GPS's when seen, else the first one's.
+    fn reference(&self, seen: impl Fn(usize) -> bool) -> usize {
+        let gps = self.labels.iter().position(|l| *l == Some('G')).filter(|g| seen(*g));
+        gps.unwrap_or_else(|| (0..MAX_CLOCK_GROUPS).find(|g| seen(*g)).unwrap_or(0))
+    }
+}
+
+/// A clock-bias session of dimension `D`: first stage `N = D + 2G`, second `M = 2D + 1 + G`
+/// states, the excitation tracker on the one-clock embedding (`E = D + 2`).
+#[derive(Clone, Debug)]
+struct ClockBiasSession<const D: usize, const N: usize, const M: usize, const E: usize> {
+    observer: SupervisedClockBias<D, N, M>,
     /// On when the session gives `diagnostics.excitation_window_s`.
-    excitation: Option<ClockTracker<D, N>>,
+    excitation: Option<ClockTracker<D, E>>,
+    clocks: ClockMap,
+    /// σ of a range without its own (m), for the standardised residuals.
+    range_sigma_m: f64,
 }
 
 /// Build the clock-bias model of a session object.
-pub(crate) fn build<const D: usize, const N: usize>(
+pub(crate) fn build<const D: usize, const N: usize, const M: usize, const E: usize>(
     config: &SessionConfig,
 ) -> Result<Box<dyn ModelSession>, FieldError> {
     let parameterisation = super::config::parameterisation(config);
@@ -37,43 +115,55 @@ pub(crate) fn build<const D: usize, const N: usize>(
     if let crate::observer::Parameterisation::Physical(t) = &parameterisation {
         t.validate().map_err(super::config::tuning_error)?;
     }
+    if matches!(parameterisation, crate::observer::Parameterisation::Paper(_))
+        && config.clock_groups == Some(wire::ClockGroups::BySystem)
+    {
+        return Err(FieldError::with_code(
+            wire::ErrorCode::InvalidTuning,
+            "clock_groups",
+            "the paper's tuning has one clock: by_system needs the physical tuning",
+        ));
+    }
     let refine = super::config::refinement(config, &parameterisation)?;
-    let observer = SupervisedClockBias::<D, N>::new(super::config::initial::<D>(config)?, parameterisation, refine)
+    let range_sigma_m = match &parameterisation {
+        crate::observer::Parameterisation::Physical(t) => t.range_sigma_m,
+        crate::observer::Parameterisation::Paper(_) => crate::observer::PhysicalTuning::DEFAULT.range_sigma_m,
+    };
+    let observer = SupervisedClockBias::<D, N, M>::new(super::config::initial::<D>(config)?, parameterisation, refine)
         .map_err(super::config::setup_error)?;
     // A bad window is refused with the other diagnostics settings (`FixOutputs::new`).
     let window_s = super::config::excitation_window(config).ok();
-    let excitation = window_s.filter(|_| config.diagnostics.excitation_window_s.is_some()).map(ClockTracker::new);
-    Ok(Box::new(ClockBiasSession { observer, excitation }))
+    let excitation =
+        window_s.filter(|_| config.diagnostics.excitation_window_s.is_some()).map(ClockTracker::<D, E>::new);
+    Ok(Box::new(ClockBiasSession::<D, N, M, E> { observer, excitation, clocks: ClockMap::new(config), range_sigma_m }))
 }
 
-impl<const D: usize, const N: usize> ModelSession for ClockBiasSession<D, N> {
+impl<const D: usize, const N: usize, const M: usize, const E: usize> ModelSession for ClockBiasSession<D, N, M, E> {
     fn process(
         &mut self,
         epoch: EpochInput<'_>,
         outputs: &mut FixOutputs,
         epoch_count: u64,
     ) -> Result<wire::Fix, Refusal> {
-        let converted;
-        let core: &Epoch<D> = match epoch {
+        let (mut core, systems): (Epoch<D>, Vec<Option<&str>>) = match epoch {
             // An Earth-fixed epoch is this model's own type in 3-D; in 2-D it is refused as a
             // JSON epoch would be (its vectors have the wrong length).
             EpochInput::Earth(e) => match (e as &dyn Any).downcast_ref::<Epoch<D>>() {
-                Some(same) => same,
-                None => {
-                    converted = convert::clock_epoch::<D>(&convert::wire_epoch(e, None))?;
-                    &converted
-                }
+                Some(same) => (same.clone(), vec![None; same.satellites.len()]),
+                None => (convert::clock_epoch::<D>(&convert::wire_epoch(e, None))?, vec![None; e.satellites.len()]),
             },
             EpochInput::Wire(w) => {
-                converted = convert::clock_epoch::<D>(w)?;
-                &converted
+                (convert::clock_epoch::<D>(w)?, w.satellites.iter().map(|s| s.system.as_deref()).collect())
             }
         };
+        for (i, (s, system)) in core.satellites.iter_mut().zip(&systems).enumerate() {
+            s.clock = self.clocks.group(&s.id, *system).map_err(|e| e.within(&format!("satellites[{i}]")))?;
+        }
         let frame = outputs.decide_frame(core.satellites.iter().map(|s| &s.position))?;
-        let (first, refined) = self.observer.process(core)?;
-        let mut fix = self.assemble(core, first, refined, frame, outputs, epoch_count);
+        let (first, refined) = self.observer.process(&core)?;
+        let mut fix = self.assemble(&core, first, refined, frame, outputs, epoch_count);
         let scale_m = self.observer.first_stage().scale_m();
-        fix.diagnostics.excitation = self.excitation.as_mut().map(|t| t.observe(core, scale_m));
+        fix.diagnostics.excitation = self.excitation.as_mut().map(|t| t.observe(&core, scale_m));
         Ok(fix)
     }
 
@@ -86,7 +176,7 @@ impl<const D: usize, const N: usize> ModelSession for ClockBiasSession<D, N> {
     }
 }
 
-impl<const D: usize, const N: usize> ClockBiasSession<D, N> {
+impl<const D: usize, const N: usize, const M: usize, const E: usize> ClockBiasSession<D, N, M, E> {
     /// The wire fix of an epoch with its diagnostics.
     fn assemble(
         &self,
@@ -98,15 +188,20 @@ impl<const D: usize, const N: usize> ClockBiasSession<D, N> {
         epoch_count: u64,
     ) -> wire::Fix {
         let first = self.observer.first_stage();
-        let cond = conditioning(first.engine().covariance(), first.last_process_weight());
+        let cond =
+            conditioning_of_active(first.engine().covariance(), first.last_process_weight(), &first.active_states());
         let positions: Vec<SVector<f64, D>> = epoch.satellites.iter().map(|s| s.position).collect();
-        let (position, clock_bias) = match &refined {
-            Some(r) => (r.position, r.clock_bias_m),
-            None => (fix.position, fix.clock_bias_m),
+        let clocks: Vec<usize> = epoch.satellites.iter().map(|s| s.clock).collect();
+        let (biases, covariance) = match &refined {
+            Some(r) => (r.clock_biases_m, r.clock_covariance_m2),
+            None => (fix.clock_biases_m, fix.clock_covariance_m2),
         };
+        let reference = self.clocks.reference(|g| biases[g].is_some());
+        let clock = biases[reference].unwrap_or((fix.clock_bias_m, fix.clock_bias_sigma_m));
+        let position = refined.as_ref().map_or(fix.position, |r| r.position);
         let earth = outputs.earth(frame, &position);
-        let dop = fix::dop(&position, &positions, earth.local.as_ref());
-        let uniqueness = outputs.uniqueness(epoch_count, &position, &positions, clock_bias);
+        let dop = fix::dop(&position, &positions, &clocks, reference, earth.local.as_ref());
+        let uniqueness = outputs.uniqueness(epoch_count, &position, &positions, &clocks, clock.0);
         let innovation_rms = if fix.satellites.is_empty() {
             0.0
         } else {
@@ -115,18 +210,31 @@ impl<const D: usize, const N: usize> ClockBiasSession<D, N> {
         };
         let excluded = |i: usize| refined.as_ref().is_some_and(|r| r.excluded.contains(&i));
         let residual = |i: usize, first_stage: f64| refined.as_ref().map_or(first_stage, |r| r.residuals_m[i]);
+        let axes = |m: &nalgebra::SMatrix<f64, D, D>| (0..D).map(|j| m[(j, j)].max(0.0).sqrt()).collect::<Vec<f64>>();
         let sigma = match &refined {
             Some(r) => wire::Sigma {
-                position: (0..D).map(|j| r.position_covariance[(j, j)].max(0.0).sqrt()).collect(),
-                clock_bias: r.clock_bias_sigma_m,
+                position: axes(&r.position_covariance),
+                clock_bias: clock.1,
                 clock_drift: Some(r.clock_drift_sigma_m_per_s),
+                velocity: Some(axes(&r.velocity_covariance)),
             },
             None => wire::Sigma {
                 position: fix.position_sigma_m.as_slice().to_vec(),
-                clock_bias: fix.clock_bias_sigma_m,
+                clock_bias: clock.1,
                 clock_drift: None,
+                velocity: None,
             },
         };
+        let inter_system_biases = (0..MAX_CLOCK_GROUPS)
+            .filter(|g| *g != reference && biases[*g].is_some())
+            .filter_map(|g| {
+                let label = self.clocks.labels[g]?;
+                let (bg, _) = biases[g]?;
+                let variance =
+                    covariance[(g, g)] + covariance[(reference, reference)] - 2.0 * covariance[(g, reference)];
+                Some((label.to_string(), wire::InterSystemBias { bias: bg - clock.0, sigma: variance.max(0.0).sqrt() }))
+            })
+            .collect();
         let refinement = self.observer.second_stage().map(|second| wire::RefinementDiagnostics {
             engaged: refined.is_some(),
             nis: refined.as_ref().map(|r| r.nis).filter(|v| v.is_finite()),
@@ -138,17 +246,32 @@ impl<const D: usize, const N: usize> ClockBiasSession<D, N> {
             exclusions: second.exclusions(),
             riccati_position: fix.position.as_slice().to_vec(),
             riccati_clock_bias: fix.clock_bias_m,
+            riccati_clock_steps: first.clock_steps(),
+            static_probability: refined.as_ref().and_then(|r| r.static_probability),
         });
+        let (quality, applied) = match &refined {
+            Some(r) if !r.applied => (wire::Quality::Predicted, false),
+            Some(r) if r.coasting => (wire::Quality::Coasting, true),
+            Some(_) => (wire::Quality::Refined, true),
+            None => (wire::Quality::Riccati, true),
+        };
         let ids = |keep: bool| -> Vec<String> {
             fix.satellites.iter().enumerate().filter(|(i, _)| excluded(*i) != keep).map(|(_, s)| s.id.clone()).collect()
         };
         wire::Fix {
             t: fix.t_s,
             position: position.as_slice().to_vec(),
-            clock_bias,
+            clock_bias: clock.0,
             velocity_bias: None,
             clock_drift: refined.as_ref().map(|r| r.clock_drift_m_per_s),
+            velocity: match &refined {
+                Some(r) => Some(r.velocity.as_slice().to_vec()),
+                None => fix.velocity.map(|v| v.as_slice().to_vec()),
+            },
+            inter_system_biases,
             stage: if refined.is_some() { wire::Stage::Refined } else { wire::Stage::Riccati },
+            quality,
+            applied,
             covariance: refined
                 .as_ref()
                 .map(|r| (0..D).map(|i| (0..D).map(|j| r.position_covariance[(i, j)]).collect()).collect()),
@@ -158,10 +281,16 @@ impl<const D: usize, const N: usize> ClockBiasSession<D, N> {
                 .satellites
                 .iter()
                 .enumerate()
-                .map(|(i, s)| wire::Residual {
-                    id: s.id.clone(),
-                    innovation: s.innovation_m,
-                    residual: residual(i, s.residual_m),
+                .map(|(i, s)| {
+                    let r = residual(i, s.residual_m);
+                    let sigma = epoch.satellites[i].range_sigma_m.unwrap_or(self.range_sigma_m);
+                    wire::Residual {
+                        id: s.id.clone(),
+                        innovation: s.innovation_m,
+                        residual: r,
+                        standardised: Some(r / sigma).filter(|v| v.is_finite()),
+                        range_rate_residual: refined.as_ref().and_then(|f| f.range_rate_residuals_m_per_s[i]),
+                    }
                 })
                 .collect(),
             sigma,
@@ -176,6 +305,19 @@ impl<const D: usize, const N: usize> ClockBiasSession<D, N> {
             },
         }
     }
+}
+
+/// The conditioning of the first stage's `P` over the states in use (the clock groups not seen
+/// yet are left out: their placeholder would dominate the spectrum).
+fn conditioning_of_active<const N: usize>(
+    p: &crate::observer::linalg::Matrix<N>,
+    v: &crate::observer::linalg::Matrix<N>,
+    active: &[bool; N],
+) -> crate::observability::conditioning::Conditioning {
+    if active.iter().all(|a| *a) {
+        return conditioning(p, v);
+    }
+    crate::observability::conditioning::conditioning_masked(p, v, active)
 }
 
 /// C1, C2 and the observability Grammian of the clock-bias model, in coordinates normalised

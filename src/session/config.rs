@@ -6,7 +6,7 @@ use nalgebra::SVector;
 
 use crate::observability::UniquenessTolerance;
 use crate::observability::excitation::DEFAULT_WINDOW_S;
-use crate::observer::refine::RefineTuning;
+use crate::observer::refine::{ReceiverDynamics, RefineTuning};
 use crate::observer::{
     Form, InitialEstimate, MatrixSpec, ModelError, PaperTuning, Parameterisation, PhysicalTuning, TuningError,
 };
@@ -119,6 +119,13 @@ pub(crate) fn refinement(
         return Ok(None);
     }
     let mut t = RefineTuning::for_ranges(sigma, walk);
+    t.dynamics = match config.dynamics.unwrap_or_default() {
+        wire::Dynamics::Auto => ReceiverDynamics::Auto,
+        wire::Dynamics::Static => ReceiverDynamics::Static,
+        wire::Dynamics::Pedestrian => ReceiverDynamics::Pedestrian,
+        wire::Dynamics::Vehicle => ReceiverDynamics::Vehicle,
+        wire::Dynamics::Airborne => ReceiverDynamics::Airborne,
+    };
     t.clock_random_walk_m2_per_s = r.clock_random_walk_m2_per_s.unwrap_or(t.clock_random_walk_m2_per_s);
     t.drift_random_walk_m2_per_s3 = r.drift_random_walk_m2_per_s3.unwrap_or(t.drift_random_walk_m2_per_s3);
     t.initial_drift_sigma_m_per_s = r.initial_drift_sigma_m_per_s.unwrap_or(t.initial_drift_sigma_m_per_s);

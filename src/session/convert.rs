@@ -33,6 +33,10 @@ pub fn clock_epoch<const D: usize>(epoch: &wire::Epoch) -> Result<observer::Epoc
                 range_m: s.range.ok_or_else(|| {
                     FieldError::new(at("range"), "missing: the clock_bias model needs a range per satellite")
                 })?,
+                range_sigma_m: s.sigma,
+                range_rate_m_per_s: s.range_rate,
+                range_rate_sigma_m_per_s: s.range_rate_sigma,
+                clock: 0,
             })
         })
         .collect::<Result<Vec<_>, FieldError>>()?;
@@ -69,6 +73,10 @@ pub fn wire_epoch<const D: usize>(epoch: &observer::Epoch<D>, truth: Option<wire
         velocity: s.velocity.map(|v| v.as_slice().to_vec()),
         range: Some(s.range_m),
         direction: None,
+        sigma: s.range_sigma_m,
+        range_rate: s.range_rate_m_per_s,
+        range_rate_sigma: s.range_rate_sigma_m_per_s,
+        system: None,
     });
     wire::Epoch { t: epoch.t_s, velocity: list(epoch.velocity), satellites: satellites.collect(), truth }
 }
@@ -85,6 +93,10 @@ pub fn wire_source_epoch<const D: usize>(epoch: &SourceEpoch<D>, truth: Option<w
         velocity: None,
         range: s.range_m,
         direction: list(s.direction),
+        sigma: None,
+        range_rate: None,
+        range_rate_sigma: None,
+        system: None,
     });
     wire::Epoch { t: epoch.t_s, velocity: list(epoch.velocity), satellites: satellites.collect(), truth }
 }

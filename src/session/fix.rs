@@ -163,10 +163,19 @@ impl FixOutputs {
         epoch_count: u64,
         position: &SVector<f64, D>,
         satellites: &[SVector<f64, D>],
+        clocks: &[usize],
         clock_bias_m: f64,
     ) -> Option<wire::Uniqueness> {
         let due = self.uniqueness_every > 0 && epoch_count % u64::from(self.uniqueness_every) == 0;
-        due.then(|| uniqueness_to_wire(&observability::uniqueness(position, satellites, clock_bias_m, self.tolerance)))
+        due.then(|| {
+            uniqueness_to_wire(&observability::uniqueness_with_clocks(
+                position,
+                satellites,
+                clocks,
+                clock_bias_m,
+                self.tolerance,
+            ))
+        })
     }
 
     /// Attach the NMEA sentences (`output.nmea`) to a fix; `previous` gives RMC its speed.
@@ -180,14 +189,16 @@ impl FixOutputs {
     }
 }
 
-/// DOPs of a pseudorange geometry at `position` (`local`: the east-north-up rotation, for
-/// HDOP/VDOP).
+/// DOPs of a pseudorange geometry at `position` with the satellites' clocks (TDOP of clock
+/// `reference`; `local`: the east-north-up rotation, for HDOP/VDOP).
 pub(crate) fn dop<const D: usize>(
     position: &SVector<f64, D>,
     satellites: &[SVector<f64, D>],
+    clocks: &[usize],
+    reference: usize,
     local: Option<&SMatrix<f64, D, D>>,
 ) -> Option<wire::Dop> {
-    observability::dop(position, satellites, local).map(|d| wire::Dop {
+    observability::dop_with_clocks(position, satellites, Some(clocks), reference, local).map(|d| wire::Dop {
         gdop: d.gdop,
         pdop: d.pdop,
         tdop: d.tdop,
@@ -272,6 +283,8 @@ pub(crate) fn uniqueness_to_wire(r: &UniquenessReport) -> wire::Uniqueness {
         criteria_agree: r.criteria_agree(),
         tolerance: r.tolerance,
         satellites: r.satellites,
+        clock_groups: r.clock_groups,
+        unused_satellites: r.unused_satellites,
     }
 }
 

@@ -92,11 +92,19 @@ impl Clone for Box<dyn ModelSession> {
     }
 }
 
+/// Whether a clock-bias session has one receiver clock.
+fn single_clock(config: &SessionConfig) -> bool {
+    matches!(config.tuning, Some(wire::Tuning::Paper { .. })) || config.clock_groups == Some(wire::ClockGroups::Single)
+}
+
 /// The model of a session object: one line per (model, dimension), with the state size.
 pub(crate) fn build(config: &SessionConfig) -> Result<Box<dyn ModelSession>, FieldError> {
     match (config.model, config.dimension) {
-        (Model::ClockBias, 2) => clock_bias::build::<2, 4>(config),
-        (Model::ClockBias, 3) => clock_bias::build::<3, 5>(config),
+        // One clock (the paper's tuning, or `clock_groups: single`), or one per satellite system.
+        (Model::ClockBias, 2) if single_clock(config) => clock_bias::build::<2, 4, 6, 4>(config),
+        (Model::ClockBias, 2) => clock_bias::build::<2, 12, 10, 4>(config),
+        (Model::ClockBias, 3) if single_clock(config) => clock_bias::build::<3, 5, 8, 5>(config),
+        (Model::ClockBias, 3) => clock_bias::build::<3, 13, 12, 5>(config),
         (Model::Direction, 2) => position::build::<Direction, 2, 2>(config),
         (Model::Direction, 3) => position::build::<Direction, 3, 3>(config),
         (Model::DirectionVelocityBias, 2) => position::build::<DirectionVelocityBias, 2, 4>(config),

@@ -38,6 +38,12 @@ pub(crate) fn build<M: OutputModel<D, N>, const D: usize, const N: usize>(
     if config.refinement.as_ref().and_then(|r| r.enabled) == Some(true) {
         return Err(FieldError::new("refinement.enabled", "only the clock_bias model has a second stage"));
     }
+    if config.dynamics.is_some() {
+        return Err(FieldError::new("dynamics", "only the clock_bias model has a motion model (its second stage)"));
+    }
+    if config.clock_groups.is_some() {
+        return Err(FieldError::new("clock_groups", format!("the {name} model has no clock")));
+    }
     if config.initial.clock_bias.is_some() {
         return Err(FieldError::new("initial.clock_bias", format!("the {name} model has no clock bias")));
     }
@@ -94,7 +100,11 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionSession<M, D,
             clock_bias: 0.0,
             velocity_bias: M::ESTIMATES_VELOCITY_BIAS.then(|| fix.velocity_bias.as_slice().to_vec()),
             clock_drift: None,
+            velocity: None,
+            inter_system_biases: Default::default(),
             stage: wire::Stage::Riccati,
+            quality: wire::Quality::Riccati,
+            applied: true,
             covariance: None,
             satellites_used: fix.residuals.iter().map(|(id, _, _)| id.clone()).collect(),
             satellites_excluded: Vec::new(),
@@ -105,12 +115,15 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionSession<M, D,
                     id: id.clone(),
                     innovation: *innovation,
                     residual: *residual,
+                    standardised: None,
+                    range_rate_residual: None,
                 })
                 .collect(),
             sigma: wire::Sigma {
                 position: fix.position_sigma_m.as_slice().to_vec(),
                 clock_bias: 0.0,
                 clock_drift: None,
+                velocity: None,
             },
             geodetic: None,
             enu_error: None,

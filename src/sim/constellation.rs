@@ -20,13 +20,23 @@ pub const EARTH_ROTATION_RAD_PER_S: f64 = 7.292_115_146_7e-5;
 pub const GPS_ORBIT_RADIUS_M: f64 = 26_559_700.0;
 /// Inclination of the GPS orbital planes (degrees).
 pub const GPS_INCLINATION_DEG: f64 = 55.0;
+/// Nominal Galileo orbit radius (m) and inclination (degrees).
+pub const GALILEO_ORBIT_RADIUS_M: f64 = 29_599_801.0;
+/// See [`GALILEO_ORBIT_RADIUS_M`].
+pub const GALILEO_INCLINATION_DEG: f64 = 56.0;
+/// Nominal BeiDou MEO orbit radius (m) and inclination (degrees).
+pub const BEIDOU_MEO_ORBIT_RADIUS_M: f64 = 27_906_100.0;
+/// See [`BEIDOU_MEO_ORBIT_RADIUS_M`].
+pub const BEIDOU_MEO_INCLINATION_DEG: f64 = 55.0;
 /// A Walker delta constellation i: T/P/F of circular orbits.
 ///
 /// Plane j (0-based) has right ascension of the ascending node Ω_j = j·360°/P;
 /// satellite k in it starts at argument of latitude u = k·360°/S + j·F·360°/T
-/// (S = T/P satellites per plane). Satellite index = j·S + k, id `G{index+1:02}`.
+/// (S = T/P satellites per plane). Satellite index = j·S + k, id `{system}{index+1:02}`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct WalkerConstellation {
+    /// System letter of the ids (`G` unless [`Self::with_system`]).
+    system: char,
     planes: usize,
     sats_per_plane: usize,
     phasing: usize,
@@ -40,6 +50,26 @@ impl WalkerConstellation {
     /// 55°: 24/6/1 — the textbook nominal GPS constellation.
     pub fn gps_like() -> Self {
         Self::new(24, 6, 1, GPS_INCLINATION_DEG, GPS_ORBIT_RADIUS_M).expect("the nominal GPS parameters are valid")
+    }
+
+    /// Galileo's nominal Walker 56°: 24/3/1 at 29 599.8 km, ids `E01`…
+    pub fn galileo_like() -> Self {
+        Self::new(24, 3, 1, GALILEO_INCLINATION_DEG, GALILEO_ORBIT_RADIUS_M)
+            .expect("the nominal Galileo parameters are valid")
+            .with_system('E')
+    }
+
+    /// BeiDou's MEO Walker 55°: 24/3/1 at 27 906.1 km, ids `C01`…
+    pub fn beidou_like() -> Self {
+        Self::new(24, 3, 1, BEIDOU_MEO_INCLINATION_DEG, BEIDOU_MEO_ORBIT_RADIUS_M)
+            .expect("the nominal BeiDou parameters are valid")
+            .with_system('C')
+    }
+
+    /// The same constellation with ids of system `system`.
+    pub fn with_system(mut self, system: char) -> Self {
+        self.system = system;
+        self
     }
 
     /// A Walker delta constellation `inclination_deg: total/planes/phasing`.
@@ -76,6 +106,7 @@ impl WalkerConstellation {
             });
         }
         Ok(Self {
+            system: 'G',
             planes,
             sats_per_plane: total / planes,
             phasing,
@@ -98,7 +129,7 @@ impl WalkerConstellation {
 
     /// Identifier of satellite `sat_index`: `"G01"` for index 0.
     pub fn id(&self, sat_index: usize) -> String {
-        format!("G{:02}", sat_index + 1)
+        format!("{}{:02}", self.system, sat_index + 1)
     }
 
     /// Orbit radius (m).

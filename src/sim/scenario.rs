@@ -75,6 +75,8 @@ pub struct ScenarioConfig {
     /// Elevation mask (degrees) for GNSS scenarios; ignored by near-field ones,
     /// where every anchor is always in view.
     pub elevation_mask_deg: f64,
+    /// σ of the simulated pseudorange rates (m/s); `None`: the epochs carry no range rates.
+    pub range_rate_sigma_m_per_s: Option<f64>,
 }
 
 /// Upper limit on the number of epochs of one run: a guard against a typo
@@ -105,6 +107,11 @@ impl ScenarioConfig {
         if !self.clock_drift_m_per_s.is_finite() {
             return invalid("clock_drift_m_per_s", self.clock_drift_m_per_s, "must be finite");
         }
+        if let Some(sigma) = self.range_rate_sigma_m_per_s {
+            if !(sigma.is_finite() && sigma >= 0.0) {
+                return invalid("range_rate_sigma_m_per_s", sigma, "must be finite and non-negative");
+            }
+        }
         if !(-90.0..=90.0).contains(&self.elevation_mask_deg) {
             return invalid("elevation_mask_deg", self.elevation_mask_deg, "must be in [-90, 90]");
         }
@@ -131,6 +138,12 @@ pub enum Scenario {
     GpsStatic,
     /// Receiver driving a 400 m-radius circle at 20 m/s about the same site.
     GpsMoving,
+    /// A car on a street route at up to 20 m/s, accelerating and turning at up to 2 m/s², with
+    /// no velocity sensor: the epochs carry no velocity, and range rates (Doppler).
+    GpsVehicle,
+    /// A static receiver seeing GPS, Galileo and BeiDou, each system's ranges with its own
+    /// inter-system bias ([`GNSS_MULTI_INTER_SYSTEM_BIASES_M`]).
+    GpsMultiConstellation,
     /// Static receiver over an hour at 0.1 Hz: satellites rise and set.
     GpsRisingSetting,
     /// Eight anchors in a 10 × 8 × 3 m room, body at rest.
@@ -152,9 +165,11 @@ pub enum Scenario {
 }
 
 /// Names in the order of [`Scenario::ALL`] (a test holds the two together).
-const NAMES: [&str; 11] = [
+const NAMES: [&str; 13] = [
     "gps-static",
     "gps-moving",
+    "gps-vehicle",
+    "gnss-multi",
     "gps-rising-setting",
     "room-static",
     "room-moving",
@@ -176,6 +191,11 @@ pub const GNSS_SITE_HEIGHT_M: f64 = 200.0;
 pub const GNSS_DRIVE_RADIUS_M: f64 = 400.0;
 /// gps-moving: constant speed along the circle (m/s).
 pub const GNSS_DRIVE_SPEED_M_PER_S: f64 = 20.0;
+/// gps-vehicle: σ of its simulated pseudorange rates (m/s), a good receiver's Doppler.
+pub const GNSS_VEHICLE_RANGE_RATE_SIGMA_M_PER_S: f64 = 0.05;
+/// gnss-multi: the inter-system biases of its ranges (m), by system letter (GPS is the
+/// reference).
+pub const GNSS_MULTI_INTER_SYSTEM_BIASES_M: [(char, f64); 2] = [('E', -15.0), ('C', 40.0)];
 /// Constellation time (s) at which gps-rising-setting starts. Chosen by scanning
 /// one-hour windows in steps of 900 s from t = 0 at the default site and mask:
 /// this one sees 3 satellites rise and 2 set, and never fewer than 6 in view
@@ -191,9 +211,11 @@ pub const ROOM_TRAJECTORY_RATE_RAD_PER_S: f64 = 0.5;
 
 impl Scenario {
     /// Every scenario, in a fixed order.
-    pub const ALL: [Scenario; 11] = [
+    pub const ALL: [Scenario; 13] = [
         Scenario::GpsStatic,
         Scenario::GpsMoving,
+        Scenario::GpsVehicle,
+        Scenario::GpsMultiConstellation,
         Scenario::GpsRisingSetting,
         Scenario::RoomStatic,
         Scenario::RoomMoving,
@@ -230,7 +252,14 @@ impl Scenario {
 
     /// Whether the sources are a GNSS constellation (ECEF frame, elevation mask).
     pub fn is_gnss(self) -> bool {
-        matches!(self, Scenario::GpsStatic | Scenario::GpsMoving | Scenario::GpsRisingSetting)
+        matches!(
+            self,
+            Scenario::GpsStatic
+                | Scenario::GpsMoving
+                | Scenario::GpsRisingSetting
+                | Scenario::GpsVehicle
+                | Scenario::GpsMultiConstellation
+        )
     }
 
     /// The scenario's default configuration.
@@ -247,6 +276,7 @@ impl Scenario {
             clock_bias_m: 3.0,
             clock_drift_m_per_s: 0.0,
             elevation_mask_deg: DEFAULT_ELEVATION_MASK_DEG,
+            range_rate_sigma_m_per_s: None,
         };
         let gnss = ScenarioConfig {
             duration_s: 600.0,
@@ -256,7 +286,12 @@ impl Scenario {
             ..near_field.clone()
         };
         match self {
-            Scenario::GpsStatic | Scenario::GpsMoving => gnss,
+            Scenario::GpsStatic | Scenario::GpsMoving | Scenario::GpsMultiConstellation => gnss,
+            Scenario::GpsVehicle => ScenarioConfig {
+                range_rate_sigma_m_per_s: Some(GNSS_VEHICLE_RANGE_RATE_SIGMA_M_PER_S),
+                clock_drift_m_per_s: 0.5,
+                ..gnss
+            },
             Scenario::GpsRisingSetting => ScenarioConfig { duration_s: 3600.0, rate_hz: 0.1, ..gnss },
             _ => near_field,
         }
@@ -267,6 +302,12 @@ impl Scenario {
         match self {
             Scenario::GpsStatic => "static receiver at 45N 7E, 200 m; GPS-like 24/6/1 Walker constellation",
             Scenario::GpsMoving => "receiver driving a 400 m circle at 20 m/s; GPS-like constellation",
+            Scenario::GpsVehicle => {
+                "car on a street route, 0-20 m/s, turns and accelerations up to 2 m/s^2; no velocity, Doppler"
+            }
+            Scenario::GpsMultiConstellation => {
+                "static receiver, GPS + Galileo + BeiDou, each system with its own inter-system bias"
+            }
             Scenario::GpsRisingSetting => "static receiver for an hour at 0.1 Hz; satellites rise and set",
             Scenario::RoomStatic => "8 anchors in a 10 x 8 x 3 m room; static body",
             Scenario::RoomMoving => "8 anchors in a 10 x 8 x 3 m room; body on a non-planar closed curve",
@@ -318,6 +359,12 @@ pub struct Simulation<const D: usize> {
     previous: Option<(f64, SVector<f64, D>)>,
     /// Sources seen at the previous epoch: a capacity hint only.
     last_source_count: usize,
+    /// σ of the simulated range rates, if any.
+    range_rate_sigma_m_per_s: Option<f64>,
+    /// Whether the epochs carry the body's mean velocity (a velocity sensor).
+    report_velocity: bool,
+    /// Bias added to the ranges of each system (by the id's first letter).
+    inter_system_biases_m: &'static [(char, f64)],
 }
 
 impl<const D: usize> fmt::Debug for Simulation<D> {
@@ -350,7 +397,22 @@ impl<const D: usize> Simulation<D> {
             epoch_count: cfg.epoch_count(),
             previous: None,
             last_source_count: 0,
+            range_rate_sigma_m_per_s: cfg.range_rate_sigma_m_per_s,
+            report_velocity: true,
+            inter_system_biases_m: &[],
         })
+    }
+
+    /// Epochs without the body's velocity (no velocity sensor).
+    fn without_velocity(mut self) -> Self {
+        self.report_velocity = false;
+        self
+    }
+
+    /// Ranges of each system biased by its inter-system bias.
+    fn with_inter_system_biases(mut self, biases: &'static [(char, f64)]) -> Self {
+        self.inter_system_biases_m = biases;
+        self
     }
 }
 
@@ -366,7 +428,7 @@ impl<const D: usize> Iterator for Simulation<D> {
         self.next_index += 1;
 
         let (position, velocity) = self.trajectory.state(t_s);
-        let epoch_velocity = if self.trajectory.is_static() {
+        let epoch_velocity = if self.trajectory.is_static() || !self.report_velocity {
             None
         } else {
             Some(match self.previous {
@@ -382,7 +444,20 @@ impl<const D: usize> Iterator for Simulation<D> {
         self.last_source_count = satellites.len();
         for satellite in &mut satellites {
             // observe() left the geometric range in range_m.
-            satellite.range_m += clock_bias_m + self.range_sigma_m * self.noise.gaussian();
+            let system = satellite.id.chars().next();
+            let isb = self.inter_system_biases_m.iter().find(|(c, _)| Some(*c) == system).map_or(0.0, |(_, b)| *b);
+            satellite.range_m += clock_bias_m + isb + self.range_sigma_m * self.noise.gaussian();
+        }
+        if let Some(sigma) = self.range_rate_sigma_m_per_s {
+            for satellite in &mut satellites {
+                // ẏ = uᵀ(v − ż) + ḃ, u the unit line of sight from the source to the body.
+                let los = position - satellite.position;
+                let distance = los.norm();
+                let relative = velocity - satellite.velocity.unwrap_or_else(SVector::zeros);
+                let along = if distance > 0.0 { los.dot(&relative) / distance } else { 0.0 };
+                satellite.range_rate_m_per_s = Some(along + self.clock_drift_m_per_s + sigma * self.noise.gaussian());
+                satellite.range_rate_sigma_m_per_s = Some(sigma.max(1e-6));
+            }
         }
 
         Some(SimEpoch {
@@ -411,7 +486,11 @@ pub fn simulate_3d(name: &str, cfg: &ScenarioConfig) -> Result<Simulation<3>, Si
     let anchors = |positions: Vec<Vector3<f64>>| -> Box<dyn Sources<3>> { Box::new(Anchors::new(positions)) };
     let at_rest = |x: Vector3<f64>| -> Box<dyn Trajectory<3>> { Box::new(Stationary(x)) };
     let gnss = |start_s| -> Box<dyn Sources<3>> {
-        Box::new(Gnss { constellation: WalkerConstellation::gps_like(), mask_deg: cfg.elevation_mask_deg, start_s })
+        Box::new(Gnss {
+            constellations: vec![WalkerConstellation::gps_like()],
+            mask_deg: cfg.elevation_mask_deg,
+            start_s,
+        })
     };
     let site_geodetic =
         Geodetic { latitude_deg: GNSS_SITE_LAT_DEG, longitude_deg: GNSS_SITE_LON_DEG, height_m: GNSS_SITE_HEIGHT_M };
@@ -428,6 +507,23 @@ pub fn simulate_3d(name: &str, cfg: &ScenarioConfig) -> Result<Simulation<3>, Si
                 rate_rad_per_s: GNSS_DRIVE_SPEED_M_PER_S / GNSS_DRIVE_RADIUS_M,
             }),
         ),
+        Scenario::GpsVehicle => {
+            let route = Route::street(LocalHorizon::from_geodetic(&site_geodetic));
+            return Ok(Simulation::new(cfg, gnss(0.0), Box::new(route), noise)?.without_velocity());
+        }
+        Scenario::GpsMultiConstellation => {
+            let sources = Box::new(Gnss {
+                constellations: vec![
+                    WalkerConstellation::gps_like(),
+                    WalkerConstellation::galileo_like(),
+                    WalkerConstellation::beidou_like(),
+                ],
+                mask_deg: cfg.elevation_mask_deg,
+                start_s: 0.0,
+            });
+            return Ok(Simulation::new(cfg, sources, at_rest(site()), noise)?
+                .with_inter_system_biases(&GNSS_MULTI_INTER_SYSTEM_BIASES_M));
+        }
         Scenario::RoomStatic => (anchors(layouts::room_anchors_3d()), at_rest(room_body)),
         Scenario::RoomMoving => (
             anchors(layouts::room_anchors_3d()),
@@ -537,19 +633,19 @@ impl<const D: usize> Anchors<D> {
 
 impl<const D: usize> Sources<D> for Anchors<D> {
     fn observe(&self, _t_s: f64, body: &SVector<f64, D>, out: &mut Vec<Satellite<D>>) {
-        out.extend(self.ids.iter().zip(&self.positions).map(|(id, z)| Satellite {
-            id: id.clone(),
-            position: *z,
-            velocity: Some(SVector::zeros()),
-            range_m: (body - z).norm(),
-        }));
+        out.extend(
+            self.ids
+                .iter()
+                .zip(&self.positions)
+                .map(|(id, z)| Satellite::new(id.clone(), *z, Some(SVector::zeros()), (body - z).norm())),
+        );
     }
 }
 
-/// The GPS-like constellation seen above the elevation mask, from the local
-/// horizon (ellipsoidal normal) of the body's current position.
+/// The constellations seen above the elevation mask, from the local horizon
+/// (ellipsoidal normal) of the body's current position.
 struct Gnss {
-    constellation: WalkerConstellation,
+    constellations: Vec<WalkerConstellation>,
     mask_deg: f64,
     /// Constellation time at session time 0 (s).
     start_s: f64,
@@ -558,9 +654,13 @@ struct Gnss {
 impl Sources<3> for Gnss {
     fn observe(&self, t_s: f64, body: &Vector3<f64>, out: &mut Vec<Satellite<3>>) {
         let horizon = LocalHorizon::at(body);
-        out.extend(self.constellation.visible(&horizon, self.start_s + t_s, self.mask_deg).map(|(i, z, v)| {
-            Satellite { id: self.constellation.id(i), position: z, velocity: Some(v), range_m: (body - z).norm() }
-        }));
+        for constellation in &self.constellations {
+            out.extend(
+                constellation
+                    .visible(&horizon, self.start_s + t_s, self.mask_deg)
+                    .map(|(i, z, v)| Satellite::new(constellation.id(i), z, Some(v), (body - z).norm())),
+            );
+        }
     }
 }
 
@@ -622,6 +722,116 @@ impl Trajectory<3> for SurfaceCircle {
         let (s, c) = (self.rate_rad_per_s * t_s).sin_cos();
         let enu_m = Vector3::new(self.radius_m * c, self.radius_m * s, 0.0);
         let enu_velocity = self.radius_m * self.rate_rad_per_s * Vector3::new(-s, c, 0.0);
+        (self.center.enu_to_ecef(&enu_m), self.center.ecef_to_enu().transpose() * enu_velocity)
+    }
+}
+
+/// One piece of a [`Route`]: straight with a constant along-track acceleration, or a turn at
+/// constant speed and rate.
+#[derive(Clone, Copy, Debug)]
+struct Leg {
+    duration_s: f64,
+    acceleration_m_per_s2: f64,
+    turn_rate_rad_per_s: f64,
+}
+
+/// A car's drive in the local horizontal plane of a site: legs of straight acceleration and
+/// constant-speed turns, each exact in closed form, repeated; position and velocity continuous.
+struct Route {
+    center: LocalHorizon,
+    legs: Vec<Leg>,
+    /// At the start of each leg: time, east-north position, heading (rad from east), speed.
+    starts: Vec<(f64, nalgebra::Vector2<f64>, f64, f64)>,
+    lap_s: f64,
+    /// Position and heading at the end of a lap (the next lap starts there).
+    lap_shift: (nalgebra::Vector2<f64>, f64),
+}
+
+impl Route {
+    /// A street drive: from rest, accelerate at 2 m/s² to 20 m/s, cruise, turn left at
+    /// 2 m/s² lateral, brake to 10 m/s, turn right hard, accelerate, cruise, brake to a stop,
+    /// wait — about 2 minutes a lap, every acceleration ≤ 2 m/s².
+    fn street(center: LocalHorizon) -> Self {
+        let straight =
+            |duration_s, acceleration_m_per_s2| Leg { duration_s, acceleration_m_per_s2, turn_rate_rad_per_s: 0.0 };
+        // A turn of `angle` at speed v with lateral acceleration 2 m/s²: rate 2/v.
+        let turn = |angle: f64, v: f64| {
+            let rate = 2.0 / v;
+            Leg {
+                duration_s: angle.abs() / rate,
+                acceleration_m_per_s2: 0.0,
+                turn_rate_rad_per_s: rate * angle.signum(),
+            }
+        };
+        use std::f64::consts::FRAC_PI_2;
+        let legs = vec![
+            straight(5.0, 0.0),
+            straight(10.0, 2.0),
+            straight(15.0, 0.0),
+            turn(FRAC_PI_2, 20.0),
+            straight(10.0, 0.0),
+            straight(5.0, -2.0),
+            turn(-std::f64::consts::PI, 10.0),
+            straight(5.0, 2.0),
+            straight(20.0, 0.0),
+            turn(FRAC_PI_2, 20.0),
+            straight(10.0, -2.0),
+            straight(5.0, 0.0),
+        ];
+        let mut starts = Vec::with_capacity(legs.len());
+        let (mut t, mut p, mut heading, mut speed) = (0.0, nalgebra::Vector2::zeros(), 0.0, 0.0);
+        for leg in &legs {
+            starts.push((t, p, heading, speed));
+            let (q, h, v) = Self::advance(leg, p, heading, speed, leg.duration_s);
+            (t, p, heading, speed) = (t + leg.duration_s, q, h, v);
+        }
+        Self { center, legs, starts, lap_s: t, lap_shift: (p, heading) }
+    }
+
+    /// Position, heading and speed `tau` seconds into `leg` from (p, heading, speed).
+    fn advance(
+        leg: &Leg,
+        p: nalgebra::Vector2<f64>,
+        heading: f64,
+        speed: f64,
+        tau: f64,
+    ) -> (nalgebra::Vector2<f64>, f64, f64) {
+        let direction = |h: f64| nalgebra::Vector2::new(h.cos(), h.sin());
+        if leg.turn_rate_rad_per_s == 0.0 {
+            let distance = speed * tau + 0.5 * leg.acceleration_m_per_s2 * tau * tau;
+            (p + direction(heading) * distance, heading, speed + leg.acceleration_m_per_s2 * tau)
+        } else {
+            // Constant speed on a circle of radius v/ω.
+            let w = leg.turn_rate_rad_per_s;
+            let h = heading + w * tau;
+            let offset = nalgebra::Vector2::new(h.sin() - heading.sin(), heading.cos() - h.cos()) * (speed / w);
+            (p + offset, h, speed)
+        }
+    }
+
+    /// East-north position and velocity at `t_s`.
+    fn local(&self, t_s: f64) -> (nalgebra::Vector2<f64>, nalgebra::Vector2<f64>) {
+        let laps = (t_s / self.lap_s).floor();
+        let tau_lap = t_s - laps * self.lap_s;
+        let k = self.starts.iter().rposition(|s| s.0 <= tau_lap).unwrap_or(0);
+        let (t0, p0, h0, v0) = self.starts[k];
+        let (p, h, v) = Self::advance(&self.legs[k], p0, h0, v0, tau_lap - t0);
+        // Each lap starts where the last ended, turned by its net heading change.
+        let (mut shift, mut turn) = (nalgebra::Vector2::zeros(), 0.0);
+        for _ in 0..laps as usize {
+            shift += nalgebra::Rotation2::new(turn) * self.lap_shift.0;
+            turn += self.lap_shift.1;
+        }
+        let rotation = nalgebra::Rotation2::new(turn);
+        (shift + rotation * p, rotation * nalgebra::Vector2::new(h.cos(), h.sin()) * v)
+    }
+}
+
+impl Trajectory<3> for Route {
+    fn state(&self, t_s: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let (p, v) = self.local(t_s);
+        let enu_m = Vector3::new(p.x, p.y, 0.0);
+        let enu_velocity = Vector3::new(v.x, v.y, 0.0);
         (self.center.enu_to_ecef(&enu_m), self.center.ecef_to_enu().transpose() * enu_velocity)
     }
 }

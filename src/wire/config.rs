@@ -192,6 +192,38 @@ pub struct Output {
     pub nmea: Option<bool>,
 }
 
+/// How the receiver may move (`"dynamics"`): the second stage's motion model.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Dynamics {
+    /// Static and moving at once (an interacting multiple model): the default.
+    #[default]
+    Auto,
+    /// It does not move.
+    Static,
+    /// Walking (white acceleration 0.5 m²/s³).
+    Pedestrian,
+    /// Cars, trains, ships (4 m²/s³).
+    Vehicle,
+    /// Aircraft (25 m²/s³).
+    Airborne,
+}
+
+/// Which receiver clocks the ranges are biased by (`"clock_groups"`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ClockGroups {
+    /// One clock per satellite system when the ids (or `system` fields) are GNSS ones, one
+    /// clock otherwise: the default.
+    #[default]
+    Auto,
+    /// One clock for every range.
+    Single,
+    /// One clock per satellite system (GPS with QZSS and SBAS; GLONASS; Galileo; BeiDou;
+    /// NavIC); a source with no system shares the first clock.
+    BySystem,
+}
+
 /// A session: which observer, on which data, tuned how.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -218,4 +250,10 @@ pub struct SessionConfig {
     /// What fixes carry besides the estimate: error to a reference point, NMEA sentences.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub output: Option<Output>,
+    /// How the receiver may move (default `auto`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dynamics: Option<Dynamics>,
+    /// Which receiver clocks the ranges are biased by (default `auto`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock_groups: Option<ClockGroups>,
 }

@@ -22,6 +22,23 @@ pub struct Satellite {
     /// Unit vector from the source to the body, for the direction models (required by them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub direction: Option<Vec<f64>>,
+    /// 1-σ of `range` (m); absent: the session's `range_sigma_m`. Residuals are standardised
+    /// with it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma: Option<f64>,
+    /// Pseudorange rate (m/s) as receivers report it (Doppler): `d/dt` of `range`, the receiver
+    /// clock drift included. Used with the source's `velocity` (absent: a fixed source in a
+    /// local frame; in an Earth-fixed frame the rate is then ignored).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range_rate: Option<f64>,
+    /// 1-σ of `range_rate` (m/s); absent: 0.1 m/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range_rate_sigma: Option<f64>,
+    /// Satellite system letter (`G` GPS, `R` GLONASS, `E` Galileo, `C` BeiDou, `J` QZSS,
+    /// `I` NavIC, `S` SBAS): which receiver clock the range is biased by. Absent: the id's first
+    /// letter when the id is a GNSS one (`G05`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub system: Option<String>,
 }
 
 /// Truth attached to simulated epochs (ignored by the observer; used by tests and tools).

@@ -25,6 +25,21 @@ pub struct Uniqueness {
     pub tolerance: f64,
     /// Number of satellites.
     pub satellites: usize,
+    /// Receiver clocks (satellite systems) the test used: those seen by two satellites or more.
+    #[serde(default = "one_clock")]
+    pub clock_groups: usize,
+    /// Satellites whose system no other satellite shares: their range fixes only their own
+    /// clock and says nothing about the position.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub unused_satellites: usize,
+}
+
+fn one_clock() -> usize {
+    1
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// Dilutions of precision.
@@ -126,6 +141,12 @@ pub struct RefinementDiagnostics {
     pub riccati_position: Vec<f64>,
     /// The first stage's clock bias (m).
     pub riccati_clock_bias: f64,
+    /// Receiver clock steps the first stage took out so far.
+    #[serde(default)]
+    pub riccati_clock_steps: u64,
+    /// Probability of the static mode (`dynamics: auto`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub static_probability: Option<f64>,
 }
 
 /// Which stage produced a fix.
@@ -148,6 +169,12 @@ pub struct Residual {
     pub innovation: f64,
     /// ȳ − (|x̂ − z| + b̂) after (m).
     pub residual: f64,
+    /// `residual` over the range's σ (the satellite's `sigma`, or the session's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub standardised: Option<f64>,
+    /// Post-fit range-rate residual (m/s), for a satellite that carries a `range_rate`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range_rate_residual: Option<f64>,
 }
 
 /// 1-σ figures read off P.
@@ -160,6 +187,33 @@ pub struct Sigma {
     /// Clock drift (m/s; second stage only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub clock_drift: Option<f64>,
+    /// Velocity per axis (m/s; second stage only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity: Option<Vec<f64>>,
+}
+
+/// How much a fix can be trusted, in one word.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Quality {
+    /// The second stage applied the epoch, with enough pseudoranges for a snapshot.
+    Refined,
+    /// The second stage applied the epoch with fewer pseudoranges than unknowns: the position
+    /// leans on the motion model (σ says how much).
+    Coasting,
+    /// The epoch was not applied (a strike): the fix is the prediction, its σ grown.
+    Predicted,
+    /// The Riccati observer's fix (the second stage not engaged, or off).
+    Riccati,
+}
+
+/// An inter-system bias: a system's clock against the reference system's.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InterSystemBias {
+    /// `b_system − b_reference` (m).
+    pub bias: f64,
+    /// 1-σ (m).
+    pub sigma: f64,
 }
 
 /// Geodetic position (Earth-fixed frame only).
@@ -210,8 +264,19 @@ pub struct Fix {
     /// Clock drift (m/s), when the second stage produced the fix.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub clock_drift: Option<f64>,
+    /// Velocity (m/s), when the second stage produced the fix.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity: Option<Vec<f64>>,
+    /// Inter-system biases against the reference system (the one `clock_bias` is of: GPS when
+    /// present), by system letter, when ranges of several systems were seen.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub inter_system_biases: std::collections::BTreeMap<String, InterSystemBias>,
     /// Which stage produced the fix.
     pub stage: Stage,
+    /// How much it can be trusted.
+    pub quality: Quality,
+    /// Whether the epoch's measurements were applied (false: the fix is a prediction).
+    pub applied: bool,
     /// Position covariance (m², rows), when the second stage produced the fix.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub covariance: Option<Vec<Vec<f64>>>,

@@ -1437,10 +1437,13 @@ mod spec {
         // Every documented field of the replies was produced by some reply, but for these,
         // which need situations this test does not create.
         let rare: BTreeSet<String> = [
-            "Satellite.velocity",      // echoed configs carry no epochs
-            "Fix.satellites_excluded", // needs a faulty satellite (tests/integration/refinement.rs)
-            "Diagnostics.excitation",  // paper models and windows (tests/integration/paper_models.rs)
-            "Fix.velocity_bias",       // *_velocity_bias models (tests/integration/paper_models.rs)
+            "Satellite.velocity",           // echoed configs carry no epochs
+            "Fix.satellites_excluded",      // needs a faulty satellite (tests/integration/refinement.rs)
+            "Diagnostics.excitation",       // paper models and windows (tests/integration/paper_models.rs)
+            "Fix.velocity_bias",            // *_velocity_bias models (tests/integration/paper_models.rs)
+            "Fix.inter_system_biases",      // several systems (tests/integration/motion.rs)
+            "Residual.range_rate_residual", // Doppler (tests/integration/motion.rs)
+            "Uniqueness.unused_satellites", // a system seen by one satellite (tests/integration/motion.rs)
         ]
         .iter()
         .map(|s| s.to_string())

@@ -17,13 +17,13 @@ pub fn static_tuning(range_sigma_m: f64) -> PhysicalTuning {
 }
 
 /// The default estimator (`refine`) or the pure paper observer with `tuning`.
-pub fn estimator(start: InitialEstimate<3>, tuning: PhysicalTuning, refine: bool) -> SupervisedClockBias<3, 5> {
+pub fn estimator(start: InitialEstimate<3>, tuning: PhysicalTuning, refine: bool) -> SupervisedClockBias<3, 5, 8> {
     let second = refine.then(|| RefineTuning::for_ranges(tuning.range_sigma_m, tuning.position_random_walk_m2_per_s));
     SupervisedClockBias::new(start, Parameterisation::Physical(tuning), second).unwrap()
 }
 
 /// Output position error at every epoch of a run.
-pub fn errors(run: &[SimEpoch<3>], mut estimator: SupervisedClockBias<3, 5>) -> Vec<f64> {
+pub fn errors(run: &[SimEpoch<3>], mut estimator: SupervisedClockBias<3, 5, 8>) -> Vec<f64> {
     run.iter()
         .map(|e| {
             let (fix, refined) = estimator.process(&e.epoch).unwrap();

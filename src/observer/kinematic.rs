@@ -1,0 +1,395 @@
+//! The second stage's filter math: a Kalman filter on the original pseudorange model with the
+//! receiver's motion, its clocks and their drift as states, iterated at each epoch (IEKF).
+//!
+//! # State
+//! `Z = [x − o, v, d, b₀ … b_{G−1}]` (size `M = 2D + 1 + G`): position about a working origin
+//! `o`, velocity, the receiver clock drift `d = ḃ` (one oscillator drives every clock), and one
+//! clock bias per clock group (satellite system). An inter-system bias is `b_g − b_ref`. A group
+//! not seen yet has its row and column of `P` at zero and is opened from a seen one
+//! ([`open_group`]).
+//!
+//! # Motion (one per mode of [`super::refine`]'s interacting multiple model)
+//! * [`Motion::Static`]: `v ≡ 0` (its rows of `Φ` and `P` are zero), `x` a random walk of
+//!   `q_x` m²/s per axis;
+//! * [`Motion::ConstantVelocity`]: `ẋ = v`, `v̇ = w`, `w` white acceleration of power spectral
+//!   density `q_a` (m²/s³) per axis — discretised exactly: `Q_xx = q_a Δt³/3`,
+//!   `Q_xv = q_a Δt²/2`, `Q_vv = q_a Δt`;
+//! * an epoch's measured velocity `u` (a velocity sensor) overrides both: `x += u Δt`, `v = u`.
+//!
+//! Clocks: `b_g += d Δt` for every group, with the common white-frequency noise `q_b` (all groups
+//! alike), random-walk frequency noise `q_d` on `d`, and an independent random walk `q_isb` on
+//! each group (the inter-system biases wander slowly).
+//!
+//! # Measurements
+//! Pseudorange `ȳᵢ = |x − zᵢ| + b_{g(i)}` (row `[uᵢᵀ, 0, 0, 1 at g(i)]`, `uᵢ = (x − zᵢ)/|x − zᵢ|`),
+//! and, when the satellite carries it and its velocity is known, the pseudorange rate
+//! `ẏᵢ = uᵢᵀ(v − żᵢ) + d` (row `[(I − uᵢuᵢᵀ)(v − żᵢ)ᵀ/|x − zᵢ|, uᵢᵀ, 1, 0]`), each weighted by its
+//! own σ. The update is Gauss–Newton iterated from the prediction, in information form on the
+//! engine of [`super::engine`] (which takes a singular `P`, as the static mode's is).
+
+use nalgebra::SVector;
+
+use super::engine::{EngineError, Information, RiccatiEngine};
+use super::epoch::{Epoch, MAX_CLOCK_GROUPS, Satellite};
+use super::linalg::{Matrix, Vector, psd_factor, symmetrize};
+
+/// Gauss–Newton iterations of the measurement update at most.
+const MAX_ITERATIONS: usize = 8;
+/// Iteration stops when the state moves less than this (m, m/s).
+const ITERATION_TOLERANCE: f64 = 1e-7;
+
+/// How the receiver moves between epochs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Motion {
+    /// Not at all: `v ≡ 0`, position random walk `q_x` (m²/s per axis).
+    Static {
+        /// `q_x` (m²/s).
+        position_random_walk_m2_per_s: f64,
+    },
+    /// Constant velocity driven by white acceleration.
+    ConstantVelocity {
+        /// Power spectral density `q_a` of the acceleration per axis (m²/s³).
+        acceleration_psd_m2_per_s3: f64,
+    },
+}
+
+/// The clocks' process noise.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClockNoise {
+    /// White frequency noise `q_b` (m²/s), common to every group.
+    pub clock_random_walk_m2_per_s: f64,
+    /// Random-walk frequency noise `q_d` (m²/s³).
+    pub drift_random_walk_m2_per_s3: f64,
+    /// Independent random walk of each group's bias `q_isb` (m²/s).
+    pub inter_system_random_walk_m2_per_s: f64,
+}
+
+/// Indices of `Z` for dimension `D` and `M` states.
+#[derive(Clone, Copy, Debug)]
+pub struct Layout<const D: usize, const M: usize>;
+
+impl<const D: usize, const M: usize> Layout<D, M> {
+    const CHECK: () = assert!(M > 2 * D + 1 && M - 2 * D - 1 <= MAX_CLOCK_GROUPS, "M = 2D + 1 + G, 1 ≤ G ≤ 5");
+    /// Clock groups the state has room for.
+    pub const GROUPS: usize = M - 2 * D - 1;
+    /// Index of the drift.
+    pub const DRIFT: usize = 2 * D;
+
+    /// Index of velocity component `j`.
+    pub const fn velocity(j: usize) -> usize {
+        D + j
+    }
+
+    /// Index of group `g`'s clock bias.
+    pub const fn bias(g: usize) -> usize {
+        2 * D + 1 + g
+    }
+}
+
+/// Which clock groups the state has opened.
+pub type Groups = [bool; MAX_CLOCK_GROUPS];
+
+/// Defaults for a measurement without its own σ.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Noise {
+    /// σ of a pseudorange (m).
+    pub range_sigma_m: f64,
+    /// σ of a pseudorange rate (m/s).
+    pub range_rate_sigma_m_per_s: f64,
+}
+
+impl Noise {
+    /// σ of satellite `s`'s pseudorange.
+    pub fn range_sigma<const D: usize>(&self, s: &Satellite<D>) -> f64 {
+        s.range_sigma_m.unwrap_or(self.range_sigma_m)
+    }
+
+    /// σ of satellite `s`'s range rate.
+    pub fn range_rate_sigma<const D: usize>(&self, s: &Satellite<D>) -> f64 {
+        s.range_rate_sigma_m_per_s.unwrap_or(self.range_rate_sigma_m_per_s)
+    }
+}
+
+/// Whether satellite `s` gives a usable range rate (measured, and the satellite's velocity known).
+pub fn has_range_rate<const D: usize>(s: &Satellite<D>) -> bool {
+    s.range_rate_m_per_s.is_some() && s.velocity.is_some()
+}
+
+/// Propagate over `dt_s` with `motion` (or the measured velocity `u`, which overrides it) and the
+/// clock noise, on the groups opened.
+pub fn predict<const D: usize, const M: usize>(
+    engine: &mut RiccatiEngine<M>,
+    dt_s: f64,
+    motion: Motion,
+    measured_velocity: Option<&SVector<f64, D>>,
+    clocks: &ClockNoise,
+    groups: &Groups,
+) -> Result<(), EngineError> {
+    let () = Layout::<D, M>::CHECK;
+    let mut phi = Matrix::<M>::identity();
+    let mut offset = Vector::<M>::zeros();
+    let mut q = Matrix::<M>::zeros();
+    let dt = dt_s;
+    match (measured_velocity, motion) {
+        (Some(u), _) => {
+            for j in 0..D {
+                let v = Layout::<D, M>::velocity(j);
+                phi[(v, v)] = 0.0;
+                offset[j] = u[j] * dt;
+                offset[v] = u[j];
+            }
+            let qx = match motion {
+                Motion::Static { position_random_walk_m2_per_s } => position_random_walk_m2_per_s,
+                Motion::ConstantVelocity { .. } => 0.0,
+            };
+            for j in 0..D {
+                q[(j, j)] = qx * dt;
+            }
+        }
+        (None, Motion::Static { position_random_walk_m2_per_s }) => {
+            for j in 0..D {
+                let v = Layout::<D, M>::velocity(j);
+                phi[(v, v)] = 0.0;
+                q[(j, j)] = position_random_walk_m2_per_s * dt;
+            }
+        }
+        (None, Motion::ConstantVelocity { acceleration_psd_m2_per_s3: qa }) => {
+            for j in 0..D {
+                let v = Layout::<D, M>::velocity(j);
+                phi[(j, v)] = dt;
+                q[(j, j)] = qa * dt.powi(3) / 3.0;
+                q[(j, v)] = qa * dt * dt / 2.0;
+                q[(v, j)] = qa * dt * dt / 2.0;
+                q[(v, v)] = qa * dt;
+            }
+        }
+    }
+    let drift = Layout::<D, M>::DRIFT;
+    let (qb, qd) = (clocks.clock_random_walk_m2_per_s, clocks.drift_random_walk_m2_per_s3);
+    q[(drift, drift)] = qd * dt;
+    for g in (0..Layout::<D, M>::GROUPS).filter(|g| groups[*g]) {
+        let bg = Layout::<D, M>::bias(g);
+        phi[(bg, drift)] = dt;
+        q[(bg, drift)] = qd * dt * dt / 2.0;
+        q[(drift, bg)] = qd * dt * dt / 2.0;
+        for h in (0..Layout::<D, M>::GROUPS).filter(|h| groups[*h]) {
+            q[(bg, Layout::<D, M>::bias(h))] = qb * dt + qd * dt.powi(3) / 3.0;
+        }
+        q[(bg, bg)] += clocks.inter_system_random_walk_m2_per_s * dt;
+    }
+    engine.predict(&phi, &offset, &q)
+}
+
+/// Open clock group `g` from the opened group `from`: `b_g = b_from` with the same covariance
+/// plus `sigma_m²` of its own (an inter-system bias not known yet).
+pub fn open_group<const D: usize, const M: usize>(
+    engine: &mut RiccatiEngine<M>,
+    g: usize,
+    from: usize,
+    sigma_m: f64,
+) -> Result<(), EngineError> {
+    let (bg, bf) = (Layout::<D, M>::bias(g), Layout::<D, M>::bias(from));
+    let mut t = Matrix::<M>::identity();
+    t[(bg, bg)] = 0.0;
+    t[(bg, bf)] = 1.0;
+    engine.transform(&t, &Vector::zeros())?;
+    let mut q = Matrix::<M>::zeros();
+    q[(bg, bg)] = sigma_m * sigma_m;
+    engine.predict(&Matrix::identity(), &Vector::zeros(), &q)
+}
+
+/// Add `sigma_m²` of common-mode uncertainty to every opened group's bias: a receiver clock
+/// step moves every clock alike, so the inter-system biases stay known.
+pub fn loosen_clock<const D: usize, const M: usize>(
+    engine: &mut RiccatiEngine<M>,
+    groups: &Groups,
+    sigma_m: f64,
+) -> Result<(), EngineError> {
+    let mut q = Matrix::<M>::zeros();
+    for g in (0..Layout::<D, M>::GROUPS).filter(|g| groups[*g]) {
+        for h in (0..Layout::<D, M>::GROUPS).filter(|h| groups[*h]) {
+            q[(Layout::<D, M>::bias(g), Layout::<D, M>::bias(h))] = sigma_m * sigma_m;
+        }
+    }
+    engine.predict(&Matrix::identity(), &Vector::zeros(), &q)
+}
+
+/// A measurement's row and predicted value at state `z` (origin-relative satellite position
+/// `zi`).
+fn range_row<const D: usize, const M: usize>(z: &Vector<M>, zi: &SVector<f64, D>, clock: usize) -> (Vector<M>, f64) {
+    let offset = SVector::<f64, D>::from_fn(|j, _| z[j]) - zi;
+    let distance = offset.norm();
+    let mut row = Vector::<M>::zeros();
+    if distance > 0.0 {
+        for j in 0..D {
+            row[j] = offset[j] / distance;
+        }
+    }
+    let b = Layout::<D, M>::bias(clock);
+    row[b] = 1.0;
+    (row, distance + z[b])
+}
+
+/// The range rate's row and predicted value at `z`.
+fn range_rate_row<const D: usize, const M: usize>(
+    z: &Vector<M>,
+    zi: &SVector<f64, D>,
+    satellite_velocity: &SVector<f64, D>,
+) -> (Vector<M>, f64) {
+    let offset = SVector::<f64, D>::from_fn(|j, _| z[j]) - zi;
+    let distance = offset.norm();
+    let mut row = Vector::<M>::zeros();
+    let drift = Layout::<D, M>::DRIFT;
+    row[drift] = 1.0;
+    if distance == 0.0 {
+        return (row, z[drift]);
+    }
+    let u = offset / distance;
+    let relative = SVector::<f64, D>::from_fn(|j, _| z[Layout::<D, M>::velocity(j)]) - satellite_velocity;
+    let along = u.dot(&relative);
+    let across = (relative - u * along) / distance;
+    for j in 0..D {
+        row[j] = across[j];
+        row[Layout::<D, M>::velocity(j)] = u[j];
+    }
+    (row, along + z[drift])
+}
+
+/// What one attempt at an epoch gave.
+#[derive(Clone, Debug)]
+pub struct Fit<const M: usize> {
+    /// The posterior.
+    pub posterior: RiccatiEngine<M>,
+    /// Normalised innovation squared of the used measurements against the prior.
+    pub nis: f64,
+    /// `ln det(HPHᵀ + R) − ln det R` at the prior: with `nis`, the mode's likelihood.
+    pub log_det_ratio: f64,
+    /// Σ (post-fit residual / σ)² over the used measurements.
+    pub post_fit_chi2: f64,
+    /// Measurements used (pseudoranges + range rates): the χ² degrees of freedom.
+    pub measurements: usize,
+    /// Pseudoranges used.
+    pub ranges: usize,
+    /// RMS post-fit pseudorange residual over the used satellites (m).
+    pub residual_rms_m: f64,
+    /// The used satellite with the largest standardised post-fit residual (pseudorange or
+    /// rate) `rᵢ / √(σᵢ² − hᵢᵀP⁺hᵢ)`.
+    pub worst: Option<usize>,
+}
+
+impl<const M: usize> Fit<M> {
+    /// `ln` of the Gaussian likelihood of the innovations, up to the terms every mode shares.
+    pub fn log_likelihood(&self) -> f64 {
+        -0.5 * (self.nis + self.log_det_ratio)
+    }
+}
+
+/// Gauss–Newton iterated update from `prior` with the satellites where `used` is true. The NIS
+/// `νᵀ(HPHᵀ + R)⁻¹ν` is computed in information form as `νᵀR⁻¹ν − gᵀP⁺g`, `g = HᵀR⁻¹ν`
+/// (Woodbury), and `det(HPHᵀ + R)/det R = det(I + LᵀHᵀR⁻¹HL)` with `P = LLᵀ`, so nothing is
+/// `l × l`.
+pub fn fit<const D: usize, const M: usize>(
+    prior: &RiccatiEngine<M>,
+    origin: &SVector<f64, D>,
+    epoch: &Epoch<D>,
+    used: &[bool],
+    noise: &Noise,
+) -> Result<Fit<M>, EngineError> {
+    let mut nis = f64::NAN;
+    let mut log_det_ratio = 0.0;
+    let mut linearisation = *prior.state();
+    let mut posterior = prior.clone();
+    let in_use = || epoch.satellites.iter().zip(used).enumerate().filter(|(_, (_, u))| **u).map(|(i, (s, _))| (i, s));
+    for iteration in 0..MAX_ITERATIONS {
+        let mut info = Information::<M>::zero();
+        let (mut sum_nu2, mut g) = (0.0, Vector::<M>::zeros());
+        let mut add = |info: &mut Information<M>, row: &Vector<M>, innovation: f64, sigma: f64| {
+            let q = 1.0 / (sigma * sigma);
+            // y_lin = ȳ − h(Z_lin) + H Z_lin: the update then moves by P⁺Hᵀq(ȳ − h(Z_lin) − H(Z⁻ − Z_lin)).
+            info.add_row(row, innovation + row.dot(&linearisation), q);
+            if iteration == 0 {
+                sum_nu2 += q * innovation * innovation;
+                g += row * (q * innovation);
+            }
+        };
+        for (_, s) in in_use() {
+            let zi = s.position - origin;
+            let (row, predicted) = range_row::<D, M>(&linearisation, &zi, s.clock);
+            add(&mut info, &row, s.range_m - predicted, noise.range_sigma(s));
+            if let (Some(rate), Some(velocity)) = (s.range_rate_m_per_s, s.velocity.as_ref()) {
+                let (row, predicted) = range_rate_row::<D, M>(&linearisation, &zi, velocity);
+                add(&mut info, &row, rate - predicted, noise.range_rate_sigma(s));
+            }
+        }
+        let mut trial = prior.clone();
+        trial.update(&info)?;
+        if iteration == 0 {
+            nis = (sum_nu2 - g.dot(&(trial.covariance() * g))).max(0.0);
+            log_det_ratio = log_det_capacitance(prior.covariance(), &info.matrix);
+        }
+        let step = (trial.state() - linearisation).amax();
+        linearisation = *trial.state();
+        posterior = trial;
+        if step < ITERATION_TOLERANCE {
+            break;
+        }
+    }
+    let (mut chi2, mut measurements, mut ranges, mut range_sum) = (0.0, 0usize, 0usize, 0.0);
+    let (mut worst, mut worst_score) = (None, 0.0);
+    let p = posterior.covariance();
+    let mut score = |i: usize, row: &Vector<M>, r: f64, sigma: f64| {
+        let variance = (sigma * sigma - row.dot(&(p * row))).max(1e-3 * sigma * sigma);
+        let standardised = r * r / variance;
+        if standardised > worst_score {
+            (worst, worst_score) = (Some(i), standardised);
+        }
+        r * r / (sigma * sigma)
+    };
+    for (i, s) in in_use() {
+        let zi = s.position - origin;
+        let (row, predicted) = range_row::<D, M>(posterior.state(), &zi, s.clock);
+        let r = s.range_m - predicted;
+        chi2 += score(i, &row, r, noise.range_sigma(s));
+        range_sum += r * r;
+        ranges += 1;
+        measurements += 1;
+        if let (Some(rate), Some(velocity)) = (s.range_rate_m_per_s, s.velocity.as_ref()) {
+            let (row, predicted) = range_rate_row::<D, M>(posterior.state(), &zi, velocity);
+            chi2 += score(i, &row, rate - predicted, noise.range_rate_sigma(s));
+            measurements += 1;
+        }
+    }
+    let residual_rms_m = if ranges == 0 { 0.0 } else { (range_sum / ranges as f64).sqrt() };
+    Ok(Fit { posterior, nis, log_det_ratio, post_fit_chi2: chi2, measurements, ranges, residual_rms_m, worst })
+}
+
+/// `ln det(I + Lᵀ H L)` with `P = L Lᵀ`.
+fn log_det_capacitance<const M: usize>(p: &Matrix<M>, information: &Matrix<M>) -> f64 {
+    let l = psd_factor(p);
+    let capacitance = symmetrize(&(Matrix::<M>::identity() + l.transpose() * information * l));
+    match nalgebra::Cholesky::new(capacitance) {
+        Some(c) => 2.0 * c.l().diagonal().iter().map(|d| d.ln()).sum::<f64>(),
+        None => f64::INFINITY,
+    }
+}
+
+/// Post-fit pseudorange and range-rate residuals of every satellite at `engine`'s state.
+pub fn residuals<const D: usize, const M: usize>(
+    engine: &RiccatiEngine<M>,
+    origin: &SVector<f64, D>,
+    epoch: &Epoch<D>,
+) -> Vec<(f64, Option<f64>)> {
+    epoch
+        .satellites
+        .iter()
+        .map(|s| {
+            let zi = s.position - origin;
+            let range = s.range_m - range_row::<D, M>(engine.state(), &zi, s.clock).1;
+            let rate = match (s.range_rate_m_per_s, s.velocity.as_ref()) {
+                (Some(rate), Some(velocity)) => Some(rate - range_rate_row::<D, M>(engine.state(), &zi, velocity).1),
+                _ => None,
+            };
+            (range, rate)
+        })
+        .collect()
+}
