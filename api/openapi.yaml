@@ -593,6 +593,8 @@ components:
         id: {type: string}
         innovation: {type: number, description: 'Range minus prediction before the epoch (m).'}
         residual: {type: number, description: 'Range minus prediction after (m).'}
+        azimuth_deg: {type: number, description: 'Azimuth of the satellite seen from the fix (deg clockwise from north, [0, 360), to 0.001°); Earth-fixed frame only.'}
+        elevation_deg: {type: number, description: 'Elevation of the satellite above the fix''s horizon (deg, WGS-84 normal, to 0.001°); Earth-fixed frame only.'}
     Sigma:
       type: object
       required: [position, clock_bias]

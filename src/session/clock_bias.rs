@@ -7,11 +7,12 @@
 
 use std::any::Any;
 
-use nalgebra::SVector;
+use nalgebra::{SVector, Vector3};
 
 use super::convert;
 use super::fix::{self, FixOutputs};
 use super::model::{EpochInput, ModelSession, Refusal};
+use crate::geodesy;
 use crate::observability::conditioning::conditioning;
 use crate::observability::excitation::{Condition, ExcitationTracker, Sample};
 use crate::observer::linalg::{Matrix, Vector};
@@ -113,6 +114,18 @@ impl<const D: usize, const N: usize> ClockBiasSession<D, N> {
             (fix.satellites.iter().map(|s| s.innovation_m * s.innovation_m).sum::<f64>() / fix.satellites.len() as f64)
                 .sqrt()
         };
+        // Where each satellite stands in the fix's sky (Earth-fixed frame only): sky plots.
+        let sky = |id: &str| -> Option<(f64, f64)> {
+            if earth.geodetic.is_none() || D != 3 {
+                return None;
+            }
+            let satellite = epoch.satellites.iter().find(|s| s.id == id)?;
+            let at = |v: &SVector<f64, D>| Vector3::new(v[0], v[1], v[2]);
+            let (elevation, azimuth) = geodesy::elevation_azimuth_deg(&at(&position), &at(&satellite.position));
+            // A thousandth of a degree is far finer than any plot; the fix stays small.
+            let round = |deg: f64| (deg * 1e3).round() / 1e3;
+            Some((round(elevation), round(azimuth) % 360.0))
+        };
         let excluded = |i: usize| refined.as_ref().is_some_and(|r| r.excluded.contains(&i));
         let residual = |i: usize, first_stage: f64| refined.as_ref().map_or(first_stage, |r| r.residuals_m[i]);
         let sigma = match &refined {
@@ -158,10 +171,15 @@ impl<const D: usize, const N: usize> ClockBiasSession<D, N> {
                 .satellites
                 .iter()
                 .enumerate()
-                .map(|(i, s)| wire::Residual {
-                    id: s.id.clone(),
-                    innovation: s.innovation_m,
-                    residual: residual(i, s.residual_m),
+                .map(|(i, s)| {
+                    let sky = sky(&s.id);
+                    wire::Residual {
+                        id: s.id.clone(),
+                        innovation: s.innovation_m,
+                        residual: residual(i, s.residual_m),
+                        azimuth_deg: sky.map(|(_, azimuth)| azimuth),
+                        elevation_deg: sky.map(|(elevation, _)| elevation),
+                    }
                 })
                 .collect(),
             sigma,

@@ -105,6 +105,8 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionSession<M, D,
                     id: id.clone(),
                     innovation: *innovation,
                     residual: *residual,
+                    azimuth_deg: None,
+                    elevation_deg: None,
                 })
                 .collect(),
             sigma: wire::Sigma {

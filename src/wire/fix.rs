@@ -148,6 +148,14 @@ pub struct Residual {
     pub innovation: f64,
     /// ȳ − (|x̂ − z| + b̂) after (m).
     pub residual: f64,
+    /// Azimuth of the satellite from the fix (deg, clockwise from north, [0, 360), to 0.001°;
+    /// Earth-fixed frame only): for sky plots.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub azimuth_deg: Option<f64>,
+    /// Elevation of the satellite above the fix's horizon (deg, WGS-84 normal, to 0.001°;
+    /// Earth-fixed frame only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub elevation_deg: Option<f64>,
 }
 
 /// 1-σ figures read off P.

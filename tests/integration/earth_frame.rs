@@ -243,3 +243,38 @@ fn solve_reference_position_fills_the_csv_east_north_up_columns() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("output.reference_position"));
 }
+
+/// Every residual of an Earth-fixed fix says where its satellite stands in the fix's sky,
+/// against an independent east/north/up; a local frame has no sky.
+#[test]
+fn residuals_carry_the_satellites_azimuth_and_elevation() {
+    let epochs = nya1_epochs();
+    let mut s = session(r#"{"model": "clock_bias", "dimension": 3}"#);
+    let fixes = s.process_batch(&epochs[..20]).unwrap();
+    let mut checked = 0;
+    for (fix, epoch) in fixes.iter().zip(&epochs) {
+        let receiver = [fix.position[0], fix.position[1], fix.position[2]];
+        for r in &fix.residuals {
+            let satellite = epoch.satellites.iter().find(|s| s.id == r.id).unwrap();
+            let [e, n, u] = enu_offset(&receiver, &satellite.position);
+            let elevation = u.atan2(e.hypot(n)).to_degrees();
+            let azimuth = e.atan2(n).to_degrees().rem_euclid(360.0);
+            let (az, el) = (r.azimuth_deg.expect("azimuth"), r.elevation_deg.expect("elevation"));
+            assert!((el - elevation).abs() < 2e-3, "{}: elevation {el} vs {elevation}", r.id);
+            let d = (az - azimuth).rem_euclid(360.0);
+            assert!(d.min(360.0 - d) < 2e-3, "{}: azimuth {az} vs {azimuth}", r.id);
+            assert!((0.0..360.0).contains(&az));
+            // The fixture was reduced with the 10° mask at the snapshot position.
+            assert!(el > 9.0, "{}: elevation {el} below the mask", r.id);
+            checked += 1;
+        }
+    }
+    assert!(checked > 150, "{checked} residuals checked");
+    let mut local = session(r#"{"model": "clock_bias", "dimension": 2, "frame": "local"}"#);
+    let epoch: Epoch = wire::decode(
+        r#"{"t": 0, "satellites": [{"id": "a", "position": [0, 0], "range": 3}, {"id": "b", "position": [5, 0], "range": 4}, {"id": "c", "position": [0, 5], "range": 4}]}"#,
+    )
+    .unwrap();
+    let fix = local.process_epoch(&epoch).unwrap();
+    assert!(fix.residuals.iter().all(|r| r.azimuth_deg.is_none() && r.elevation_deg.is_none()));
+}

@@ -31,7 +31,13 @@ fn fnv1a(hash: &mut u64, bytes: &[u8]) {
 fn digest(fixes: &[Fix]) -> u64 {
     let mut hash = 0xcbf2_9ce4_8422_2325;
     for fix in fixes {
-        fnv1a(&mut hash, serde_json::to_string(fix).unwrap().as_bytes());
+        // The satellites' azimuth and elevation are the epoch's geometry seen from the fix, not
+        // an estimate (tests/integration/earth_frame.rs checks them): the digest leaves them out.
+        let mut fix = fix.clone();
+        for r in &mut fix.residuals {
+            (r.azimuth_deg, r.elevation_deg) = (None, None);
+        }
+        fnv1a(&mut hash, serde_json::to_string(&fix).unwrap().as_bytes());
         fnv1a(&mut hash, b"\n");
     }
     hash
