@@ -298,10 +298,10 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             if sat.range_m.abs() > MAX_RANGE_M {
                 return Err(ModelError::BadSatellite { index, field: "range", problem: "absurd (beyond 4e9 m)" });
             }
-            if let Some(v) = &sat.velocity {
-                if !v.iter().all(|c| c.is_finite()) {
-                    return Err(ModelError::BadSatellite { index, field: "velocity", problem: "not finite" });
-                }
+            if let Some(v) = &sat.velocity
+                && !v.iter().all(|c| c.is_finite())
+            {
+                return Err(ModelError::BadSatellite { index, field: "velocity", problem: "not finite" });
             }
             if let Some(first) = epoch.satellites[..index].iter().position(|o| o.id == sat.id) {
                 return Err(ModelError::DuplicateSatellite { index, first, id: sat.id.clone() });

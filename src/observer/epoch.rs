@@ -139,10 +139,10 @@ pub(crate) fn validate_time_and_velocity<const D: usize>(
     if !t_s.is_finite() {
         return Err(ModelError::BadEpoch { field: "t", problem: "not a finite number" });
     }
-    if let Some(previous_t_s) = last_t_s {
-        if t_s <= previous_t_s {
-            return Err(ModelError::NonMonotonicTime { t_s, previous_t_s });
-        }
+    if let Some(previous_t_s) = last_t_s
+        && t_s <= previous_t_s
+    {
+        return Err(ModelError::NonMonotonicTime { t_s, previous_t_s });
     }
     if let Some(u) = velocity {
         if !u.iter().all(|v| v.is_finite()) {

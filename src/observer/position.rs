@@ -211,12 +211,12 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionObserver<M, D
             }
         }
         let l = epoch.sources.len();
-        if let Some(alpha) = &self.tuning.alpha {
-            if alpha.len() != l {
-                return Err(ModelError::PaperShape {
-                    problem: format!("alpha has {} weights but the epoch has {l} sources", alpha.len()),
-                });
-            }
+        if let Some(alpha) = &self.tuning.alpha
+            && alpha.len() != l
+        {
+            return Err(ModelError::PaperShape {
+                problem: format!("alpha has {} weights but the epoch has {l} sources", alpha.len()),
+            });
         }
         let outputs = M::Measures::output_count::<D>(l);
         if self.tuning.q.entry(outputs, 0, 0).is_none() {

@@ -130,10 +130,10 @@ impl Limits {
         if self.stream_capacity > self.history_len {
             return Err("limit stream_capacity must not exceed history_len".into());
         }
-        if let Some(bytes) = self.tcp_send_buffer_bytes {
-            if !(4096..=1 << 30).contains(&bytes) {
-                return Err("limit tcp_send_buffer_bytes must be between 4096 and 1073741824".into());
-            }
+        if let Some(bytes) = self.tcp_send_buffer_bytes
+            && !(4096..=1 << 30).contains(&bytes)
+        {
+            return Err("limit tcp_send_buffer_bytes must be between 4096 and 1073741824".into());
         }
         if self.ws_send_timeout.is_zero() {
             return Err("ws_send_timeout must be positive".into());

@@ -165,7 +165,7 @@ impl FixOutputs {
         satellites: &[SVector<f64, D>],
         clock_bias_m: f64,
     ) -> Option<wire::Uniqueness> {
-        let due = self.uniqueness_every > 0 && epoch_count % u64::from(self.uniqueness_every) == 0;
+        let due = self.uniqueness_every > 0 && epoch_count.is_multiple_of(u64::from(self.uniqueness_every));
         due.then(|| uniqueness_to_wire(&observability::uniqueness(position, satellites, clock_bias_m, self.tolerance)))
     }
 

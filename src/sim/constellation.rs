@@ -55,7 +55,7 @@ impl WalkerConstellation {
     ) -> Result<Self, SimError> {
         let layout =
             |parameter, value: usize, reason| SimError::InvalidLayout { parameter, value: value as f64, reason };
-        if planes == 0 || total == 0 || total % planes != 0 {
+        if planes == 0 || total == 0 || !total.is_multiple_of(planes) {
             return Err(layout("planes", planes, "must be positive and divide the total number of satellites"));
         }
         if phasing >= planes {

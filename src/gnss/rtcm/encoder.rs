@@ -16,7 +16,7 @@ impl BitWriter {
     /// Append the low `n` bits of `value` (two's complement for negative values).
     pub(super) fn put(&mut self, n: usize, value: i64) -> &mut Self {
         for k in (0..n).rev() {
-            if self.bits % 8 == 0 {
+            if self.bits.is_multiple_of(8) {
                 self.bytes.push(0);
             }
             let bit = ((value as u64) >> k) & 1;

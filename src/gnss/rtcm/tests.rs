@@ -85,7 +85,7 @@ fn random_msm(rng: &mut Rng, message_type: u16, nsat: usize, sigs: &[u8]) -> Raw
             if (s.id as usize + k) % 4 == 3 {
                 continue; // not every satellite has every signal
             }
-            let invalid = (s.id as usize * 3 + k) % 6 == 0;
+            let invalid = (s.id as usize * 3 + k).is_multiple_of(6);
             let (pr, cp, lock, cnr) = if extended { (20, 24, 10, 10) } else { (15, 22, 4, 6) };
             cells.push(RawCell {
                 sat: s.id,
@@ -746,7 +746,8 @@ fn no_input_panics() {
     }
     // Random bytes, and every real frame truncated and bit-flipped (re-framed so the CRC
     // passes), through the whole decoder.
-    let garbage: Vec<u8> = (0..20_000).map(|_| if rng.next() % 9 == 0 { 0xD3 } else { rng.next() as u8 }).collect();
+    let garbage: Vec<u8> =
+        (0..20_000).map(|_| if rng.next().is_multiple_of(9) { 0xD3 } else { rng.next() as u8 }).collect();
     let options =
         DecoderOptions { reference_time: Some(GpsTime::from_calendar(2012, 10, 14, 0, 0, 0.0)), ..Default::default() };
     let _ = decode_all(&garbage, options, 997);
