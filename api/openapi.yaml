@@ -21,6 +21,14 @@ info:
     NDJSON body. Codes and statuses are listed under `components.schemas.ErrorCode`. A refused
     batch changes nothing in the session.
 
+    **Browsers (CORS).** The dashboard at `/` is same-origin and needs nothing. Pages of other
+    origins may call the API only when allowed with `--cors-origin <origin>` (repeatable, or
+    `RICCATI_PNT_CORS_ORIGIN` comma-separated; `*` allows any): their preflights (`OPTIONS`)
+    are answered with `Access-Control-Allow-Origin`, `-Methods`, `-Headers: authorization,
+    content-type`; a request from an origin not allowed (preflight, plain or WebSocket
+    upgrade) gets `403 origin_not_allowed`. Requests without `Origin` (curl, servers) are not
+    affected.
+
     **Limits** (flags of `riccati-pnt serve`, defaults in brackets): `--max-body-bytes`
     [16777216], `--max-epochs-per-batch` [1000], `--max-satellites-per-epoch` [256],
     `--history-len` [2048], `--stream-capacity` [1024], `--max-sessions` [1000],
@@ -31,6 +39,7 @@ info:
 servers:
   - url: http://127.0.0.1:8080
 tags:
+  - name: dashboard
   - name: sessions
   - name: measurements
   - name: stateless
@@ -38,6 +47,35 @@ tags:
 security: []
 
 paths:
+  /:
+    get:
+      tags: [dashboard]
+      operationId: dashboard
+      summary: The dashboard page (also at /dashboard)
+      description: |
+        One self-contained HTML page (no external resource): open a session by id and token
+        (typed in, or in the URL fragment `#id=<id>&token=<token>`, which never reaches the
+        server) and watch its track, clock, conditioning, uniqueness, DOPs, innovations, sky
+        plot and residuals live over the stream. `riccati-pnt report` writes the same page for
+        a whole run as one file.
+      responses:
+        '200':
+          description: The page.
+          content:
+            text/html:
+              schema: {type: string}
+  /dashboard:
+    get:
+      tags: [dashboard]
+      operationId: dashboardPage
+      summary: The dashboard page (same as /)
+      responses:
+        '200':
+          description: The page.
+          content:
+            text/html:
+              schema: {type: string}
+
   /v1/sessions:
     post:
       tags: [sessions]
@@ -262,21 +300,24 @@ paths:
     get:
       tags: [operations]
       operationId: metrics
-      summary: Prometheus metrics (text format 0.0.4)
+      summary: Prometheus metrics (text format 0.0.4, or OpenMetrics 1.0.0 on request)
       description: |
-        `riccati_pnt_sessions` (gauge), `riccati_pnt_sessions_created_total`,
-        `riccati_pnt_sessions_deleted_total`, `riccati_pnt_batches_processed_total`,
+        `riccati_pnt_sessions` (gauge), `riccati_pnt_session_creations_total`,
+        `riccati_pnt_session_deletions_total`, `riccati_pnt_batches_processed_total`,
         `riccati_pnt_epochs_processed_total`, `riccati_pnt_fixes_streamed_total`,
         `riccati_pnt_websockets_open` (gauge), `riccati_pnt_websockets_total`,
         `riccati_pnt_websocket_lagged_total`, `riccati_pnt_websocket_missed_fixes_total`,
         `riccati_pnt_websocket_send_timeouts_total`,
         `riccati_pnt_rejected_requests_total{reason="<error code>"}`, and the histogram
-        `riccati_pnt_epoch_processing_seconds`.
+        `riccati_pnt_epoch_processing_seconds`. With `Accept: application/openmetrics-text` the
+        reply is OpenMetrics 1.0.0 (counter families named without `_total`, `# UNIT`, `# EOF`).
       responses:
         '200':
           description: The metrics.
           content:
             text/plain:
+              schema: {type: string}
+            application/openmetrics-text:
               schema: {type: string}
 
 components:
@@ -363,6 +404,7 @@ components:
         invalid_query: 400
         websocket_required: 400
         unauthorized: 401
+        origin_not_allowed: 403
         session_not_found: 404
         not_found: 404
         method_not_allowed: 405
@@ -380,7 +422,7 @@ components:
         internal: 500
         too_many_sessions: 503
       enum: [invalid_json, invalid_field, invalid_query, websocket_required, unauthorized,
-             session_not_found, not_found, method_not_allowed, body_too_large, batch_too_large,
+             origin_not_allowed, session_not_found, not_found, method_not_allowed, body_too_large, batch_too_large,
              unsupported_media_type, invalid_value, wrong_dimension, unknown_model, invalid_tuning,
              duplicate_satellite, non_monotonic_time, too_few_satellites, numerical_failure,
              internal, too_many_sessions]

@@ -53,7 +53,8 @@ struct Feed {
 impl Bench {
     fn new() -> Self {
         let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime");
-        let config = Config { addr: "127.0.0.1:0".into(), limits: Limits::DEFAULT, admin_token: None };
+        let config =
+            Config { addr: "127.0.0.1:0".into(), limits: Limits::DEFAULT, admin_token: None, ..Config::default() };
         let running = runtime.block_on(server::spawn(config)).expect("server starts");
         let base = format!("http://{}", running.local_addr());
         let cfg =

@@ -1,15 +1,16 @@
 //! The command line: thin wrappers over the library, JSON in and out (one object per line
 //! for streams). `anyhow` lives here and in `main.rs` only.
 
-use std::io::{BufRead, BufWriter, Read, Write};
-use std::path::PathBuf;
+use std::io::{BufRead, BufWriter, IsTerminal, Read, Write};
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use riccati_pnt::gnss::{self, output::FixWriter};
-use riccati_pnt::server::{self, auth::Token, limits};
+use riccati_pnt::server::{self, auth::Token, dashboard::ReportWriter, limits};
 use riccati_pnt::session::{self, Session, SessionError};
 use riccati_pnt::sim::{self, ScenarioConfig};
 use riccati_pnt::wire::{self, CheckQuery, SessionConfig};
@@ -18,9 +19,21 @@ use riccati_pnt::wire::{self, CheckQuery, SessionConfig};
 #[derive(Parser, Debug)]
 #[command(name = "riccati-pnt", version, about, long_about = None)]
 pub struct Cli {
+    /// Log lines on stderr: text (coloured only on a terminal) or json (one object per line).
+    #[arg(long, global = true, env = "RICCATI_PNT_LOG_FORMAT", default_value = "text")]
+    pub log_format: LogFormat,
     /// What to do.
     #[command(subcommand)]
     pub command: Command,
+}
+
+/// How log lines are written (`--log-format`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum LogFormat {
+    /// Human-readable lines; ANSI colours only when stderr is a terminal.
+    Text,
+    /// One JSON object per line (for log collectors).
+    Json,
 }
 
 /// Subcommands.
@@ -30,31 +43,28 @@ pub enum Command {
     /// sessions, if wanted, comes from the environment variable RICCATI_PNT_ADMIN_TOKEN.
     Serve(ServeArgs),
     /// Run a session over epochs (JSON lines, file or stdin, or RINEX files) and print one
-    /// fix per epoch.
+    /// fix per epoch, as each is made (a pipe sees every fix at once: a live filter).
     Solve {
-        /// Session object (JSON).
-        #[arg(long)]
-        session: PathBuf,
-        /// Epochs, one JSON object per line; stdin if absent (and no --rinex-obs).
-        #[arg(conflicts_with = "rinex_obs")]
-        epochs: Option<PathBuf>,
-        /// A RINEX observation file (2.10-4.xx, or Compact RINEX 1.0/3.0; gzipped or not) instead
-        /// of epochs; needs --rinex-nav.
-        #[arg(long, requires = "rinex_nav")]
-        rinex_obs: Option<PathBuf>,
-        /// The RINEX navigation file (broadcast ephemerides; gzipped or not) for --rinex-obs.
-        #[arg(long, requires = "rinex_obs")]
-        rinex_nav: Option<PathBuf>,
-        /// How RINEX files are reduced to epochs.
+        /// The session and its input.
         #[command(flatten)]
-        reduction: ReductionArgs,
+        run: RunArgs,
         /// Output: json (one fix per line), nmea (GGA, RMC, GSA per fix), csv, geojson.
         #[arg(long, default_value = "json")]
         format: gnss::output::Format,
-        /// A reference point X,Y,Z (ECEF metres): every fix then carries its east/north/up
-        /// error (overrides the session's `output.reference_position`).
-        #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
-        reference_position: Option<Vec<f64>>,
+    },
+    /// Run a session like `solve` and write the dashboard's views of the whole run (track,
+    /// clock, conditioning, uniqueness, DOPs, sky plot, residuals) as one self-contained HTML
+    /// file.
+    Report {
+        /// The session and its input.
+        #[command(flatten)]
+        run: RunArgs,
+        /// The HTML file to write (`-`: stdout).
+        #[arg(long)]
+        out: PathBuf,
+        /// Title shown on the report (default: the input's name).
+        #[arg(long)]
+        title: Option<String>,
     },
     /// Reduce RINEX observation + navigation files to epochs (one JSON object per line): satellite
     /// positions at transmit time, pseudoranges corrected for satellite clock, group delay,
@@ -100,8 +110,18 @@ pub enum Command {
     /// The static uniqueness test for a position and satellite positions (JSON query,
     /// file or stdin).
     Check {
-        /// Query object; stdin if absent.
+        /// Query object; stdin if absent or `-`.
         query: Option<PathBuf>,
+    },
+    /// Ask a running service whether it is up (`GET /healthz`); exit status 0 if it is, 1 if
+    /// not. For container health checks.
+    Health {
+        /// The service's address (as given to `serve`; 0.0.0.0 and [::] mean this machine).
+        #[arg(long, env = "RICCATI_PNT_ADDR", default_value = "127.0.0.1:8080")]
+        addr: String,
+        /// How long to wait for the answer (seconds).
+        #[arg(long, default_value_t = 3.0)]
+        timeout_s: f64,
     },
     /// Run the paper's simulations (§V) through the engine and write their figures (SVG) and
     /// a summary.md table into a directory.
@@ -110,6 +130,31 @@ pub enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+}
+
+/// A session and what it runs over (`solve`, `report`).
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    /// Session object (JSON).
+    #[arg(long)]
+    pub session: PathBuf,
+    /// Epochs, one JSON object per line; stdin if absent or `-` (and no --rinex-obs).
+    #[arg(conflicts_with = "rinex_obs")]
+    pub epochs: Option<PathBuf>,
+    /// A RINEX observation file (2.10-4.xx, or Compact RINEX 1.0/3.0; gzipped or not) instead
+    /// of epochs; needs --rinex-nav.
+    #[arg(long, requires = "rinex_nav")]
+    pub rinex_obs: Option<PathBuf>,
+    /// The RINEX navigation file (broadcast ephemerides; gzipped or not) for --rinex-obs.
+    #[arg(long, requires = "rinex_obs")]
+    pub rinex_nav: Option<PathBuf>,
+    /// How RINEX files are reduced to epochs.
+    #[command(flatten)]
+    pub reduction: ReductionArgs,
+    /// A reference point X,Y,Z (ECEF metres): every fix then carries its east/north/up
+    /// error (overrides the session's `output.reference_position`).
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    pub reference_position: Option<Vec<f64>>,
 }
 
 /// How RINEX files become epochs (`rinex`, `solve --rinex-obs`).
@@ -143,12 +188,30 @@ impl ReductionArgs {
     }
 }
 
-/// Read and reduce RINEX files; dropped epochs and warnings go to the log (stderr).
+/// Read and reduce RINEX files; dropped epochs and warnings go to the log (stderr), and so does
+/// a requested system the navigation file has no ephemeris of (its satellites would all be
+/// dropped without a word).
 fn rinex_epochs(obs: &PathBuf, nav: &PathBuf, reduction: &ReductionArgs) -> Result<Vec<gnss::ReducedEpoch>> {
     let options = reduction.options()?;
+    let spinner = spinner(&format!("reading {}", obs.display()));
     let observations = gnss::Observations::from_path(obs)?;
     let navigation = gnss::Navigation::from_path(nav)?;
+    for system in &options.systems {
+        if !navigation.ephemerides.iter().any(|e| e.sat.system == *system) {
+            tracing::warn!(
+                "{}: no {system:?} ephemeris ({}): --systems asks for it, but its satellites cannot be used",
+                nav.display(),
+                system.letter()
+            );
+        }
+    }
+    if let Some(s) = &spinner {
+        s.set_message(format!("reducing {}", obs.display()));
+    }
     let reduced = gnss::reduce(&observations, &navigation, &options);
+    if let Some(s) = spinner {
+        s.finish_and_clear();
+    }
     for warning in &reduced.warnings {
         tracing::warn!("{}: {warning}", nav.display());
     }
@@ -159,51 +222,120 @@ fn rinex_epochs(obs: &PathBuf, nav: &PathBuf, reduction: &ReductionArgs) -> Resu
 }
 
 fn rinex(obs: &PathBuf, nav: &PathBuf, reduction: &ReductionArgs) -> Result<()> {
-    let stdout = std::io::stdout();
-    let mut out = BufWriter::new(stdout.lock());
+    let mut out = Output::stdout();
     for epoch in rinex_epochs(obs, nav, reduction)? {
-        serde_json::to_writer(&mut out, &session::convert::wire_epoch(&epoch.epoch, None))?;
-        out.write_all(b"\n")?;
+        let mut line = serde_json::to_vec(&session::convert::wire_epoch(&epoch.epoch, None))?;
+        line.push(b'\n');
+        out.record(&line)?;
     }
-    out.flush()?;
-    Ok(())
+    out.finish()
 }
 
-/// Flags of `serve`: the address and every limit (defaults and reasons: docs/service.md).
+/// Stdout, buffered, flushed after every record unless it is a regular file: a pipe or a
+/// terminal sees each line as soon as it is made (`solve` as a live filter), a file gets
+/// large writes.
+struct Output {
+    out: BufWriter<std::io::StdoutLock<'static>>,
+    flush_each: bool,
+}
+
+impl Output {
+    fn stdout() -> Self {
+        Self { out: BufWriter::new(std::io::stdout().lock()), flush_each: !stdout_is_a_file() }
+    }
+
+    fn record(&mut self, bytes: &[u8]) -> Result<()> {
+        self.out.write_all(bytes)?;
+        if self.flush_each {
+            self.out.flush()?;
+        }
+        Ok(())
+    }
+
+    fn finish(mut self) -> Result<()> {
+        self.out.flush()?;
+        Ok(())
+    }
+}
+
+#[cfg(unix)]
+fn stdout_is_a_file() -> bool {
+    use std::os::fd::AsFd;
+    let Ok(fd) = std::io::stdout().as_fd().try_clone_to_owned() else { return false };
+    std::fs::File::from(fd).metadata().is_ok_and(|m| m.file_type().is_file())
+}
+
+#[cfg(not(unix))]
+fn stdout_is_a_file() -> bool {
+    false
+}
+
+/// A progress bar on stderr over `len` units, only when stderr is a terminal (never in logs
+/// or pipes).
+fn progress_bar(len: u64, unit: &str) -> Option<ProgressBar> {
+    if !std::io::stderr().is_terminal() {
+        return None;
+    }
+    let template = format!("{{msg}} {{wide_bar}} {{percent:>3}}% {{pos}}/{{len}} {unit} · eta {{eta}}");
+    let style = ProgressStyle::with_template(&template).unwrap_or_else(|_| ProgressStyle::default_bar());
+    let bar = ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr()).with_style(style);
+    Some(bar)
+}
+
+/// A spinner with the elapsed time, for steps whose length is unknown (terminal only).
+fn spinner(message: &str) -> Option<ProgressBar> {
+    if !std::io::stderr().is_terminal() {
+        return None;
+    }
+    let style = ProgressStyle::with_template("{spinner} {msg} ({elapsed})")
+        .unwrap_or_else(|_| ProgressStyle::default_spinner());
+    let bar = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr()).with_style(style);
+    bar.set_message(message.to_string());
+    bar.enable_steady_tick(Duration::from_millis(120));
+    Some(bar)
+}
+
+/// Flags of `serve`: the address, the allowed browser origins and every limit (defaults and
+/// reasons: docs/service.md). Each also comes from the environment variable named in its help
+/// (`RICCATI_PNT_ADDR`, …); a flag given on the command line wins.
 #[derive(clap::Args, Debug)]
 pub struct ServeArgs {
     /// Address to listen on (port 0 picks a free one).
-    #[arg(long, default_value = "127.0.0.1:8080")]
+    #[arg(long, env = "RICCATI_PNT_ADDR", default_value = "127.0.0.1:8080")]
     pub addr: String,
+    /// Browser origins besides the service's own page that may call the API
+    /// (scheme://host[:port]; repeat or separate with commas; `*` for any).
+    #[arg(long, env = "RICCATI_PNT_CORS_ORIGIN", value_delimiter = ',')]
+    pub cors_origin: Vec<String>,
     /// Largest request body or WebSocket message (bytes).
-    #[arg(long, default_value_t = limits::DEFAULT_MAX_BODY_BYTES)]
+    #[arg(long, env = "RICCATI_PNT_MAX_BODY_BYTES", default_value_t = limits::DEFAULT_MAX_BODY_BYTES)]
     pub max_body_bytes: usize,
     /// Most epochs in one batch.
-    #[arg(long, default_value_t = limits::DEFAULT_MAX_EPOCHS_PER_BATCH)]
+    #[arg(long, env = "RICCATI_PNT_MAX_EPOCHS_PER_BATCH", default_value_t = limits::DEFAULT_MAX_EPOCHS_PER_BATCH)]
     pub max_epochs_per_batch: usize,
     /// Most satellites in one epoch (and in one uniqueness query).
-    #[arg(long, default_value_t = limits::DEFAULT_MAX_SATELLITES_PER_EPOCH)]
+    #[arg(long, env = "RICCATI_PNT_MAX_SATELLITES_PER_EPOCH", default_value_t = limits::DEFAULT_MAX_SATELLITES_PER_EPOCH)]
     pub max_satellites_per_epoch: usize,
     /// Fixes kept per session for GET .../fixes.
-    #[arg(long, default_value_t = limits::DEFAULT_HISTORY_LEN)]
+    #[arg(long, env = "RICCATI_PNT_HISTORY_LEN", default_value_t = limits::DEFAULT_HISTORY_LEN)]
     pub history_len: usize,
     /// Fixes queued per session for WebSocket subscribers before a slow one lags.
-    #[arg(long, default_value_t = limits::DEFAULT_STREAM_CAPACITY)]
+    #[arg(long, env = "RICCATI_PNT_STREAM_CAPACITY", default_value_t = limits::DEFAULT_STREAM_CAPACITY)]
     pub stream_capacity: usize,
     /// Sessions held at once.
-    #[arg(long, default_value_t = limits::DEFAULT_MAX_SESSIONS)]
+    #[arg(long, env = "RICCATI_PNT_MAX_SESSIONS", default_value_t = limits::DEFAULT_MAX_SESSIONS)]
     pub max_sessions: usize,
     /// Most fixes one GET .../fixes returns.
-    #[arg(long, default_value_t = limits::DEFAULT_MAX_FIXES_PER_PAGE)]
+    #[arg(long, env = "RICCATI_PNT_MAX_FIXES_PER_PAGE", default_value_t = limits::DEFAULT_MAX_FIXES_PER_PAGE)]
     pub max_fixes_per_page: usize,
     /// A WebSocket send blocked this long closes the socket (seconds).
-    #[arg(long, default_value_t = limits::DEFAULT_WS_SEND_TIMEOUT.as_secs_f64())]
+    #[arg(long, env = "RICCATI_PNT_WS_SEND_TIMEOUT_S", default_value_t = limits::DEFAULT_WS_SEND_TIMEOUT.as_secs_f64())]
     pub ws_send_timeout_s: f64,
     /// How long shutdown waits for connections and WebSockets to close (seconds).
-    #[arg(long, default_value_t = limits::DEFAULT_SHUTDOWN_GRACE.as_secs_f64())]
+    #[arg(long, env = "RICCATI_PNT_SHUTDOWN_GRACE_S", default_value_t = limits::DEFAULT_SHUTDOWN_GRACE.as_secs_f64())]
     pub shutdown_grace_s: f64,
     /// Kernel send buffer per connection (bytes); absent: the kernel's autotuning.
-    #[arg(long)]
+    #[arg(long, env = "RICCATI_PNT_TCP_SEND_BUFFER_BYTES")]
     pub tcp_send_buffer_bytes: Option<usize>,
 }
 
@@ -227,44 +359,56 @@ impl ServeArgs {
             tcp_send_buffer_bytes: self.tcp_send_buffer_bytes,
         };
         let admin_token = std::env::var(server::ADMIN_TOKEN_ENV).ok().filter(|t| !t.is_empty()).map(Token::from_secret);
-        Ok(server::Config { addr: self.addr.clone(), limits, admin_token })
+        let cors = server::Cors::parse(&self.cors_origin).map_err(anyhow::Error::msg)?;
+        Ok(server::Config { addr: self.addr.clone(), limits, admin_token, cors })
     }
 }
 
-fn open_input(path: Option<&PathBuf>) -> Result<Box<dyn BufRead>> {
-    Ok(match path {
-        Some(p) => Box::new(std::io::BufReader::new(
-            std::fs::File::open(p).with_context(|| format!("cannot open {}", p.display()))?,
-        )),
-        None => Box::new(std::io::BufReader::new(std::io::stdin())),
-    })
+/// The input named `path`: stdin when absent or `-`; a file gets a progress bar over its
+/// bytes when stderr is a terminal.
+fn open_input(path: Option<&PathBuf>) -> Result<(Box<dyn BufRead>, Option<ProgressBar>)> {
+    match path.filter(|p| p.as_os_str() != "-") {
+        Some(p) => {
+            let file = std::fs::File::open(p).with_context(|| format!("cannot open {}", p.display()))?;
+            let bar = file.metadata().ok().and_then(|m| progress_bar(m.len(), "bytes"));
+            Ok(match bar {
+                Some(bar) => (Box::new(std::io::BufReader::new(bar.wrap_read(file))), Some(bar)),
+                None => (Box::new(std::io::BufReader::new(file)), None),
+            })
+        }
+        None => Ok((Box::new(std::io::BufReader::new(std::io::stdin())), None)),
+    }
 }
 
 fn read_all(path: Option<&PathBuf>) -> Result<String> {
     let mut text = String::new();
-    open_input(path)?.read_to_string(&mut text).context("cannot read input")?;
+    open_input(path)?.0.read_to_string(&mut text).context("cannot read input")?;
     Ok(text)
+}
+
+/// `line` and a newline on stdout (an error, not a panic, when the reader has gone).
+fn print_line(line: &str) -> Result<()> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(line.as_bytes())?;
+    out.write_all(b"\n")?;
+    Ok(())
 }
 
 /// Run the CLI.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Serve(args) => crate::serve(args),
-        Command::Solve { session, epochs, rinex_obs, rinex_nav, reduction, format, reference_position } => {
-            let input = match (rinex_obs, rinex_nav) {
-                (Some(obs), Some(nav)) => SolveInput::Rinex { obs, nav, reduction },
-                _ => SolveInput::Lines(epochs),
-            };
-            solve(&session, input, format, reference_position)
-        }
+        Command::Solve { run, format } => solve(&run, format),
+        Command::Report { run, out, title } => report(&run, &out, title),
+        Command::Health { addr, timeout_s } => health(&addr, timeout_s),
         Command::Rinex { obs, nav, reduction } => rinex(&obs, &nav, &reduction),
         Command::Simulate { scenario, list, seed, duration_s, rate_hz, sigma_m, clock_bias_m, clock_drift_m_per_s } => {
             if list {
                 for name in sim::scenario_names() {
-                    println!("{name}");
+                    print_line(name)?;
                 }
                 for name in sim::paper::paper_scenario_names() {
-                    println!("{name}");
+                    print_line(&name)?;
                 }
                 return Ok(());
             }
@@ -282,10 +426,14 @@ pub fn run(cli: Cli) -> Result<()> {
             simulate(&name, &cfg)
         }
         Command::Reproduce { out } => {
-            for file in riccati_pnt::reproduce::write_all(&out, &sim::paper::PaperRunConfig::PAPER)
-                .map_err(|e| anyhow::anyhow!("reproduce: {e}"))?
-            {
-                println!("{}", file.display());
+            let spinner = spinner("running the paper's simulations and drawing their figures");
+            let files = riccati_pnt::reproduce::write_all(&out, &sim::paper::PaperRunConfig::PAPER)
+                .map_err(|e| anyhow::anyhow!("reproduce: {e}"));
+            if let Some(s) = spinner {
+                s.finish_and_clear();
+            }
+            for file in files? {
+                print_line(&file.display().to_string())?;
             }
             Ok(())
         }
@@ -293,43 +441,50 @@ pub fn run(cli: Cli) -> Result<()> {
             let text = read_all(query.as_ref())?;
             let query: CheckQuery = wire::decode(&text).map_err(|e| anyhow::anyhow!("invalid query: {e}"))?;
             let report = session::check(&query).map_err(|e| anyhow::anyhow!("invalid query: {e}"))?;
-            println!("{}", serde_json::to_string_pretty(&report)?);
-            Ok(())
+            print_line(&serde_json::to_string_pretty(&report)?)
         }
     }
 }
 
-/// Where `solve` reads epochs from.
-enum SolveInput {
-    /// JSON lines, from a file or stdin.
-    Lines(Option<PathBuf>),
-    /// RINEX files, reduced.
-    Rinex { obs: PathBuf, nav: PathBuf, reduction: ReductionArgs },
+/// The session object of `run`, with `--reference-position` applied, and its session.
+fn open_session(run: &RunArgs) -> Result<(SessionConfig, Session)> {
+    let path = &run.session;
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut config: SessionConfig =
+        wire::decode(&text).map_err(|e| anyhow::anyhow!("invalid session {}: {e}", path.display()))?;
+    if run.reference_position.is_some() {
+        config.output.get_or_insert_with(Default::default).reference_position = run.reference_position.clone();
+    }
+    let session = Session::new(config.clone()).map_err(|e| anyhow::anyhow!("invalid session: {}", e.field()))?;
+    Ok((config, session))
 }
 
-fn solve(
-    session_path: &PathBuf,
-    input: SolveInput,
-    format: gnss::output::Format,
-    reference_position: Option<Vec<f64>>,
-) -> Result<()> {
-    let text =
-        std::fs::read_to_string(session_path).with_context(|| format!("cannot read {}", session_path.display()))?;
-    let mut config: SessionConfig =
-        wire::decode(&text).map_err(|e| anyhow::anyhow!("invalid session {}: {e}", session_path.display()))?;
-    if reference_position.is_some() {
-        config.output.get_or_insert_with(Default::default).reference_position = reference_position;
-    }
-    let mut session = Session::new(config).map_err(|e| anyhow::anyhow!("invalid session: {}", e.field()))?;
-    let stdout = std::io::stdout();
-    let mut out = BufWriter::new(stdout.lock());
-    let mut writer = FixWriter::new(format);
-    out.write_all(writer.start().as_bytes())?;
+/// Run the session over the input of `run`, handing each fix to `emit` as it is made; the
+/// first refused or unreadable epoch ends the run with an error naming its line.
+fn drive(run: &RunArgs, session: &mut Session, emit: &mut dyn FnMut(wire::Fix) -> Result<()>) -> Result<()> {
     // One epoch's refusal, named by `place` (its line) and its path within the epoch.
     let refused = |place: &str, e: SessionError| anyhow::anyhow!("{place}: {} ({})", e.field(), e.code());
-    match input {
-        SolveInput::Lines(epochs) => {
-            for (line_number, line) in open_input(epochs.as_ref())?.lines().enumerate() {
+    match (&run.rinex_obs, &run.rinex_nav) {
+        (Some(obs), Some(nav)) => {
+            // Straight from the reduction to the observer: no round trip through JSON types.
+            let epochs = rinex_epochs(obs, nav, &run.reduction)?;
+            let bar = progress_bar(epochs.len() as u64, "epochs");
+            for epoch in &epochs {
+                let fix = session
+                    .process_earth_epoch(&epoch.epoch)
+                    .map_err(|e| refused(&format!("{} line {}", obs.display(), epoch.line), e))?;
+                emit(fix)?;
+                if let Some(bar) = &bar {
+                    bar.inc(1);
+                }
+            }
+            if let Some(bar) = bar {
+                bar.finish_and_clear();
+            }
+        }
+        _ => {
+            let (input, bar) = open_input(run.epochs.as_ref())?;
+            for (line_number, line) in input.lines().enumerate() {
                 let line = line.context("cannot read epochs")?;
                 if line.trim().is_empty() {
                     continue;
@@ -338,22 +493,86 @@ fn solve(
                     wire::decode(&line).map_err(|e| anyhow::anyhow!("line {}: {}", line_number + 1, e))?;
                 let fix =
                     session.process_epoch(&epoch).map_err(|e| refused(&format!("line {}", line_number + 1), e))?;
-                out.write_all(writer.push(fix).as_bytes())?;
+                emit(fix)?;
             }
-        }
-        SolveInput::Rinex { obs, nav, reduction } => {
-            // Straight from the reduction to the observer: no round trip through JSON types.
-            for epoch in rinex_epochs(&obs, &nav, &reduction)? {
-                let fix = session
-                    .process_earth_epoch(&epoch.epoch)
-                    .map_err(|e| refused(&format!("{} line {}", obs.display(), epoch.line), e))?;
-                out.write_all(writer.push(fix).as_bytes())?;
+            if let Some(bar) = bar {
+                bar.finish_and_clear();
             }
         }
     }
-    out.write_all(writer.finish().as_bytes())?;
-    out.flush()?;
     Ok(())
+}
+
+/// What the input of `run` is called (a report's source).
+fn source_name(run: &RunArgs) -> String {
+    match (&run.rinex_obs, &run.epochs) {
+        (Some(obs), _) => obs.display().to_string(),
+        (None, Some(p)) if p.as_os_str() != "-" => p.display().to_string(),
+        _ => "stdin".to_string(),
+    }
+}
+
+fn solve(run: &RunArgs, format: gnss::output::Format) -> Result<()> {
+    let (_, mut session) = open_session(run)?;
+    let mut out = Output::stdout();
+    let mut writer = FixWriter::new(format);
+    out.record(writer.start().as_bytes())?;
+    drive(run, &mut session, &mut |fix| out.record(writer.push(fix).as_bytes()))?;
+    out.record(writer.finish().as_bytes())?;
+    out.finish()
+}
+
+/// `report`: the run's fixes into the dashboard page, written to `out` (a temporary file
+/// renamed into place, so a failed run never leaves half a report). A refused epoch ends the
+/// run like `solve`, but the report of the fixes before it is still written, saying why it
+/// stopped.
+fn report(run: &RunArgs, out: &Path, title: Option<String>) -> Result<()> {
+    let (config, mut session) = open_session(run)?;
+    let source = source_name(run);
+    let title = title.unwrap_or_else(|| source.clone());
+    let to_stdout = out.as_os_str() == "-";
+    let temporary = out.with_extension("html.partial");
+    let sink: Box<dyn Write> = if to_stdout {
+        Box::new(std::io::stdout().lock())
+    } else {
+        let file =
+            std::fs::File::create(&temporary).with_context(|| format!("cannot write {}", temporary.display()))?;
+        Box::new(file)
+    };
+    let mut writer = ReportWriter::start(BufWriter::new(sink), &title, &source, &config)?;
+    let outcome = drive(run, &mut session, &mut |fix| Ok(writer.push(&fix)?));
+    let refusal = outcome.as_ref().err().map(|e| format!("{e:#}"));
+    let fixes = writer.fixes();
+    writer.finish(refusal.as_deref()).context("cannot write the report")?;
+    if !to_stdout {
+        std::fs::rename(&temporary, out).with_context(|| format!("cannot write {}", out.display()))?;
+        tracing::info!("{}: {fixes} fixes", out.display());
+    }
+    outcome
+}
+
+/// `health`: `GET /healthz` on `addr`, plain HTTP/1.1 over a socket (no client library for one
+/// request); success when the answer is `200`.
+fn health(addr: &str, timeout_s: f64) -> Result<()> {
+    use std::net::{TcpStream, ToSocketAddrs};
+    let timeout = Duration::try_from_secs_f64(timeout_s).context("--timeout-s must be a positive number")?;
+    // The address `serve` listens on; a wildcard means this machine.
+    let target = addr.replace("0.0.0.0", "127.0.0.1").replace("[::]", "[::1]");
+    let resolved = target.to_socket_addrs().with_context(|| format!("cannot resolve {target}"))?.next();
+    let resolved = resolved.with_context(|| format!("{target} resolves to nothing"))?;
+    let mut stream =
+        TcpStream::connect_timeout(&resolved, timeout).with_context(|| format!("cannot connect to {target}"))?;
+    stream.set_read_timeout(Some(timeout))?;
+    stream.set_write_timeout(Some(timeout))?;
+    write!(stream, "GET /healthz HTTP/1.1\r\nHost: {target}\r\nConnection: close\r\n\r\n")?;
+    let mut reply = String::new();
+    std::io::BufReader::new(stream).take(64 * 1024).read_to_string(&mut reply).context("no answer")?;
+    let status = reply.lines().next().unwrap_or_default();
+    if status.split_whitespace().nth(1) != Some("200") {
+        bail!("{target}: {status}");
+    }
+    let body = reply.split_once("\r\n\r\n").map_or("", |(_, b)| b);
+    print_line(body.trim())
 }
 
 fn simulate(name: &str, cfg: &ScenarioConfig) -> Result<()> {

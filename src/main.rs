@@ -2,23 +2,39 @@
 
 mod cli;
 
+use std::io::IsTerminal;
+
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
-    match cli::run(cli::Cli::parse()) {
+    let cli = cli::Cli::parse();
+    init_logging(cli.log_format);
+    match cli::run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
+        // The reader went away (`solve … | head -1`): what it wanted was written; stop quietly,
+        // as Unix filters do.
+        Err(e) if broken_pipe(&e) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("riccati-pnt: {e:#}");
             std::process::ExitCode::from(2)
         }
     }
+}
+
+/// Logs on stderr, `RUST_LOG` filtering (default `info`): text, coloured only on a terminal,
+/// or one JSON object per line.
+fn init_logging(format: cli::LogFormat) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    match format {
+        cli::LogFormat::Text => builder.with_ansi(std::io::stderr().is_terminal()).init(),
+        cli::LogFormat::Json => builder.json().with_ansi(false).with_current_span(false).init(),
+    }
+}
+
+fn broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe))
 }
 
 /// `riccati-pnt serve`: run the service until SIGINT/SIGTERM.

@@ -22,6 +22,7 @@ pub const fn status_of(code: ErrorCode) -> u16 {
             400
         }
         ErrorCode::Unauthorized => 401,
+        ErrorCode::OriginNotAllowed => 403,
         ErrorCode::SessionNotFound | ErrorCode::NotFound => 404,
         ErrorCode::MethodNotAllowed => 405,
         ErrorCode::BodyTooLarge | ErrorCode::BatchTooLarge => 413,

@@ -107,72 +107,76 @@ impl Metrics {
         self.ws_send_timeouts.fetch_add(1, Relaxed);
     }
 
-    /// The Prometheus text exposition (format 0.0.4).
-    pub fn render(&self, sessions: usize) -> String {
+    /// The text exposition: Prometheus 0.0.4, or OpenMetrics 1.0.0 (counter families named
+    /// without `_total`, `# EOF` at the end) for a scraper that asks for it.
+    pub fn render(&self, sessions: usize, format: Exposition) -> String {
+        let om = format == Exposition::OpenMetrics;
         let mut out = String::with_capacity(4096);
-        let mut metric = |name: &str, kind: &str, help: &str, value: u64| {
-            let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}");
+        // A family's `# HELP` / `# TYPE` lines: OpenMetrics names a counter family without
+        // the `_total` its samples carry; the 0.0.4 format names it with.
+        let head = |out: &mut String, name: &str, kind: &str, help: &str| {
+            let family = if kind == "counter" && !om { format!("{name}_total") } else { name.to_string() };
+            let _ = writeln!(out, "# HELP {family} {help}\n# TYPE {family} {kind}");
         };
-        metric("riccati_pnt_sessions", "gauge", "Observer sessions held.", sessions as u64);
-        metric(
-            "riccati_pnt_sessions_created_total",
-            "counter",
-            "Sessions created.",
-            self.sessions_created.load(Relaxed),
-        );
-        metric(
-            "riccati_pnt_sessions_deleted_total",
-            "counter",
-            "Sessions deleted.",
-            self.sessions_deleted.load(Relaxed),
-        );
-        metric(
-            "riccati_pnt_batches_processed_total",
-            "counter",
-            "Measurement batches applied.",
-            self.batches.load(Relaxed),
-        );
-        metric("riccati_pnt_epochs_processed_total", "counter", "Epochs applied.", self.epochs.load(Relaxed));
-        metric(
-            "riccati_pnt_fixes_streamed_total",
-            "counter",
+        let counter = |out: &mut String, name: &str, help: &str, value: u64| {
+            head(out, name, "counter", help);
+            let _ = writeln!(out, "{name}_total {value}");
+        };
+        let _ = writeln!(out, "# HELP riccati_pnt_sessions Observer sessions held.\n# TYPE riccati_pnt_sessions gauge");
+        let _ = writeln!(out, "riccati_pnt_sessions {sessions}");
+        // Not `riccati_pnt_sessions_created`: `_created` is a reserved suffix in OpenMetrics
+        // (a counter's creation time), and would read as one of `riccati_pnt_sessions`.
+        counter(&mut out, "riccati_pnt_session_creations", "Sessions created.", self.sessions_created.load(Relaxed));
+        counter(&mut out, "riccati_pnt_session_deletions", "Sessions deleted.", self.sessions_deleted.load(Relaxed));
+        counter(&mut out, "riccati_pnt_batches_processed", "Measurement batches applied.", self.batches.load(Relaxed));
+        counter(&mut out, "riccati_pnt_epochs_processed", "Epochs applied.", self.epochs.load(Relaxed));
+        counter(
+            &mut out,
+            "riccati_pnt_fixes_streamed",
             "Fixes sent over WebSockets, as fix messages or batch replies (one per fix per socket).",
             self.fixes_streamed.load(Relaxed),
         );
-        metric("riccati_pnt_websockets_open", "gauge", "WebSockets open.", self.ws_open.load(Relaxed));
-        metric("riccati_pnt_websockets_total", "counter", "WebSockets opened.", self.ws_connections.load(Relaxed));
-        metric(
-            "riccati_pnt_websocket_lagged_total",
-            "counter",
+        let _ = writeln!(
+            out,
+            "# HELP riccati_pnt_websockets_open WebSockets open.\n# TYPE riccati_pnt_websockets_open gauge"
+        );
+        let _ = writeln!(out, "riccati_pnt_websockets_open {}", self.ws_open.load(Relaxed));
+        counter(&mut out, "riccati_pnt_websockets", "WebSockets opened.", self.ws_connections.load(Relaxed));
+        counter(
+            &mut out,
+            "riccati_pnt_websocket_lagged",
             "Lag notices sent to slow subscribers.",
             self.ws_lagged.load(Relaxed),
         );
-        metric(
-            "riccati_pnt_websocket_missed_fixes_total",
-            "counter",
+        counter(
+            &mut out,
+            "riccati_pnt_websocket_missed_fixes",
             "Fixes dropped for slow subscribers.",
             self.ws_missed_fixes.load(Relaxed),
         );
-        metric(
-            "riccati_pnt_websocket_send_timeouts_total",
-            "counter",
+        counter(
+            &mut out,
+            "riccati_pnt_websocket_send_timeouts",
             "WebSockets closed because a send timed out.",
             self.ws_send_timeouts.load(Relaxed),
         );
 
-        let _ = writeln!(
-            out,
-            "# HELP riccati_pnt_rejected_requests_total Requests and WebSocket messages refused, by reason."
+        head(
+            &mut out,
+            "riccati_pnt_rejected_requests",
+            "counter",
+            "Requests and WebSocket messages refused, by reason.",
         );
-        let _ = writeln!(out, "# TYPE riccati_pnt_rejected_requests_total counter");
         for (code, n) in self.rejected.lock().unwrap_or_else(std::sync::PoisonError::into_inner).iter() {
             let _ = writeln!(out, "riccati_pnt_rejected_requests_total{{reason=\"{code}\"}} {n}");
         }
 
         let name = "riccati_pnt_epoch_processing_seconds";
         let h = &self.epoch_seconds;
-        let _ = writeln!(out, "# HELP {name} Time to apply one epoch (batch time / epochs of the batch).");
-        let _ = writeln!(out, "# TYPE {name} histogram");
+        head(&mut out, name, "histogram", "Time to apply one epoch (batch time / epochs of the batch).");
+        if om {
+            let _ = writeln!(out, "# UNIT {name} seconds");
+        }
         let mut cumulative = 0;
         for (i, count) in h.counts.iter().enumerate() {
             cumulative += count.load(Relaxed);
@@ -181,7 +185,37 @@ impl Metrics {
         }
         let _ = writeln!(out, "{name}_sum {}", h.sum_ns.load(Relaxed) as f64 * 1e-9);
         let _ = writeln!(out, "{name}_count {}", h.count.load(Relaxed));
+        if om {
+            out.push_str("# EOF\n");
+        }
         out
+    }
+}
+
+/// Which text format `GET /metrics` writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Exposition {
+    /// Prometheus text format 0.0.4 (the default).
+    Prometheus,
+    /// OpenMetrics 1.0.0, for an `Accept: application/openmetrics-text` request.
+    OpenMetrics,
+}
+
+impl Exposition {
+    /// The format an `Accept` header asks for.
+    pub fn negotiate(accept: Option<&str>) -> Self {
+        match accept {
+            Some(a) if a.to_ascii_lowercase().contains("application/openmetrics-text") => Self::OpenMetrics,
+            _ => Self::Prometheus,
+        }
+    }
+
+    /// Its `Content-Type`.
+    pub fn content_type(self) -> &'static str {
+        match self {
+            Self::Prometheus => "text/plain; version=0.0.4; charset=utf-8",
+            Self::OpenMetrics => "application/openmetrics-text; version=1.0.0; charset=utf-8",
+        }
     }
 }
 
@@ -196,13 +230,26 @@ mod tests {
         m.batch_applied(1, Duration::from_secs(1));
         m.rejected(crate::wire::ErrorCode::InvalidJson);
         m.rejected(crate::wire::ErrorCode::InvalidJson);
-        let text = m.render(3);
+        let text = m.render(3, Exposition::Prometheus);
         assert!(text.contains("riccati_pnt_sessions 3\n"));
+        assert!(text.contains("# TYPE riccati_pnt_epochs_processed_total counter\n"));
         assert!(text.contains("riccati_pnt_epochs_processed_total 5\n"));
         assert!(text.contains("riccati_pnt_epoch_processing_seconds_bucket{le=\"0.00001\"} 0\n"), "{text}");
         assert!(text.contains("riccati_pnt_epoch_processing_seconds_bucket{le=\"0.000025\"} 4\n"), "{text}");
         assert!(text.contains("riccati_pnt_epoch_processing_seconds_bucket{le=\"+Inf\"} 5\n"));
         assert!(text.contains("riccati_pnt_epoch_processing_seconds_count 5\n"));
         assert!(text.contains("riccati_pnt_rejected_requests_total{reason=\"invalid_json\"} 2\n"));
+        assert!(!text.contains("# EOF"));
+        let om = m.render(3, Exposition::OpenMetrics);
+        assert!(
+            om.contains("# TYPE riccati_pnt_epochs_processed counter\nriccati_pnt_epochs_processed_total 5\n"),
+            "{om}"
+        );
+        assert!(om.ends_with("# EOF\n"));
+        assert_eq!(
+            Exposition::negotiate(Some("application/openmetrics-text;version=1.0.0,text/plain;q=0.5")),
+            Exposition::OpenMetrics
+        );
+        assert_eq!(Exposition::negotiate(Some("*/*")), Exposition::Prometheus);
     }
 }

@@ -8,7 +8,9 @@
 //! gets a Close frame (1001 "going away") and is waited for, up to `Limits::shutdown_grace`.
 //!
 //! Codemap:
-//! - [`routes`] — the router, [`ROUTES`], the HTTP handlers.
+//! - [`routes`] — the router, [`ROUTES`], the HTTP handlers, the per-request log line.
+//! - [`dashboard`] — the page at `/` (assets in `dashboard/`) and the offline report.
+//! - [`cors`] — which browser origins may call the API; preflights.
 //! - [`stream`] — the WebSocket task of one subscriber.
 //! - [`registry`] — sessions, per-session FIFO of batches on the blocking pool, history, fan-out.
 //! - [`body`] — content types, body limit, decoding with error paths (JSON and NDJSON).
@@ -23,6 +25,8 @@
 
 pub mod auth;
 pub mod body;
+pub mod cors;
+pub mod dashboard;
 pub mod error;
 pub mod limits;
 pub mod metrics;
@@ -38,6 +42,7 @@ use tokio::task::JoinHandle;
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 
+pub use cors::Cors;
 pub use error::AppError;
 pub use limits::Limits;
 pub use routes::{ROUTES, router};
@@ -63,11 +68,13 @@ pub struct Config {
     /// Token that may list all sessions (`GET /v1/sessions`); `None` disables the listing.
     /// Redacted in `Debug`.
     pub admin_token: Option<Token>,
+    /// Browser origins besides the service's own page that may call the API (`--cors-origin`).
+    pub cors: Cors,
 }
 
 impl Default for Config {
     fn default() -> Self {
-        Self { addr: "127.0.0.1:8080".into(), limits: Limits::DEFAULT, admin_token: None }
+        Self { addr: "127.0.0.1:8080".into(), limits: Limits::DEFAULT, admin_token: None, cors: Cors::default() }
     }
 }
 
@@ -107,11 +114,17 @@ struct Inner {
     tracker: TaskTracker,
     next_connection: AtomicU64,
     admin_token: Option<Token>,
+    cors: Cors,
 }
 
 impl AppState {
     /// State for a server with these limits; `shutdown` cancels every session's sockets.
     pub fn new(limits: Limits, admin_token: Option<Token>, shutdown: CancellationToken) -> Self {
+        Self::with_cors(limits, admin_token, Cors::default(), shutdown)
+    }
+
+    /// [`Self::new`] with the origins allowed to call the API.
+    pub fn with_cors(limits: Limits, admin_token: Option<Token>, cors: Cors, shutdown: CancellationToken) -> Self {
         Self(Arc::new(Inner {
             registry: Registry::default(),
             limits,
@@ -120,7 +133,13 @@ impl AppState {
             tracker: TaskTracker::new(),
             next_connection: AtomicU64::new(1),
             admin_token,
+            cors,
         }))
+    }
+
+    /// The origins allowed to call the API.
+    pub fn cors(&self) -> &Cors {
+        &self.0.cors
     }
 
     /// The sessions.
@@ -195,19 +214,17 @@ impl Running {
 /// Bind `config.addr` and serve in the background on the current tokio runtime.
 pub async fn spawn(config: Config) -> Result<Running, ServerError> {
     config.limits.validate().map_err(ServerError::Config)?;
-    if let Some(token) = &config.admin_token {
-        if token.reveal().len() < MIN_ADMIN_TOKEN_LEN {
-            return Err(ServerError::Config(format!(
-                "the admin token needs at least {MIN_ADMIN_TOKEN_LEN} characters"
-            )));
-        }
+    if let Some(token) = &config.admin_token
+        && token.reveal().len() < MIN_ADMIN_TOKEN_LEN
+    {
+        return Err(ServerError::Config(format!("the admin token needs at least {MIN_ADMIN_TOKEN_LEN} characters")));
     }
     let listener = listen(&config.addr, config.limits.tcp_send_buffer_bytes)
         .await
         .map_err(|source| ServerError::Bind { addr: config.addr.clone(), source })?;
     let addr = listener.local_addr()?;
     let shutdown = CancellationToken::new();
-    let state = AppState::new(config.limits.clone(), config.admin_token, shutdown.clone());
+    let state = AppState::with_cors(config.limits.clone(), config.admin_token, config.cors, shutdown.clone());
     let app = router(state.clone());
     let grace = config.limits.shutdown_grace;
     let signal = shutdown.clone();

@@ -11,8 +11,8 @@ use std::time::Instant;
 use axum::Router;
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::QueryRejection;
-use axum::extract::{DefaultBodyLimit, Path, Query, Request, State};
-use axum::http::{HeaderValue, StatusCode, header};
+use axum::extract::{DefaultBodyLimit, MatchedPath, Path, Query, Request, State};
+use axum::http::{HeaderValue, Method, StatusCode, header};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{MethodRouter, delete, get, post};
@@ -22,6 +22,8 @@ use tracing::Instrument;
 use super::AppState;
 use super::auth;
 use super::body::{self, BodyLimit};
+use super::cors;
+use super::dashboard;
 use super::error::{AppError, RejectionCode};
 use super::limits::Limits;
 use super::stream;
@@ -31,6 +33,8 @@ use crate::wire::{CheckQuery, Epoch, SessionConfig};
 /// Every route the service serves, as (method, path) in axum's `{param}` syntax — the same
 /// syntax as OpenAPI's.
 pub const ROUTES: &[(&str, &str)] = &[
+    ("GET", "/"),
+    ("GET", "/dashboard"),
     ("POST", "/v1/sessions"),
     ("GET", "/v1/sessions"),
     ("GET", "/v1/sessions/{id}"),
@@ -46,6 +50,7 @@ pub const ROUTES: &[(&str, &str)] = &[
 /// The handler of a route in [`ROUTES`].
 fn handler(method: &str, path: &str) -> Option<MethodRouter<AppState>> {
     Some(match (method, path) {
+        ("GET", "/" | "/dashboard") => get(|| async { dashboard::page() }),
         ("POST", "/v1/sessions") => post(create_session),
         ("GET", "/v1/sessions") => get(list_sessions),
         ("GET", "/v1/sessions/{id}") => get(get_session),
@@ -80,26 +85,59 @@ pub fn router(state: AppState) -> Router {
 }
 
 /// Per request: a span (method and path only — never the query, which may carry a token), the
-/// body limit for the 413 message, rejection counting by code, and a panic turned into a 500.
+/// origin check and preflights ([`cors`]), the body limit for the 413 message, rejection
+/// counting by code, a panic turned into a 500, and one log line: method, route, status,
+/// duration and session id (never a token, a query or a header).
 async fn observe(State(state): State<AppState>, mut request: Request, next: Next) -> Response {
-    let span = tracing::info_span!("request", method = %request.method(), path = %request.uri().path());
-    request.extensions_mut().insert(BodyLimit(state.limits().max_body_bytes));
     let started = Instant::now();
-    let response = match AssertUnwindSafe(next.run(request)).catch_unwind().instrument(span.clone()).await {
-        Ok(response) => response,
-        Err(_) => AppError::internal("a handler panicked").into_response(),
+    let method = request.method().clone();
+    let route = request.extensions().get::<MatchedPath>().map(|m| m.as_str().to_string());
+    let mut session = session_of(route.as_deref(), request.uri().path());
+    let span = tracing::info_span!("request", method = %method, path = %request.uri().path());
+    let cross = cors::cross_origin(request.headers());
+    let refused = cross.as_ref().filter(|(origin, host)| !state.cors().allows(origin, host.as_deref()));
+    let mut response = if let Some((origin, _)) = refused {
+        span.in_scope(|| cors::refused(origin).into_response())
+    } else if let (true, Some(route)) = (method == Method::OPTIONS, route.as_deref()) {
+        let methods: Vec<&str> = ROUTES.iter().filter(|(_, p)| *p == route).map(|(m, _)| *m).collect();
+        cors::options(state.cors(), request.headers(), &methods)
+    } else {
+        request.extensions_mut().insert(BodyLimit(state.limits().max_body_bytes));
+        match AssertUnwindSafe(next.run(request)).catch_unwind().instrument(span.clone()).await {
+            Ok(response) => response,
+            Err(_) => span.in_scope(|| AppError::internal("a handler panicked").into_response()),
+        }
     };
+    if let (Some((origin, _)), None) = (&cross, refused) {
+        cors::decorate(state.cors(), origin, &mut response);
+    }
     if let Some(RejectionCode(code)) = response.extensions().get::<RejectionCode>() {
         state.metrics().rejected(*code);
     }
-    span.in_scope(|| {
-        tracing::debug!(
-            status = response.status().as_u16(),
-            elapsed_ms = started.elapsed().as_secs_f64() * 1e3,
-            "done"
-        );
-    });
+    if session.is_none() {
+        // A new session: its id is in `Location`.
+        session = response
+            .headers()
+            .get(header::LOCATION)
+            .and_then(|l| l.to_str().ok())
+            .and_then(|l| l.strip_prefix("/v1/sessions/"))
+            .map(str::to_string);
+    }
+    tracing::info!(
+        method = %method,
+        route = route.as_deref().unwrap_or("-"),
+        status = response.status().as_u16(),
+        duration_ms = (started.elapsed().as_secs_f64() * 1e6).round() / 1e3,
+        session = session.as_deref().unwrap_or("-"),
+        "request"
+    );
     response
+}
+
+/// The session id of a per-session route's path (`/v1/sessions/{id}/...`).
+fn session_of(route: Option<&str>, path: &str) -> Option<String> {
+    route.filter(|r| r.starts_with("/v1/sessions/{id}"))?;
+    path.split('/').nth(3).filter(|s| !s.is_empty()).map(str::to_string)
 }
 
 /// A JSON response from ready bytes.
@@ -153,7 +191,7 @@ async fn create_session(State(state): State<AppState>, request: Request) -> Resu
     let config: SessionConfig = body::decode(bytes).await?;
     let (entry, token) = state.registry().create(config, state.limits(), state.shutdown())?;
     state.metrics().session_created();
-    tracing::info!(session = entry.id(), "session created");
+    tracing::debug!(session = entry.id(), "session created");
     let created =
         SessionCreated { id: entry.id().to_string(), token: token.reveal().to_string(), config: entry.info().config };
     let mut response = json_value(StatusCode::CREATED, &created)?;
@@ -187,7 +225,7 @@ async fn delete_session(
     state.registry().authorize(&id, auth::bearer(request.headers()))?;
     if state.registry().remove(&id).is_some() {
         state.metrics().session_deleted();
-        tracing::info!(session = %id, "session deleted");
+        tracing::debug!(session = %id, "session deleted");
     }
     Ok(StatusCode::NO_CONTENT.into_response())
 }
@@ -249,12 +287,13 @@ async fn healthz(State(state): State<AppState>) -> Result<Response, AppError> {
     json_value(StatusCode::OK, &Health { status: "ok".into(), sessions: state.registry().len() })
 }
 
-async fn metrics(State(state): State<AppState>) -> Response {
-    let text = state.metrics().render(state.registry().len());
+async fn metrics(State(state): State<AppState>, request: Request) -> Response {
+    let accept = request.headers().get(header::ACCEPT).and_then(|a| a.to_str().ok());
+    let format = super::metrics::Exposition::negotiate(accept);
+    let text = state.metrics().render(state.registry().len(), format);
     let mut response = text.into_response();
-    response
-        .headers_mut()
-        .insert(header::CONTENT_TYPE, HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"));
+    response.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static(format.content_type()));
+    response.headers_mut().insert(header::VARY, HeaderValue::from_static("accept"));
     response
 }
 

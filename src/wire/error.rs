@@ -21,6 +21,8 @@ pub enum ErrorCode {
     WebsocketRequired,
     /// Listing sessions without the admin token.
     Unauthorized,
+    /// A browser request from an origin the service does not allow (`--cors-origin`).
+    OriginNotAllowed,
     /// No such session, or a missing or wrong session token (one answer for all three).
     SessionNotFound,
     /// No such route.
@@ -57,12 +59,13 @@ pub enum ErrorCode {
 
 impl ErrorCode {
     /// Every code, in the order the contract lists them.
-    pub const ALL: [Self; 21] = [
+    pub const ALL: [Self; 22] = [
         Self::InvalidJson,
         Self::InvalidField,
         Self::InvalidQuery,
         Self::WebsocketRequired,
         Self::Unauthorized,
+        Self::OriginNotAllowed,
         Self::SessionNotFound,
         Self::NotFound,
         Self::MethodNotAllowed,
@@ -89,6 +92,7 @@ impl ErrorCode {
             Self::InvalidQuery => "invalid_query",
             Self::WebsocketRequired => "websocket_required",
             Self::Unauthorized => "unauthorized",
+            Self::OriginNotAllowed => "origin_not_allowed",
             Self::SessionNotFound => "session_not_found",
             Self::NotFound => "not_found",
             Self::MethodNotAllowed => "method_not_allowed",

@@ -1,8 +1,9 @@
 //! The one integration-test binary (`autotests = false`): end-to-end checks of the observer
 //! on synthetic constellations and real data, the paper parameterisation, the uniqueness
-//! test, and the command line.
+//! test, the command line, and the dashboard in a real browser.
 
 mod cli;
+mod dashboard;
 mod earth_frame;
 mod golden;
 mod observer;

@@ -44,8 +44,12 @@ struct Server {
 
 impl Server {
     async fn start(limits: Limits) -> Self {
-        let config =
-            Config { addr: "127.0.0.1:0".into(), limits, admin_token: Some(Token::from_secret(ADMIN.to_string())) };
+        let config = Config {
+            addr: "127.0.0.1:0".into(),
+            limits,
+            admin_token: Some(Token::from_secret(ADMIN.to_string())),
+            ..Config::default()
+        };
         let running = within("spawn", server::spawn(config)).await.expect("server starts");
         let base = format!("http://{}", running.local_addr());
         Self { running, base, http: reqwest::Client::new() }
@@ -1066,15 +1070,15 @@ mod spec {
                     return Err(format!("{at}: no branch of {key} matches: {errors:?}"));
                 }
             }
-            if let Some(expected) = schema.get("const") {
-                if expected != value {
-                    return Err(format!("{at}: expected {expected}"));
-                }
+            if let Some(expected) = schema.get("const")
+                && expected != value
+            {
+                return Err(format!("{at}: expected {expected}"));
             }
-            if let Some(options) = schema.get("enum").and_then(Value::as_array) {
-                if !options.contains(value) {
-                    return Err(format!("{at}: {value} not in {options:?}"));
-                }
+            if let Some(options) = schema.get("enum").and_then(Value::as_array)
+                && !options.contains(value)
+            {
+                return Err(format!("{at}: {value} not in {options:?}"));
             }
             if let (Some(pattern), Some(text)) = (schema.get("pattern").and_then(Value::as_str), value.as_str()) {
                 let re = regex::Regex::new(pattern).map_err(|e| format!("{at}: bad pattern {pattern}: {e}"))?;
@@ -1340,6 +1344,14 @@ mod spec {
         let mut note = |m: &str, p: &str| {
             seen_routes.insert((m.to_string(), p.to_string()));
         };
+
+        // The dashboard page, at both its paths.
+        for path in ["/", "/dashboard"] {
+            let response = within("page", server.http.get(server.url(path)).send()).await.unwrap();
+            assert_eq!(response.status(), StatusCode::OK);
+            assert!(response.headers()["content-type"].to_str().unwrap().starts_with("text/html"));
+            note("GET", path);
+        }
 
         // A GNSS session (Earth-fixed: geodetic, HDOP/VDOP) with the second stage, and a paper one.
         let (epochs, truth) = gps_static();
