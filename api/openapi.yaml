@@ -522,6 +522,7 @@ components:
         initial_position_sigma_m: {type: number}
         initial_clock_sigma_m: {type: number}
         form: {type: string, enum: [hold, continuous_discrete]}
+        bias_compensation: {type: boolean, default: false, description: 'Errors-in-variables bias compensation of the first stage.'}
     Tuning:
       anyOf:
         - type: object
@@ -585,7 +586,9 @@ components:
       properties:
         id: {type: string}
         token: {type: string, description: '64 hex digits (256 random bits); shown once.'}
-        config: {$ref: '#/components/schemas/SessionConfig'}
+        config:
+          $ref: '#/components/schemas/SessionConfig'
+          description: The session object with every default it applies written in (tuning, second stage, initial estimate, diagnostics); sending it back builds the same session.
     Counters:
       type: object
       required: [epochs, batches, rejected_batches]
@@ -850,7 +853,7 @@ components:
       value: {"model": "clock_bias", "dimension": 3, "frame": "local", "tuning": {"paper": {"k": 1.0, "p0": 1.0, "q": 1.0, "v": 0.01}}}
     SessionCreated:
       x-type: SessionCreated
-      value: {"id": "8a2e87b3e9d8e6f6", "token": "3cc058999ac6cb1225474bbcea5c7a6bc40ff6587494a58b133f952ea1f274f7", "config": {"model": "clock_bias", "dimension": 2, "frame": "local", "initial": {}, "tuning": {"range_sigma_m": 0.05}, "diagnostics": {}}}
+      value: {"id": "8a2e87b3e9d8e6f6", "token": "3cc058999ac6cb1225474bbcea5c7a6bc40ff6587494a58b133f952ea1f274f7", "config": {"model": "clock_bias", "dimension": 2, "frame": "local", "initial": {"position": [0.0, 0.0], "clock_bias": 0.0}, "tuning": {"range_sigma_m": 0.05, "position_random_walk_m2_per_s": 0.01, "clock_random_walk_m2_per_s": 1000000.0, "initial_position_sigma_m": 10000000.0, "initial_clock_sigma_m": 1000000.0, "form": "continuous_discrete", "bias_compensation": false}, "diagnostics": {"uniqueness_every": 1, "uniqueness_tolerance": 1e-09}, "refinement": {"enabled": true, "clock_random_walk_m2_per_s": 10.0, "drift_random_walk_m2_per_s3": 1.0, "initial_drift_sigma_m_per_s": 1000.0, "gate_sigmas": 6.0, "disagreement_floor_m": 100.0}}}
     SessionList:
       x-type: SessionList
       value: {"sessions": [{"id": "8a2e87b3e9d8e6f6", "model": "clock_bias", "dimension": 2, "epochs": 2, "last_t": 0.1, "subscribers": 1}]}

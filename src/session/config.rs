@@ -149,3 +149,56 @@ pub(crate) fn uniqueness_tolerance(config: &SessionConfig) -> Result<UniquenessT
     }
     Ok(tolerance)
 }
+
+/// The session object with every default the session applies written in: what
+/// `POST /v1/sessions` echoes (and `GET` shows), so a client sees the tuning that actually
+/// runs. Sending it back builds the same session. Settings that switch something on when
+/// present (`output`, the clock-bias model's `excitation_window_s`) stay as given.
+pub(crate) fn applied(config: &SessionConfig) -> SessionConfig {
+    let mut c = config.clone();
+    let clock = config.model == wire::Model::ClockBias;
+    c.initial.position.get_or_insert_with(|| vec![0.0; config.dimension]);
+    if clock {
+        c.initial.clock_bias.get_or_insert(0.0);
+        c.diagnostics.uniqueness_every.get_or_insert(1);
+        c.diagnostics.uniqueness_tolerance.get_or_insert(UniquenessTolerance::DEFAULT.relative);
+        let parameterisation = parameterisation(config);
+        if let Parameterisation::Physical(t) = &parameterisation {
+            c.tuning = Some(wire::Tuning::Physical(wire::PhysicalTuning {
+                range_sigma_m: Some(t.range_sigma_m),
+                position_random_walk_m2_per_s: Some(t.position_random_walk_m2_per_s),
+                clock_random_walk_m2_per_s: Some(t.clock_random_walk_m2_per_s),
+                initial_position_sigma_m: Some(t.initial_position_sigma_m),
+                initial_clock_sigma_m: Some(t.initial_clock_sigma_m),
+                form: Some(match t.form {
+                    Form::Hold => wire::Form::Hold,
+                    Form::ContinuousDiscrete => wire::Form::ContinuousDiscrete,
+                }),
+                bias_compensation: Some(t.bias_compensation),
+            }));
+        }
+        c.refinement = match refinement(config, &parameterisation) {
+            Ok(Some(t)) => Some(wire::Refinement {
+                enabled: Some(true),
+                clock_random_walk_m2_per_s: Some(t.clock_random_walk_m2_per_s),
+                drift_random_walk_m2_per_s3: Some(t.drift_random_walk_m2_per_s3),
+                initial_drift_sigma_m_per_s: Some(t.initial_drift_sigma_m_per_s),
+                gate_sigmas: Some(t.gate_sigmas),
+                disagreement_floor_m: Some(t.disagreement_floor_m),
+            }),
+            Ok(None) => {
+                Some(wire::Refinement { enabled: Some(false), ..config.refinement.clone().unwrap_or_default() })
+            }
+            Err(_) => config.refinement.clone(),
+        };
+    } else {
+        if matches!(config.model, wire::Model::DirectionVelocityBias | wire::Model::RangeVelocityBias) {
+            c.initial.velocity_bias.get_or_insert_with(|| vec![0.0; config.dimension]);
+        }
+        c.diagnostics.excitation_window_s.get_or_insert(DEFAULT_WINDOW_S);
+    }
+    if let Some(output) = &mut c.output {
+        output.nmea.get_or_insert(false);
+    }
+    c
+}

@@ -115,10 +115,13 @@ impl Session {
     pub fn new(config: SessionConfig) -> Result<Self, SessionError> {
         let model = model::build(&config).map_err(SessionError::InvalidConfig)?;
         let outputs = fix::FixOutputs::new(&config).map_err(SessionError::InvalidConfig)?;
-        Ok(Self { config: Arc::new(config), model, outputs, counters: Counters::default(), last_fix: None })
+        let config = Arc::new(config::applied(&config));
+        Ok(Self { config, model, outputs, counters: Counters::default(), last_fix: None })
     }
 
-    /// The session object it was created from.
+    /// The session object it was created from, with every default it applies written in
+    /// (tuning, second stage, initial estimate, diagnostics): sending it back builds the same
+    /// session.
     pub fn config(&self) -> &SessionConfig {
         &self.config
     }
