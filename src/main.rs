@@ -33,8 +33,13 @@ fn init_logging(format: cli::LogFormat) {
     }
 }
 
+/// Whether writing to a reader that has gone is what failed (also inside a JSON writer's error).
 fn broken_pipe(e: &anyhow::Error) -> bool {
-    e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe))
+    use std::io::ErrorKind::BrokenPipe;
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == BrokenPipe)
+            || c.downcast_ref::<serde_json::Error>().is_some_and(|j| j.io_error_kind() == Some(BrokenPipe))
+    })
 }
 
 /// `riccati-pnt serve`: run the service until SIGINT/SIGTERM.

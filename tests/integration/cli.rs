@@ -129,3 +129,118 @@ fn bad_input_names_the_line_and_the_field() {
     assert!(!output.status.success());
     assert!(String::from_utf8_lossy(&output.stderr).contains("invalid session"));
 }
+
+/// `-` is stdin, for the epochs of `solve` and the query of `check`.
+#[test]
+fn a_dash_means_stdin() {
+    let session = fixture("sessions/gnss-default.json");
+    let epochs = std::fs::read(fixture("real/nya1_2024124/epochs.jsonl")).unwrap();
+    let fixes = fixes_of(&run(&["solve", "--session", session.to_str().unwrap(), "-"], &epochs));
+    assert_eq!(fixes.len(), 120);
+    let query = std::fs::read(fixture("sessions/check-unique.json")).unwrap();
+    let report: Uniqueness = wire::decode(&stdout_of(&run(&["check", "-"], &query))).unwrap();
+    assert_eq!(report.verdict, "unique");
+}
+
+/// `solve … | head -1`: the first fix, then a quiet exit — no "Broken pipe", success.
+#[test]
+fn solve_into_head_exits_quietly() {
+    let binary = env!("CARGO_BIN_EXE_riccati-pnt");
+    let session = fixture("sessions/gnss-default.json");
+    let epochs = fixture("real/nya1_2024124/epochs.jsonl");
+    // 120 fixes are ~400 kB: far more than a pipe holds, so solve is still writing when head
+    // has gone.
+    let script =
+        format!("set -o pipefail; '{binary}' solve --session '{}' '{}' | head -1", session.display(), epochs.display());
+    let output = std::process::Command::new("bash").args(["-c", &script]).output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "exit {:?}: {stderr}", output.status);
+    assert!(!stderr.to_lowercase().contains("broken pipe") && stderr.is_empty(), "{stderr}");
+    let stdout = String::from_utf8(output.stdout).unwrap();
+    assert_eq!(stdout.lines().count(), 1);
+    wire::decode::<Fix>(stdout.trim()).unwrap();
+    // The same for the other writers of stdout.
+    let script = format!("set -o pipefail; '{binary}' simulate --scenario gps-moving --duration-s 3000 | head -1");
+    let output = std::process::Command::new("bash").args(["-c", &script]).output().unwrap();
+    assert!(output.status.success() && output.stderr.is_empty(), "{}", String::from_utf8_lossy(&output.stderr));
+}
+
+/// On a pipe, each fix is written as soon as its epoch is read: `solve` works as a live
+/// filter (the next epoch is not sent until the previous fix came back).
+#[test]
+fn solve_flushes_each_fix_to_a_pipe() {
+    use std::io::{BufRead, BufReader, Write};
+    use std::process::{Command, Stdio};
+    let session = fixture("sessions/gnss-default.json");
+    let text = std::fs::read_to_string(fixture("real/nya1_2024124/epochs.jsonl")).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_riccati-pnt"))
+        .args(["solve", "--session", session.to_str().unwrap(), "--format", "nmea"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let (sender, lines) = std::sync::mpsc::channel();
+    let stdout = child.stdout.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines() {
+            if sender.send(line.unwrap()).is_err() {
+                break;
+            }
+        }
+    });
+    for (i, epoch) in text.lines().take(3).enumerate() {
+        writeln!(stdin, "{epoch}").unwrap();
+        stdin.flush().unwrap();
+        // GGA, RMC, GSA of this epoch, while stdin is still open.
+        let sentences: Vec<String> = (0..3)
+            .map(|_| lines.recv_timeout(std::time::Duration::from_secs(20)).expect("a fix per epoch, at once"))
+            .collect();
+        assert!(sentences[0].starts_with("$GPGGA") && sentences[1].starts_with("$GPRMC"), "epoch {i}: {sentences:?}");
+        assert!(sentences[2].starts_with("$GPGSA"), "epoch {i}: {sentences:?}");
+    }
+    drop(stdin);
+    assert!(child.wait().unwrap().success());
+    reader.join().unwrap();
+}
+
+/// Piped stderr gets no progress bar and no colour codes, however long the run.
+#[test]
+fn no_progress_bars_or_colours_off_a_terminal() {
+    let session = fixture("sessions/gnss-default.json");
+    let obs = fixture("real/gsi0759_2005092/07590920.05o");
+    let nav = fixture("real/gsi0759_2005092/07590920.05n");
+    let output = run(
+        &[
+            "solve",
+            "--session",
+            session.to_str().unwrap(),
+            "--rinex-obs",
+            obs.to_str().unwrap(),
+            "--rinex-nav",
+            nav.to_str().unwrap(),
+        ],
+        b"",
+    );
+    assert!(output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!stderr.contains('\r') && !stderr.contains('\u{1b}'), "{stderr:?}");
+}
+
+/// `--systems G,E,C` with a navigation file of GPS only: a warning per missing system, so
+/// the user knows why those satellites never appear.
+#[test]
+fn requested_systems_without_ephemerides_are_warned_about() {
+    let obs = fixture("real/gsi0759_2005092/07590920.05o");
+    let nav = fixture("real/gsi0759_2005092/07590920.05n");
+    let output =
+        run(&["rinex", "--obs", obs.to_str().unwrap(), "--nav", nav.to_str().unwrap(), "--systems", "G,E,C"], b"");
+    assert!(output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("no Galileo ephemeris (E)"), "{stderr}");
+    assert!(stderr.contains("no BeiDou ephemeris (C)"), "{stderr}");
+    assert!(!stderr.contains("no Gps ephemeris"), "{stderr}");
+    let output = run(&["rinex", "--obs", obs.to_str().unwrap(), "--nav", nav.to_str().unwrap()], b"");
+    assert!(!String::from_utf8_lossy(&output.stderr).contains("ephemeris ("));
+}

@@ -7,6 +7,7 @@ mod dashboard;
 mod earth_frame;
 mod golden;
 mod observer;
+mod operations;
 mod paper_form;
 mod paper_models;
 mod paper_simulations;
