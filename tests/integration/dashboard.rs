@@ -558,5 +558,40 @@ async fn dashboard_report_is_one_self_contained_file() {
     for requested in browser.requested_urls() {
         assert!(requested == url || requested.starts_with("data:"), "the report asked for {requested}");
     }
+
+    // Fields fixes will carry (velocity, inter-system biases, quality, applied) are shown when
+    // present: the same run with them added.
+    let mut future = data.clone();
+    let count = future["fixes"].as_array().unwrap().len();
+    for (i, fix) in future["fixes"].as_array_mut().unwrap().iter_mut().enumerate() {
+        let last = i + 1 == count;
+        fix["velocity"] = json!([0.01, -0.02, 0.005]);
+        fix["sigma"]["velocity"] = json!([0.1, 0.1, 0.2]);
+        fix["inter_system_biases"] =
+            json!({"E": {"bias": 12.5 + i as f64 * 0.01, "sigma": 0.4}, "C": {"bias": -3.0, "sigma": 0.6}});
+        fix["quality"] = json!(if last { "predicted" } else { "refined" });
+        fix["applied"] = json!(!last);
+    }
+    let embedded = future.to_string().replace('<', "\\u003c");
+    let html = std::fs::read_to_string(&out).unwrap();
+    let future_html = format!("{}{embedded}{}", &html[..start], &html[end..]);
+    let future_path = dir.join("future.html");
+    std::fs::write(&future_path, future_html).unwrap();
+    browser.navigate(&format!("file://{}", future_path.display())).await;
+    browser.wait_for("the report", "document.getElementById('fix-count').textContent === '120'").await;
+    let charts: Vec<String> = serde_json::from_value(
+        browser.eval("[...document.querySelectorAll('#series .chart')].map(c => c.dataset.chart)").await,
+    )
+    .unwrap();
+    assert!(charts.iter().any(|c| c == "isb") && charts.iter().any(|c| c == "velocity"), "{charts:?}");
+    let flags = browser.eval("document.getElementById('flags').textContent").await;
+    let flags = flags.as_str().unwrap();
+    assert!(flags.contains("quality: predicted") && flags.contains("not applied"), "{flags}");
+    let clock = browser.eval("document.getElementById('last-clock').textContent").await;
+    assert!(clock.as_str().unwrap().contains("E 13.690 ± 0.400 m"), "{clock}");
+    let velocity = browser.eval("document.getElementById('last-velocity').textContent").await;
+    assert!(velocity.as_str().unwrap().contains("ground speed"), "{velocity}");
+    let errors = browser.errors();
+    assert!(errors.is_empty(), "console errors: {errors:#?}");
     browser.close().await;
 }

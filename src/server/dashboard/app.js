@@ -352,7 +352,22 @@
     $('last-sigma').textContent = Array.isArray(s.position) ? s.position.map((v) => num(v, 3)).join(', ') + ' m' + (finite(s.clock_bias) ? `; clock ${num(s.clock_bias, 3)} m` : '') : '–';
     const e = fix.enu_error;
     $('last-enu').textContent = e ? `E ${e.east.toFixed(3)}, N ${e.north.toFixed(3)}, U ${e.up.toFixed(3)} m (horizontal ${e.horizontal.toFixed(3)} m)` : '–';
-    $('last-clock').textContent = `bias ${num(fix.clock_bias, 3)} m` + (finite(fix.clock_drift) ? `, drift ${num(fix.clock_drift, 4)} m/s` : '');
+    let clock = `bias ${num(fix.clock_bias, 3)} m` + (finite(fix.clock_drift) ? `, drift ${num(fix.clock_drift, 4)} m/s` : '');
+    if (fix.inter_system_biases && typeof fix.inter_system_biases === 'object') {
+      for (const [k, v] of Object.entries(fix.inter_system_biases)) {
+        if (v && finite(v.bias)) clock += `; ${k} ${num(v.bias, 3)}${finite(v.sigma) ? ' ± ' + num(v.sigma, 3) : ''} m`;
+      }
+    }
+    $('last-clock').textContent = clock;
+    const hasVelocity = Array.isArray(fix.velocity);
+    $('last-velocity').hidden = $('last-velocity-label').hidden = !hasVelocity;
+    if (hasVelocity) {
+      let v = fix.velocity, names = ['x', 'y', 'z'];
+      if (v.length === 3 && fix.geodetic) { v = enuFrame(fix.position).rotate(v); names = ['E', 'N', 'U']; }
+      const speed = Math.hypot(...v.slice(0, Math.min(2, v.length)));
+      const sv = fix.sigma && Array.isArray(fix.sigma.velocity) ? ` (1σ ${fix.sigma.velocity.map((x) => num(x, 3)).join(', ')})` : '';
+      $('last-velocity').textContent = v.map((x, i) => `${names[i]} ${num(x, 3)}`).join(', ') + ` m/s; ground speed ${num(speed, 3)} m/s` + sv;
+    }
     const used = (fix.satellites_used || []).length, excluded = (fix.satellites_excluded || []).length;
     $('last-satellites').textContent = `${used} used` + (excluded ? `, ${excluded} excluded (${fix.satellites_excluded.join(' ')})` : '');
   }
