@@ -244,3 +244,29 @@ fn requested_systems_without_ephemerides_are_warned_about() {
     let output = run(&["rinex", "--obs", obs.to_str().unwrap(), "--nav", nav.to_str().unwrap()], b"");
     assert!(!String::from_utf8_lossy(&output.stderr).contains("ephemeris ("));
 }
+
+/// On a terminal (a pty from util-linux's `script`, where there is one), long runs show their
+/// progress on stderr.
+#[test]
+fn progress_shows_on_a_terminal() {
+    let Ok(status) = std::process::Command::new("script").arg("--version").output() else {
+        eprintln!("SKIPPED progress_shows_on_a_terminal: no `script` (util-linux) to make a pty");
+        return;
+    };
+    assert!(status.status.success());
+    let command = format!(
+        "'{}' solve --session '{}' --rinex-obs '{}' --rinex-nav '{}' > /dev/null",
+        env!("CARGO_BIN_EXE_riccati-pnt"),
+        fixture("sessions/gnss-default.json").display(),
+        fixture("real/gsi0759_2005092/07590920.05o").display(),
+        fixture("real/gsi0759_2005092/07590920.05n").display(),
+    );
+    let output = std::process::Command::new("script")
+        .args(["-qec", &command, "/dev/null"])
+        .stdin(std::process::Stdio::null())
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let screen = String::from_utf8_lossy(&output.stdout);
+    assert!(screen.contains("reading") && screen.contains("07590920.05o"), "{screen:?}");
+}
