@@ -527,7 +527,9 @@ fn solve(run: &RunArgs, format: gnss::output::Format) -> Result<()> {
 /// run like `solve`, but the report of the fixes before it is still written, saying why it
 /// stopped.
 fn report(run: &RunArgs, out: &Path, title: Option<String>) -> Result<()> {
-    let (config, mut session) = open_session(run)?;
+    let (_, mut session) = open_session(run)?;
+    // The session object with the defaults it applies, as the service echoes it.
+    let config = session.config().clone();
     let source = source_name(run);
     let title = title.unwrap_or_else(|| source.clone());
     let to_stdout = out.as_os_str() == "-";

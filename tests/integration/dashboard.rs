@@ -593,5 +593,31 @@ async fn dashboard_report_is_one_self_contained_file() {
     assert!(velocity.as_str().unwrap().contains("ground speed"), "{velocity}");
     let errors = browser.errors();
     assert!(errors.is_empty(), "console errors: {errors:#?}");
+
+    // A local frame (a room, 2-D): a track in x/y and no sky, without an error.
+    let room = run_binary(&["simulate", "--scenario", "room-2d", "--duration-s", "20"], b"");
+    assert!(room.status.success());
+    let epochs = String::from_utf8(room.stdout).unwrap();
+    let local = dir.join("room.html");
+    let session = fixture("sessions/room-2d.json");
+    let output = run_binary(
+        &["report", "--session", session.to_str().unwrap(), "-", "--out", local.to_str().unwrap()],
+        epochs.as_bytes(),
+    );
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    browser.navigate(&format!("file://{}", local.display())).await;
+    let count = epochs.lines().count();
+    browser
+        .wait_for("the room's report", &format!("document.getElementById('fix-count').textContent === '{count}'"))
+        .await;
+    let position = browser.eval("document.getElementById('last-position').textContent").await;
+    assert!(
+        position.as_str().unwrap().ends_with(" m") && position.as_str().unwrap().split(", ").count() == 2,
+        "{position}"
+    );
+    let sky = browser.eval("document.getElementById('sky').textContent").await;
+    assert!(sky.as_str().unwrap().contains("not in an Earth-fixed frame"), "{sky}");
+    let errors = browser.errors();
+    assert!(errors.is_empty(), "console errors: {errors:#?}");
     browser.close().await;
 }

@@ -461,8 +461,12 @@
       radius = quantile(d, 0.95) * 1.25;
       radius = Math.max(radius, Math.hypot(last[0] - centre[0], last[1] - centre[1]) * 1.1);
     } else {
-      const xs = chosen.map((p) => p[0]), ys = chosen.map((p) => p[1]);
-      const lo = [Math.min(...xs), Math.min(...ys)], hi = [Math.max(...xs), Math.max(...ys)];
+      // Loops, not Math.min(...xs): a day of fixes is too many arguments for a call.
+      const lo = [Infinity, Infinity], hi = [-Infinity, -Infinity];
+      for (const p of chosen) {
+        lo[0] = Math.min(lo[0], p[0]); lo[1] = Math.min(lo[1], p[1]);
+        hi[0] = Math.max(hi[0], p[0]); hi[1] = Math.max(hi[1], p[1]);
+      }
       centre = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2];
       radius = Math.max(hi[0] - lo[0], hi[1] - lo[1]) / 2 * 1.1;
     }
@@ -565,7 +569,7 @@
     if (!fix || !(fix.residuals || []).length) { box.innerHTML = '<div class="empty">no fix yet</div>'; return; }
     const excluded = new Set(fix.satellites_excluded || []);
     const rows = fix.residuals.slice().sort((a, b) => a.id.localeCompare(b.id));
-    const scale = Math.max(1e-3, ...rows.map((r) => Math.abs(r.residual)).filter(finite));
+    const scale = rows.reduce((m, r) => (finite(r.residual) ? Math.max(m, Math.abs(r.residual)) : m), 1e-3);
     const sky = rows.some((r) => finite(r.elevation_deg));
     $('residual-scale').textContent = `latest fix, metres; bars to ±${num(scale, 2)} m`;
     let out = `<table id="residual-table"><thead><tr><th>sat</th>${sky ? '<th>el°</th><th>az°</th>' : ''}<th>innov.</th><th>resid.</th><th></th></tr></thead><tbody>`;
@@ -606,10 +610,18 @@
     const Y = (v) => M.t + h - (Math.min(range.hi, Math.max(range.lo, v)) - range.lo) / (range.hi - range.lo) * h;
     let out = `<svg viewBox="0 0 ${W} ${H}" role="img" aria-label="${esc(spec.title)}">`;
     out += `<rect x="${M.l}" y="${M.t}" width="${w}" height="${h}" fill="#fff" stroke="#d9dce3"/>`;
-    const yt = log ? ticks(Math.floor(range.lo), Math.ceil(range.hi), 5).filter((v) => Number.isInteger(Math.round(v * 1e6) / 1e6)) : ticks(range.lo, range.hi, 5);
+    // Log axes: decades, or 1-2-5 steps when the range spans less than a couple of decades.
+    let yt;
+    if (!log) yt = ticks(range.lo, range.hi, 5);
+    else if (range.hi - range.lo >= 2) yt = ticks(Math.floor(range.lo), Math.ceil(range.hi), 5).filter((v) => Number.isInteger(Math.round(v * 1e6) / 1e6));
+    else {
+      yt = [];
+      for (let k = Math.floor(range.lo); k <= Math.ceil(range.hi); k++) for (const m of [1, 2, 5]) yt.push(k + Math.log10(m));
+    }
+    const logLabel = (v) => { const x = Math.pow(10, v); return Math.abs(v - Math.round(v)) < 1e-9 ? '1e' + Math.round(v) : x.toPrecision(1).replace(/e\+?/, 'e'); };
     for (const v of yt) {
       if (v < range.lo || v > range.hi) continue;
-      out += `<line x1="${M.l}" x2="${M.l + w}" y1="${Y(v)}" y2="${Y(v)}" stroke="#eceef2"/><text x="${M.l - 5}" y="${Y(v) + 4}" text-anchor="end">${log ? '1e' + Math.round(v) : tickLabel(v, range.hi - range.lo)}</text>`;
+      out += `<line x1="${M.l}" x2="${M.l + w}" y1="${Y(v)}" y2="${Y(v)}" stroke="#eceef2"/><text x="${M.l - 5}" y="${Y(v) + 4}" text-anchor="end">${log ? logLabel(v) : tickLabel(v, range.hi - range.lo)}</text>`;
     }
     for (const v of ticks(xLo, xHi, 6)) out += `<line x1="${X(v)}" x2="${X(v)}" y1="${M.t}" y2="${M.t + h}" stroke="#eceef2"/><text x="${X(v)}" y="${H - 9}" text-anchor="middle">${elapsed(v)}</text>`;
     if (spec.bands) out += spec.bands(X, M, h);
