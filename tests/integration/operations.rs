@@ -533,7 +533,10 @@ fn serve_with_env(env: &[(&str, String)], log: &std::path::Path) -> Child {
 
 /// SIGTERM by pid, then wait (bounded).
 fn terminate(mut child: Child) {
-    let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
+    let sent = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
+    if !sent.is_ok_and(|s| s.success()) {
+        let _ = child.kill();
+    }
     let started = Instant::now();
     while child.try_wait().unwrap().is_none() {
         if started.elapsed() > STEP {
