@@ -21,6 +21,14 @@ info:
     NDJSON body. Codes and statuses are listed under `components.schemas.ErrorCode`. A refused
     batch changes nothing in the session.
 
+    **Browsers (CORS).** The dashboard at `/` is same-origin and needs nothing. Pages of other
+    origins may call the API only when allowed with `--cors-origin <origin>` (repeatable, or
+    `RICCATI_PNT_CORS_ORIGIN` comma-separated; `*` allows any): their preflights (`OPTIONS`)
+    are answered with `Access-Control-Allow-Origin`, `-Methods`, `-Headers: authorization,
+    content-type`; a request from an origin not allowed (preflight, plain or WebSocket
+    upgrade) gets `403 origin_not_allowed`. Requests without `Origin` (curl, servers) are not
+    affected.
+
     **Limits** (flags of `riccati-pnt serve`, defaults in brackets): `--max-body-bytes`
     [16777216], `--max-epochs-per-batch` [1000], `--max-satellites-per-epoch` [256],
     `--history-len` [2048], `--stream-capacity` [1024], `--max-sessions` [1000],
@@ -31,6 +39,7 @@ info:
 servers:
   - url: http://127.0.0.1:8080
 tags:
+  - name: dashboard
   - name: sessions
   - name: measurements
   - name: stateless
@@ -38,6 +47,35 @@ tags:
 security: []
 
 paths:
+  /:
+    get:
+      tags: [dashboard]
+      operationId: dashboard
+      summary: The dashboard page (also at /dashboard)
+      description: |
+        One self-contained HTML page (no external resource): open a session by id and token
+        (typed in, or in the URL fragment `#id=<id>&token=<token>`, which never reaches the
+        server) and watch its track, clock, conditioning, uniqueness, DOPs, innovations, sky
+        plot and residuals live over the stream. `riccati-pnt report` writes the same page for
+        a whole run as one file.
+      responses:
+        '200':
+          description: The page.
+          content:
+            text/html:
+              schema: {type: string}
+  /dashboard:
+    get:
+      tags: [dashboard]
+      operationId: dashboardPage
+      summary: The dashboard page (same as /)
+      responses:
+        '200':
+          description: The page.
+          content:
+            text/html:
+              schema: {type: string}
+
   /v1/sessions:
     post:
       tags: [sessions]
@@ -262,21 +300,24 @@ paths:
     get:
       tags: [operations]
       operationId: metrics
-      summary: Prometheus metrics (text format 0.0.4)
+      summary: Prometheus metrics (text format 0.0.4, or OpenMetrics 1.0.0 on request)
       description: |
-        `riccati_pnt_sessions` (gauge), `riccati_pnt_sessions_created_total`,
-        `riccati_pnt_sessions_deleted_total`, `riccati_pnt_batches_processed_total`,
+        `riccati_pnt_sessions` (gauge), `riccati_pnt_session_creations_total`,
+        `riccati_pnt_session_deletions_total`, `riccati_pnt_batches_processed_total`,
         `riccati_pnt_epochs_processed_total`, `riccati_pnt_fixes_streamed_total`,
         `riccati_pnt_websockets_open` (gauge), `riccati_pnt_websockets_total`,
         `riccati_pnt_websocket_lagged_total`, `riccati_pnt_websocket_missed_fixes_total`,
         `riccati_pnt_websocket_send_timeouts_total`,
         `riccati_pnt_rejected_requests_total{reason="<error code>"}`, and the histogram
-        `riccati_pnt_epoch_processing_seconds`.
+        `riccati_pnt_epoch_processing_seconds`. With `Accept: application/openmetrics-text` the
+        reply is OpenMetrics 1.0.0 (counter families named without `_total`, `# UNIT`, `# EOF`).
       responses:
         '200':
           description: The metrics.
           content:
             text/plain:
+              schema: {type: string}
+            application/openmetrics-text:
               schema: {type: string}
 
 components:
@@ -363,6 +404,7 @@ components:
         invalid_query: 400
         websocket_required: 400
         unauthorized: 401
+        origin_not_allowed: 403
         session_not_found: 404
         not_found: 404
         method_not_allowed: 405
@@ -380,7 +422,7 @@ components:
         internal: 500
         too_many_sessions: 503
       enum: [invalid_json, invalid_field, invalid_query, websocket_required, unauthorized,
-             session_not_found, not_found, method_not_allowed, body_too_large, batch_too_large,
+             origin_not_allowed, session_not_found, not_found, method_not_allowed, body_too_large, batch_too_large,
              unsupported_media_type, invalid_value, wrong_dimension, unknown_model, invalid_tuning,
              duplicate_satellite, non_monotonic_time, too_few_satellites, numerical_failure,
              internal, too_many_sessions]
@@ -484,6 +526,7 @@ components:
         initial_position_sigma_m: {type: number}
         initial_clock_sigma_m: {type: number}
         form: {type: string, enum: [hold, continuous_discrete]}
+        bias_compensation: {type: boolean, default: false, description: 'Errors-in-variables bias compensation of the first stage.'}
     Tuning:
       anyOf:
         - type: object
@@ -567,7 +610,9 @@ components:
       properties:
         id: {type: string}
         token: {type: string, description: '64 hex digits (256 random bits); shown once.'}
-        config: {$ref: '#/components/schemas/SessionConfig'}
+        config:
+          $ref: '#/components/schemas/SessionConfig'
+          description: The session object with every default it applies written in (tuning, second stage, initial estimate, diagnostics); sending it back builds the same session.
     Counters:
       type: object
       required: [epochs, batches, rejected_batches]
@@ -619,6 +664,8 @@ components:
         residual: {type: number, description: 'Range minus prediction after (m).'}
         standardised: {type: number, description: '`residual` over the range''s σ (its `sigma`, or the session''s).'}
         range_rate_residual: {type: number, description: 'Post-fit range-rate residual (m/s), for a satellite with a `range_rate`.'}
+        azimuth_deg: {type: number, description: 'Azimuth of the satellite seen from the fix (deg clockwise from north, [0, 360), to 0.001°); Earth-fixed frame only.'}
+        elevation_deg: {type: number, description: 'Elevation of the satellite above the fix''s horizon (deg, WGS-84 normal, to 0.001°); Earth-fixed frame only.'}
     Sigma:
       type: object
       required: [position, clock_bias]
@@ -859,7 +906,7 @@ components:
       value: {"model": "clock_bias", "dimension": 3, "frame": "local", "tuning": {"paper": {"k": 1.0, "p0": 1.0, "q": 1.0, "v": 0.01}}}
     SessionCreated:
       x-type: SessionCreated
-      value: {"id": "8a2e87b3e9d8e6f6", "token": "3cc058999ac6cb1225474bbcea5c7a6bc40ff6587494a58b133f952ea1f274f7", "config": {"model": "clock_bias", "dimension": 2, "frame": "local", "initial": {}, "tuning": {"range_sigma_m": 0.05}, "diagnostics": {}}}
+      value: {"id": "8a2e87b3e9d8e6f6", "token": "3cc058999ac6cb1225474bbcea5c7a6bc40ff6587494a58b133f952ea1f274f7", "config": {"model": "clock_bias", "dimension": 2, "frame": "local", "initial": {"position": [0.0, 0.0], "clock_bias": 0.0}, "tuning": {"range_sigma_m": 0.05, "position_random_walk_m2_per_s": 0.01, "clock_random_walk_m2_per_s": 1000000.0, "initial_position_sigma_m": 10000000.0, "initial_clock_sigma_m": 1000000.0, "form": "continuous_discrete", "bias_compensation": false}, "diagnostics": {"uniqueness_every": 1, "uniqueness_tolerance": 1e-09}, "refinement": {"enabled": true, "clock_random_walk_m2_per_s": 10.0, "drift_random_walk_m2_per_s3": 1.0, "initial_drift_sigma_m_per_s": 1000.0, "gate_sigmas": 6.0, "disagreement_floor_m": 100.0}}}
     SessionList:
       x-type: SessionList
       value: {"sessions": [{"id": "8a2e87b3e9d8e6f6", "model": "clock_bias", "dimension": 2, "epochs": 2, "last_t": 0.1, "subscribers": 1}]}
@@ -876,7 +923,7 @@ components:
     FixPage:
       summary: NYA1's second fix, session with output.reference_position (the station) and output.nmea
       x-type: FixPage
-      value: {"fixes": [{"t": 1398729630.0, "position": [1202433.8762, 252631.9436, 6237772.1821], "clock_bias": -0.970248, "clock_drift": 0.000795881, "stage": "refined", "quality": "refined", "applied": true, "covariance": [[0.626897, 0.123285, 0.593129], [0.123285, 0.715433, 0.3244], [0.593129, 0.3244, 4.46476]], "satellites_used": ["G05", "G07", "G08", "G13", "G14", "G15", "G16", "G18", "G20", "G27", "G30"], "residuals": [{"id": "G05", "innovation": -11.6211, "residual": 0.59578}, {"id": "G07", "innovation": -12.5526, "residual": -0.294316}, {"id": "G08", "innovation": -10.6583, "residual": 0.758283}, {"id": "G13", "innovation": -12.9999, "residual": -0.592168}, {"id": "G14", "innovation": -11.4678, "residual": -0.641697}, {"id": "G15", "innovation": -12.2204, "residual": -0.497979}, {"id": "G16", "innovation": -11.133, "residual": -0.0398018}, {"id": "G18", "innovation": -11.7283, "residual": 0.42009}, {"id": "G20", "innovation": -10.6969, "residual": 0.555289}, {"id": "G27", "innovation": -12.4328, "residual": -0.531145}, {"id": "G30", "innovation": -12.2089, "residual": 0.267664}], "sigma": {"position": [0.791768, 0.845833, 2.113], "clock_bias": 1.24774, "clock_drift": 3.21469}, "geodetic": {"latitude_deg": 78.929554421, "longitude_deg": 11.86529334, "height_m": 83.8287, "geoid_undulation_m": 36.6235, "height_msl_m": 47.2052}, "enu_error": {"east": -0.219392, "north": 0.251414, "up": -0.307036, "horizontal": 0.33368, "distance": 0.453446}, "nmea": ["$GPGGA,000012.00,7855.77327,N,01151.91760,E,1,11,0.74,47.205,M,36.623,M,,*6E", "$GPRMC,000012.00,A,7855.77327,N,01151.91760,E,0.004,,030524,,,A,V*09", "$GPGSA,A,3,05,07,08,13,14,15,16,18,20,27,30,,1.67,0.74,1.50,1*1B"], "diagnostics": {"p_eigen_min": 1.62721e-16, "p_eigen_max": 9.26041e-12, "p_condition": 56909.6, "rate_bound": 1.4924e-10, "innovation_rms": 11.8153, "scale": 26899382.2321, "dop": {"gdop": 1.86522, "pdop": 1.67372, "tdop": 0.823219, "hdop": 0.743883, "vdop": 1.49933}, "uniqueness": {"verdict": "unique", "margin": 572704.572, "rank": 3, "singular_values": [69836103.8468, 40968136.9963, 14541165.4502], "minimiser": [-0.047381, 8.50187e-05, -0.26227], "observability_sigma_min": 0.0082786, "criteria_agree": true, "tolerance": 1e-09, "satellites": 11}, "refinement": {"engaged": true, "nis": 0.721777, "nis_gate": 37.7517, "applied": true, "disagreement_m": 2.06, "resets": 0, "clock_reacquisitions": 0, "exclusions": 0, "riccati_position": [1202433.5183, 252631.9407, 6237770.1534], "riccati_clock_bias": 6.8641}}}], "more": false, "oldest_t": 1398729600.0}
+      value: {"fixes": [{"t": 1398729630.0, "position": [1202433.8762, 252631.9436, 6237772.1821], "clock_bias": -0.970248, "clock_drift": 0.000795881, "stage": "refined", "quality": "refined", "applied": true, "covariance": [[0.626897, 0.123285, 0.593129], [0.123285, 0.715433, 0.3244], [0.593129, 0.3244, 4.46476]], "satellites_used": ["G05", "G07", "G08", "G13", "G14", "G15", "G16", "G18", "G20", "G27", "G30"], "residuals": [{"id": "G05", "innovation": -11.6211, "residual": 0.59578, "azimuth_deg": 223.644, "elevation_deg": 41.805}, {"id": "G07", "innovation": -12.5526, "residual": -0.294316, "azimuth_deg": 105.314, "elevation_deg": 47.297}, {"id": "G08", "innovation": -10.6583, "residual": 0.758283, "azimuth_deg": 70.199, "elevation_deg": 23.74}, {"id": "G13", "innovation": -12.9999, "residual": -0.592168, "azimuth_deg": 242.421, "elevation_deg": 46.549}, {"id": "G14", "innovation": -11.4678, "residual": -0.641697, "azimuth_deg": 159.088, "elevation_deg": 11.214}, {"id": "G15", "innovation": -12.2204, "residual": -0.497979, "azimuth_deg": 274.519, "elevation_deg": 25.439}, {"id": "G16", "innovation": -11.133, "residual": -0.0398018, "azimuth_deg": 16.804, "elevation_deg": 12.706}, {"id": "G18", "innovation": -11.7283, "residual": 0.42009, "azimuth_deg": 311.514, "elevation_deg": 36.324}, {"id": "G20", "innovation": -10.6969, "residual": 0.555289, "azimuth_deg": 200.497, "elevation_deg": 18.59}, {"id": "G27", "innovation": -12.4328, "residual": -0.531145, "azimuth_deg": 31.394, "elevation_deg": 33.32}, {"id": "G30", "innovation": -12.2089, "residual": 0.267664, "azimuth_deg": 159.801, "elevation_deg": 53.923}], "sigma": {"position": [0.791768, 0.845833, 2.113], "clock_bias": 1.24774, "clock_drift": 3.21469}, "geodetic": {"latitude_deg": 78.929554421, "longitude_deg": 11.86529334, "height_m": 83.8287, "geoid_undulation_m": 36.6235, "height_msl_m": 47.2052}, "enu_error": {"east": -0.219392, "north": 0.251414, "up": -0.307036, "horizontal": 0.33368, "distance": 0.453446}, "nmea": ["$GPGGA,000012.00,7855.77327,N,01151.91760,E,1,11,0.74,47.205,M,36.623,M,,*6E", "$GPRMC,000012.00,A,7855.77327,N,01151.91760,E,0.004,,030524,,,A,V*09", "$GPGSA,A,3,05,07,08,13,14,15,16,18,20,27,30,,1.67,0.74,1.50,1*1B"], "diagnostics": {"p_eigen_min": 1.62721e-16, "p_eigen_max": 9.26041e-12, "p_condition": 56909.6, "rate_bound": 1.4924e-10, "innovation_rms": 11.8153, "scale": 26899382.2321, "dop": {"gdop": 1.86522, "pdop": 1.67372, "tdop": 0.823219, "hdop": 0.743883, "vdop": 1.49933}, "uniqueness": {"verdict": "unique", "margin": 572704.572, "rank": 3, "singular_values": [69836103.8468, 40968136.9963, 14541165.4502], "minimiser": [-0.047381, 8.50187e-05, -0.26227], "observability_sigma_min": 0.0082786, "criteria_agree": true, "tolerance": 1e-09, "satellites": 11}, "refinement": {"engaged": true, "nis": 0.721777, "nis_gate": 37.7517, "applied": true, "disagreement_m": 2.06, "resets": 0, "clock_reacquisitions": 0, "exclusions": 0, "riccati_position": [1202433.5183, 252631.9407, 6237770.1534], "riccati_clock_bias": 6.8641}}}], "more": false, "oldest_t": 1398729600.0}
     CheckQuery:
       x-type: CheckQuery
       value: {"position": [1.0, 2.0, 1.5], "clock_bias": 0.3, "satellites": [{"position": [0.0, 0.0, 3.0]}, {"position": [8.0, 0.0, 2.5]}, {"position": [8.0, 6.0, 0.2]}, {"position": [0.0, 6.0, 2.8]}, {"position": [4.0, 3.0, 3.0], "id": "A5"}, {"position": [0.5, 5.0, 0.1]}]}

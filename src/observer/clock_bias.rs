@@ -265,7 +265,7 @@ pub type ClockBias2 = ClockBiasObserver<2, 4>;
 
 impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
     const DIMENSIONS_AGREE: () = assert!(
-        N > D && (N - D) % 2 == 0 && (N - D) / 2 <= MAX_CLOCK_GROUPS,
+        N > D && (N - D).is_multiple_of(2) && (N - D) / 2 <= MAX_CLOCK_GROUPS,
         "clock-bias state is [x, (s_g, b_g) per group]: N = D + 2G, G ≤ MAX_CLOCK_GROUPS"
     );
     /// Clock groups the state has room for.
@@ -433,20 +433,20 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
                     return bad("velocity", "absurd (faster than 100 km/s)");
                 }
             }
-            if let Some(sigma) = sat.range_sigma_m {
-                if !(sigma.is_finite() && sigma > 0.0 && sigma <= MAX_RANGE_M) {
-                    return bad("sigma", "not a positive finite number");
-                }
+            if let Some(sigma) = sat.range_sigma_m
+                && !(sigma.is_finite() && sigma > 0.0 && sigma <= MAX_RANGE_M)
+            {
+                return bad("sigma", "not a positive finite number");
             }
-            if let Some(rate) = sat.range_rate_m_per_s {
-                if !(rate.is_finite() && rate.abs() <= MAX_RANGE_RATE_M_PER_S) {
-                    return bad("range_rate", "not finite or absurd (beyond 1e5 m/s)");
-                }
+            if let Some(rate) = sat.range_rate_m_per_s
+                && !(rate.is_finite() && rate.abs() <= MAX_RANGE_RATE_M_PER_S)
+            {
+                return bad("range_rate", "not finite or absurd (beyond 1e5 m/s)");
             }
-            if let Some(sigma) = sat.range_rate_sigma_m_per_s {
-                if !(sigma.is_finite() && sigma > 0.0 && sigma <= MAX_RANGE_RATE_M_PER_S) {
-                    return bad("range_rate_sigma", "not a positive finite number");
-                }
+            if let Some(sigma) = sat.range_rate_sigma_m_per_s
+                && !(sigma.is_finite() && sigma > 0.0 && sigma <= MAX_RANGE_RATE_M_PER_S)
+            {
+                return bad("range_rate_sigma", "not a positive finite number");
             }
             if sat.clock >= Self::GROUPS {
                 return bad("system", "a clock group beyond the session's (more systems than it tells apart)");

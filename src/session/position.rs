@@ -117,6 +117,8 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionSession<M, D,
                     residual: *residual,
                     standardised: None,
                     range_rate_residual: None,
+                    azimuth_deg: None,
+                    elevation_deg: None,
                 })
                 .collect(),
             sigma: wire::Sigma {

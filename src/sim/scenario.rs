@@ -107,10 +107,10 @@ impl ScenarioConfig {
         if !self.clock_drift_m_per_s.is_finite() {
             return invalid("clock_drift_m_per_s", self.clock_drift_m_per_s, "must be finite");
         }
-        if let Some(sigma) = self.range_rate_sigma_m_per_s {
-            if !(sigma.is_finite() && sigma >= 0.0) {
-                return invalid("range_rate_sigma_m_per_s", sigma, "must be finite and non-negative");
-            }
+        if let Some(sigma) = self.range_rate_sigma_m_per_s
+            && !(sigma.is_finite() && sigma >= 0.0)
+        {
+            return invalid("range_rate_sigma_m_per_s", sigma, "must be finite and non-negative");
         }
         if !(-90.0..=90.0).contains(&self.elevation_mask_deg) {
             return invalid("elevation_mask_deg", self.elevation_mask_deg, "must be in [-90, 90]");
