@@ -1,5 +1,6 @@
 //! RINEX observation files: the first-frequency code pseudoranges of GPS, Galileo and BeiDou
-//! per epoch, and the header's approximate position.
+//! per epoch (with the Doppler and signal strength of the same signal when the file has them),
+//! and the header's approximate position.
 //!
 //! Versions: RINEX 2.10/2.11 (§A1–A2: `# / TYPES OF OBSERV` with continuation lines, epoch
 //! records `1X,I2.2,4(1X,I2),F11.7,2X,I1,I3,12(A1,I2)` with the satellite list continued
@@ -38,13 +39,32 @@ pub fn code_preference(system: System, version: f64) -> &'static [&'static str] 
     }
 }
 
-/// One pseudorange.
+/// The Doppler and signal-strength observation codes of the signal of a pseudorange code:
+/// `C1C` → `D1C`, `S1C` (RINEX 3.05 §5.1: same band and attribute); RINEX 2 `C1`/`P1` → `D1`,
+/// `S1` (RINEX 2.11 §5.1: by band only).
+pub fn companion_codes(code: &str) -> (String, String) {
+    let signal = code.get(1..).unwrap_or("");
+    (format!("D{signal}"), format!("S{signal}"))
+}
+
+/// One pseudorange, with the Doppler and C/N0 of the same signal when they were observed.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pseudorange {
     /// Satellite.
     pub sat: SatId,
     /// Pseudorange (m).
     pub range_m: f64,
+    /// Doppler of the same signal (Hz; positive for an approaching satellite, as RINEX `D`).
+    pub doppler_hz: Option<f64>,
+    /// Carrier-to-noise density of the same signal (dB-Hz; RINEX `S`).
+    pub cn0_dbhz: Option<f64>,
+}
+
+impl Pseudorange {
+    /// A pseudorange alone (no Doppler, no C/N0).
+    pub fn new(sat: SatId, range_m: f64) -> Self {
+        Self { sat, range_m, doppler_hz: None, cn0_dbhz: None }
+    }
 }
 
 /// One observation epoch (event flag 0 or 1).
@@ -73,10 +93,18 @@ pub struct Observations {
     pub epochs: Vec<ObsEpoch>,
 }
 
-/// For each supported system, the column (index into the observation types) of the
-/// preferred code present, if any.
+/// The columns (indices into the observation types) of one system's preferred code present,
+/// and of the Doppler and signal strength of the same signal.
 #[derive(Clone, Copy, Debug, Default)]
-struct Columns([Option<usize>; 3]);
+struct SignalColumns {
+    code: usize,
+    doppler: Option<usize>,
+    strength: Option<usize>,
+}
+
+/// For each supported system, the columns of the preferred code present, if any.
+#[derive(Clone, Copy, Debug, Default)]
+struct Columns([Option<SignalColumns>; 3]);
 
 impl Columns {
     fn of(system: System) -> usize {
@@ -88,11 +116,14 @@ impl Columns {
     }
 
     fn set(&mut self, system: System, types: &[String], version: f64) {
-        self.0[Self::of(system)] =
-            code_preference(system, version).iter().find_map(|code| types.iter().position(|t| t == code));
+        let column = |name: &str| types.iter().position(|t| t == name);
+        self.0[Self::of(system)] = code_preference(system, version).iter().find_map(|code| {
+            let (doppler, strength) = companion_codes(code);
+            Some(SignalColumns { code: column(code)?, doppler: column(&doppler), strength: column(&strength) })
+        });
     }
 
-    fn get(&self, system: System) -> Option<usize> {
+    fn get(&self, system: System) -> Option<SignalColumns> {
         self.0[Self::of(system)]
     }
 }
@@ -345,18 +376,23 @@ fn parse_v2_data<'a>(
         let time = epoch_time(&line, year, [(3, 6), (6, 9), (9, 12), (12, 15)], (15, 26), state.to_gps_s)?;
         let mut pseudoranges = Vec::with_capacity(count);
         for sat in sats {
-            let mut wanted = None;
+            // Code, Doppler and signal strength of the wanted signal, from whichever of the
+            // satellite's lines (5 observations each) holds them.
+            let mut found: [Option<f64>; 3] = [None; 3];
+            let wanted = sat.and_then(|s| Some((s, state.columns.get(s.system)?)));
             for row in 0..per_sat_lines {
                 let data = lines.next().ok_or_else(|| line.error("observations", "the file ends inside an epoch"))?;
-                let (Some(sat), Some(column)) = (sat, sat.and_then(|s| state.columns.get(s.system))) else {
-                    continue;
-                };
-                if column / 5 == row {
-                    let code = &state.types[Columns::of(sat.system)][column];
-                    wanted = value(&data, 16 * (column % 5), sat, code)?.map(|range_m| Pseudorange { sat, range_m });
+                let Some((sat, columns)) = wanted else { continue };
+                let types = &state.types[Columns::of(sat.system)];
+                for (slot, column) in found.iter_mut().zip([Some(columns.code), columns.doppler, columns.strength]) {
+                    if let Some(column) = column.filter(|c| c / 5 == row) {
+                        *slot = value(&data, 16 * (column % 5), sat, &types[column])?;
+                    }
                 }
             }
-            pseudoranges.extend(wanted);
+            if let (Some((sat, _)), [Some(range_m), doppler_hz, cn0_dbhz]) = (wanted, found) {
+                pseudoranges.push(Pseudorange { sat, range_m, doppler_hz, cn0_dbhz });
+            }
         }
         pseudoranges.sort_by_key(|p| p.sat);
         pseudoranges.dedup_by_key(|p| p.sat);
@@ -402,10 +438,13 @@ fn parse_v3_data<'a>(
             let Some(sat) = SatId::parse(field).map_err(|e| data.error("satellite", e))? else {
                 continue;
             };
-            if let Some(column) = state.columns.get(sat.system) {
-                let code = &state.types[Columns::of(sat.system)][column];
-                if let Some(range_m) = value(&data, 3 + 16 * column, sat, code)? {
-                    pseudoranges.push(Pseudorange { sat, range_m });
+            if let Some(columns) = state.columns.get(sat.system) {
+                let types = &state.types[Columns::of(sat.system)];
+                let read = |column: usize| value(&data, 3 + 16 * column, sat, &types[column]);
+                if let Some(range_m) = read(columns.code)? {
+                    let doppler_hz = columns.doppler.map(read).transpose()?.flatten();
+                    let cn0_dbhz = columns.strength.map(read).transpose()?.flatten();
+                    pseudoranges.push(Pseudorange { sat, range_m, doppler_hz, cn0_dbhz });
                 }
             }
         }
@@ -458,12 +497,12 @@ a comment                                                   COMMENT
         let first = &obs.epochs[0];
         // G02 has no C1; R12 is not a supported system; G13 comes from the continuation line.
         assert_eq!(first.pseudoranges.len(), 11);
-        assert_eq!(first.pseudoranges.last().unwrap(), &Pseudorange { sat: sat(13), range_m: 20_000_013.0 });
+        assert_eq!(first.pseudoranges.last().unwrap(), &Pseudorange::new(sat(13), 20_000_013.0));
         let second = &obs.epochs[1];
         assert_eq!((second.flag, second.line), (1, 25));
         assert_eq!(second.time, GpsTime::from_calendar(2005, 4, 2, 0, 1, 0.005));
         // After the flag-4 record C1 is the second type.
-        assert_eq!(second.pseudoranges[1], Pseudorange { sat: sat(13), range_m: 21_000_000.013 });
+        assert_eq!(second.pseudoranges[1], Pseudorange::new(sat(13), 21_000_000.013));
     }
 
     /// RINEX 3: per-system types, BeiDou B1I as C2I (3.02 on), epochs in BDT.
@@ -494,6 +533,39 @@ R04  21857928.258
             ]
         );
         assert_eq!(code_preference(System::BeiDou, 3.01)[0], "C1I");
+    }
+
+    /// The Doppler and signal strength of the signal whose code is read (`D1C`/`S1C` beside
+    /// `C1C`; RINEX 2 `D1`/`S1` beside `C1`, `S1` on the satellite's second line), none when the
+    /// file has no such column or leaves it blank.
+    #[test]
+    fn doppler_and_signal_strength_of_the_same_signal() {
+        let v3 = "     3.04           OBSERVATION DATA    M                   RINEX VERSION / TYPE
+G    4 C1C L1C D1C S1C                                      SYS / # / OBS TYPES
+E    2 C1X S1X                                              SYS / # / OBS TYPES
+                                                            END OF HEADER
+> 2024 05 03 00 00  0.0000000  0  3
+G05  21834790.641   114742641.63918     -1234.567          45.250
+G07  21834790.641   114742641.63918
+E11  23000000.500          38.000
+";
+        let e = &Observations::parse(v3).unwrap().epochs[0];
+        assert_eq!((e.pseudoranges[0].doppler_hz, e.pseudoranges[0].cn0_dbhz), (Some(-1234.567), Some(45.25)));
+        assert_eq!((e.pseudoranges[1].doppler_hz, e.pseudoranges[1].cn0_dbhz), (None, None));
+        assert_eq!((e.pseudoranges[2].doppler_hz, e.pseudoranges[2].cn0_dbhz), (None, Some(38.0)));
+        let v2 = "     2.11           OBSERVATION DATA    G (GPS)             RINEX VERSION / TYPE
+     6    L1    L2    C1    P2    D1    S1                  # / TYPES OF OBSERV
+                                                            END OF HEADER
+ 05  4  2  0  0  0.0000000  0  1G01
+  11111111.111    11111111.111    21000000.001    21000000.500       -2500.250
+        41.000
+";
+        let p = Observations::parse(v2).unwrap().epochs[0].pseudoranges[0];
+        assert_eq!(
+            p,
+            Pseudorange { sat: sat(1), range_m: 21_000_000.001, doppler_hz: Some(-2500.25), cn0_dbhz: Some(41.0) }
+        );
+        assert_eq!(companion_codes("C2I"), ("D2I".to_string(), "S2I".to_string()));
     }
 
     const RINEX3: &str = "     3.04           OBSERVATION DATA    M                   RINEX VERSION / TYPE
@@ -554,7 +626,7 @@ R    1 C1C                                                  SYS / # / OBS TYPES
         let e11 = SatId { system: System::Galileo, prn: 11 };
         assert_eq!(
             compact.epochs[1].pseudoranges[..2],
-            [Pseudorange { sat: sat(5), range_m: 21_834_795.312 }, Pseudorange { sat: e11, range_m: 23_000_003.125 }]
+            [Pseudorange::new(sat(5), 21_834_795.312), Pseudorange::new(e11, 23_000_003.125)]
         );
         // An error in the decompressed text names the compressed line, and the other one.
         let err = Observations::parse(&COMPACT3.replace("> 2024 05 03", "> 2024 13 03")).unwrap_err();

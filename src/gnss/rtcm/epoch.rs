@@ -196,8 +196,8 @@ impl EpochAssembler {
     }
 }
 
-/// The `ObsEpoch` of sorted signals: per GPS/Galileo/BeiDou satellite the pseudorange of the
-/// most preferred code present ([`code_preference`] of RINEX 3.04: C1C, C1W, C1P; C1C, C1X,
+/// The `ObsEpoch` of sorted signals: per GPS/Galileo/BeiDou satellite the pseudorange (with
+/// the Doppler and C/N0 of the same signal) of the most preferred code present ([`code_preference`] of RINEX 3.04: C1C, C1W, C1P; C1C, C1X,
 /// C1B; C2I, C2X, C2Q).
 pub fn first_frequency(time: GpsTime, line: usize, signals: &[SignalObservation]) -> ObsEpoch {
     let mut pseudoranges = Vec::new();
@@ -211,8 +211,10 @@ pub fn first_frequency(time: GpsTime, line: usize, signals: &[SignalObservation]
                     .iter()
                     .find(|s| s.code.is_some_and(|c| wanted[1..] == *c) && s.pseudorange_m.is_some())
             });
-            if let Some(range_m) = best.and_then(|s| s.pseudorange_m) {
-                pseudoranges.push(Pseudorange { sat: id, range_m });
+            if let Some(s) = best
+                && let Some(range_m) = s.pseudorange_m
+            {
+                pseudoranges.push(Pseudorange { sat: id, range_m, doppler_hz: s.doppler_hz(), cn0_dbhz: s.cnr_dbhz });
             }
         }
         start = end;

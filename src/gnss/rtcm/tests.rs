@@ -961,6 +961,15 @@ fn gmsd7_observations_equal_rtklib_convbin_rinex() {
         assert_eq!(ids(r), ids(&o.obs));
         for (a, b) in r.pseudoranges.iter().zip(&o.obs.pseudoranges) {
             assert!((a.range_m - b.range_m).abs() <= 5.01e-4);
+            // The Doppler and C/N0 of the same signal, as the RINEX reader reads D1C / S1C.
+            let close = |x: Option<f64>, y: Option<f64>, tolerance: f64| match (x, y) {
+                (Some(x), Some(y)) => (x - y).abs() <= tolerance,
+                (None, None) => true,
+                _ => false,
+            };
+            assert!(close(a.doppler_hz, b.doppler_hz, 2e-3), "{}: {:?} {:?}", a.sat, a.doppler_hz, b.doppler_hz);
+            assert!(close(a.cn0_dbhz, b.cn0_dbhz, 5.01e-4), "{}: {:?} {:?}", a.sat, a.cn0_dbhz, b.cn0_dbhz);
+            assert!(b.doppler_hz.is_some() && b.cn0_dbhz.is_some(), "{}", b.sat);
         }
     }
 }
