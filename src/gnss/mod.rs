@@ -53,7 +53,7 @@ pub mod system;
 pub mod time;
 
 pub use fields::ParseError;
-pub use nav::{Ephemeris, Klobuchar, Navigation};
+pub use nav::{Ephemeris, Klobuchar, Merged, Navigation};
 pub use obs::{ObsEpoch, Observations, Pseudorange};
 pub use reduce::{
     CorrectionPosition, DroppedEpoch, Exclusion, PositionSource, ReducedEpoch, Reducer, Reduction, ReductionOptions,
@@ -101,23 +101,42 @@ const UNIX_COMPRESS_MAGIC: [u8; 2] = [0x1f, 0x9d];
 
 /// A file's text: gunzipped if it is gzip (every member, as `gunzip` does), as is otherwise.
 fn read(path: &Path) -> Result<String, GnssError> {
-    let name = || path.display().to_string();
-    let mut bytes = std::fs::read(path).map_err(|e| GnssError::Io { path: name(), message: e.to_string() })?;
+    let name = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| GnssError::Io { path: name.clone(), message: e.to_string() })?;
+    text_of(&bytes, &name, usize::MAX)
+}
+
+/// The text of a RINEX file's bytes (a file read, an uploaded body): gunzipped if it is gzip
+/// (every member, as `gunzip` does; recognised by its first two bytes), as is otherwise, and at
+/// most `max_len` bytes of it — a gzip stream that inflates beyond is refused, not inflated.
+/// `name` names the source in errors. Pure: no I/O.
+pub fn text_of(bytes: &[u8], name: &str, max_len: usize) -> Result<String, GnssError> {
     if bytes.starts_with(&UNIX_COMPRESS_MAGIC) {
         return Err(GnssError::Io {
-            path: name(),
+            path: name.to_string(),
             message: "Unix compress (.Z) files are not read: uncompress it (gzip -d reads .Z too)".into(),
         });
     }
-    if bytes.starts_with(&GZIP_MAGIC) {
-        let mut text = Vec::new();
-        flate2::read::MultiGzDecoder::new(bytes.as_slice())
-            .read_to_end(&mut text)
-            .map_err(|e| GnssError::Gzip { path: name(), message: e.to_string() })?;
-        bytes = text;
+    let too_long =
+        || GnssError::Gzip { path: name.to_string(), message: format!("the text is longer than {max_len} bytes") };
+    let inflated;
+    let text = if bytes.starts_with(&GZIP_MAGIC) {
+        let mut out = Vec::new();
+        let limit = u64::try_from(max_len).unwrap_or(u64::MAX).saturating_add(1);
+        flate2::read::MultiGzDecoder::new(bytes)
+            .take(limit)
+            .read_to_end(&mut out)
+            .map_err(|e| GnssError::Gzip { path: name.to_string(), message: e.to_string() })?;
+        inflated = out;
+        inflated.as_slice()
+    } else {
+        bytes
+    };
+    if text.len() > max_len {
+        return Err(too_long());
     }
     // RINEX is ASCII; a stray non-UTF-8 byte in a comment should not make the file unreadable.
-    Ok(String::from_utf8_lossy(&bytes).into_owned())
+    Ok(String::from_utf8_lossy(text).into_owned())
 }
 
 impl Observations {

@@ -171,12 +171,135 @@ impl Navigation {
         Ok(nav)
     }
 
+    /// No navigation data: no ephemeris, no Klobuchar coefficients (what a session starts from).
+    pub fn empty() -> Self {
+        Navigation { version: 0.0, klobuchar: None, leap_seconds: None, ephemerides: Vec::new() }
+    }
+
+    /// Merge newer navigation data in (a session's ephemerides arrive over time: a RINEX file, an
+    /// RTCM stream's 1019/1042/1045/1046…). An ephemeris with the same satellite, t_oe, issue of
+    /// data and Galileo clock as one held is the same broadcast: identical, it is a repeat and
+    /// nothing changes; different, the newer one replaces it (the newest valid upload is used).
+    /// Records of `other` that repeat each other are kept once; otherwise every record of
+    /// `other` is kept, in its order, so a file merged into empty navigation data gives what
+    /// [`Navigation::parse`] gave. `other`'s Klobuchar coefficients and leap seconds, when it has
+    /// them, replace the held ones. At most [`MAX_EPHEMERIDES_PER_SATELLITE`] are kept per
+    /// satellite (the latest t_oe), so an endless stream stays bounded.
+    pub fn merge(&mut self, other: Navigation) -> Merged {
+        let mut merged = Merged::default();
+        let held = self.ephemerides.len();
+        for eph in other.ephemerides {
+            let same = |e: &Ephemeris| {
+                e.sat == eph.sat && e.toe == eph.toe && e.iode == eph.iode && e.galileo_clock == eph.galileo_clock
+            };
+            // Among the records held before this merge (sorted, so those of the satellite are one run).
+            let (start, end) = (
+                self.ephemerides[..held].partition_point(|e| e.sat < eph.sat),
+                self.ephemerides[..held].partition_point(|e| e.sat <= eph.sat),
+            );
+            if let Some(i) = (start..end).find(|&i| same(&self.ephemerides[i])) {
+                if same_broadcast(&self.ephemerides[i], &eph) {
+                    merged.repeated += 1;
+                } else {
+                    self.ephemerides[i] = eph;
+                    merged.replaced += 1;
+                }
+                continue;
+            }
+            // `other` is sorted (as `parse` gives it): its repeats are among the last ones taken.
+            let mut recent = self.ephemerides[held..].iter().rev().take_while(|e| e.sat == eph.sat && e.toe == eph.toe);
+            if recent.any(|e| same(e) && same_broadcast(e, &eph)) {
+                merged.repeated += 1;
+                continue;
+            }
+            self.ephemerides.push(eph);
+            merged.added += 1;
+        }
+        if merged.added > 0 {
+            // Stable: records of one satellite and t_oe keep their arrival order.
+            self.ephemerides.sort_by(|a, b| a.sat.cmp(&b.sat).then(a.toe.seconds_since(b.toe).total_cmp(&0.0)));
+            merged.dropped = self.keep_latest(MAX_EPHEMERIDES_PER_SATELLITE);
+        }
+        if other.klobuchar.is_some() {
+            self.klobuchar = other.klobuchar;
+        }
+        if other.leap_seconds.is_some() {
+            self.leap_seconds = other.leap_seconds;
+        }
+        if self.version == 0.0 {
+            self.version = other.version;
+        }
+        merged
+    }
+
+    /// Keep at most `per_satellite` ephemerides of each satellite, the latest t_oe; returns how
+    /// many were dropped.
+    fn keep_latest(&mut self, per_satellite: usize) -> usize {
+        let before = self.ephemerides.len();
+        let mut keep = vec![true; before];
+        let mut start = 0;
+        while start < before {
+            let sat = self.ephemerides[start].sat;
+            let end = start + self.ephemerides[start..].iter().take_while(|e| e.sat == sat).count();
+            // Sorted by t_oe within the satellite: the oldest are first.
+            for flag in keep.iter_mut().take(end.saturating_sub(per_satellite).max(start)).skip(start) {
+                *flag = false;
+            }
+            start = end;
+        }
+        let mut flags = keep.into_iter();
+        self.ephemerides.retain(|_| flags.next().unwrap_or(true));
+        before - self.ephemerides.len()
+    }
+
+    /// Satellites with at least one ephemeris.
+    pub fn satellites(&self) -> usize {
+        let mut count = 0;
+        let mut last = None;
+        for e in &self.ephemerides {
+            if last != Some(e.sat) {
+                count += 1;
+                last = Some(e.sat);
+            }
+        }
+        count
+    }
+
+    /// The latest t_oe held, if any.
+    pub fn latest_toe(&self) -> Option<GpsTime> {
+        self.ephemerides.iter().map(|e| e.toe).reduce(|a, b| if b.seconds_since(a) > 0.0 { b } else { a })
+    }
+
     /// The ephemerides of one satellite (sorted by t_oe).
     pub fn of(&self, sat: SatId) -> &[Ephemeris] {
         let start = self.ephemerides.partition_point(|e| e.sat < sat);
         let end = self.ephemerides.partition_point(|e| e.sat <= sat);
         &self.ephemerides[start..end]
     }
+}
+
+/// At most this many ephemerides are kept per satellite by [`Navigation::merge`]: Galileo
+/// uploads one every 10 minutes, so a day of I/NAV and F/NAV records (≈ 290) is nearly all of
+/// them, and a session that runs for weeks still holds at most ~100 satellites × 256.
+pub const MAX_EPHEMERIDES_PER_SATELLITE: usize = 256;
+
+/// What [`Navigation::merge`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Merged {
+    /// New ephemerides.
+    pub added: usize,
+    /// Ephemerides that replaced a different one of the same broadcast (satellite, t_oe, issue of data).
+    pub replaced: usize,
+    /// Ephemerides already held as they are.
+    pub repeated: usize,
+    /// Old ephemerides dropped to keep [`MAX_EPHEMERIDES_PER_SATELLITE`].
+    pub dropped: usize,
+}
+
+/// Whether two ephemerides are the same broadcast values (the file line or frame they came
+/// from aside).
+fn same_broadcast(a: &Ephemeris, b: &Ephemeris) -> bool {
+    Ephemeris { line: b.line, ..a.clone() } == *b
 }
 
 /// Four `D12.4` values starting at column `start` (header lines).
@@ -582,6 +705,50 @@ G05 2024 05 03 02 00 00-1.713121309876E-04-1.364242052659E-12 0.000000000000E+00
         assert_eq!(nav.ephemerides[0].sqrt_a, 5.153678092957e3);
         let k = nav.klobuchar.unwrap();
         assert_eq!((k.alpha[3], k.beta[0], k.beta[3]), (-1.192092895508e-7, 1.20832e5, -6.5536e4));
+    }
+
+    /// Merging keeps one copy of a repeated broadcast, lets a different broadcast of the same
+    /// satellite, t_oe and issue of data replace the held one, adds new ones in t_oe order, and
+    /// a file merged into nothing is the file.
+    #[test]
+    fn merging_keeps_the_newest_broadcast_and_bounds_each_satellite() {
+        let parsed = Navigation::parse(&rinex3()).unwrap();
+        let mut nav = Navigation::empty();
+        let m = nav.merge(parsed.clone());
+        assert_eq!((m.added, m.replaced, m.repeated, m.dropped), (3, 0, 0, 0));
+        assert_eq!(nav.ephemerides, parsed.ephemerides);
+        assert_eq!((nav.klobuchar, nav.satellites()), (parsed.klobuchar, 3));
+        // The same file again, then the GPS record re-broadcast with a new clock bias.
+        let m = nav.merge(parsed.clone());
+        assert_eq!((m.added, m.repeated), (0, 3));
+        let mut update = Navigation::empty();
+        let mut g05 = parsed.ephemerides[0].clone();
+        g05.af0 += 1e-9;
+        g05.line = 99;
+        update.ephemerides.push(g05.clone());
+        // A later t_oe of the same satellite is added after the held one.
+        let mut later = parsed.ephemerides[0].clone();
+        later.toe = later.toe.plus_seconds(7200.0);
+        later.iode += 1.0;
+        update.ephemerides.push(later.clone());
+        let m = nav.merge(update);
+        assert_eq!((m.added, m.replaced), (1, 1));
+        assert_eq!(nav.of(g05.sat), [g05.clone(), later.clone()]);
+        // Klobuchar coefficients stay unless new ones come.
+        assert!(nav.klobuchar.is_some());
+        assert_eq!(nav.latest_toe(), Some(later.toe));
+        // At most MAX_EPHEMERIDES_PER_SATELLITE per satellite, the oldest dropped first.
+        let mut many = Navigation::empty();
+        for k in 0..(MAX_EPHEMERIDES_PER_SATELLITE + 3) {
+            let mut e = later.clone();
+            e.toe = later.toe.plus_seconds(600.0 * (k + 1) as f64);
+            many.ephemerides.push(e);
+        }
+        let m = nav.merge(many);
+        assert_eq!(m.dropped, 5);
+        assert_eq!(nav.of(g05.sat).len(), MAX_EPHEMERIDES_PER_SATELLITE);
+        assert_eq!(nav.of(g05.sat)[0].toe, later.toe.plus_seconds(600.0 * 4.0));
+        assert_eq!(nav.satellites(), 3);
     }
 
     #[test]

@@ -244,6 +244,21 @@ impl<'a> Reducer<'a> {
         Self { nav, options, header_position, previous: None }
     }
 
+    /// Carry on from an earlier reducer's last solution ([`Self::previous`]): a long-lived owner
+    /// whose navigation data change (a session taking new ephemerides at any time) keeps that
+    /// solution and builds a reducer over its current `Navigation` for each epoch — the result
+    /// is the same as one reducer over the whole run.
+    pub fn resume(mut self, previous: Option<Vector3<f64>>) -> Self {
+        self.previous = previous;
+        self
+    }
+
+    /// The last epoch's snapshot solution: where the next epoch's solution starts, and where its
+    /// corrections are evaluated if it has none of its own.
+    pub fn previous(&self) -> Option<Vector3<f64>> {
+        self.previous
+    }
+
     /// The ephemeris for `sat` at (approximate) transmit time `t` (IS-GPS-200 §20.3.4.4:
     /// nearest t_oe; healthy; Galileo I/NAV before F/NAV).
     fn select(&self, sat: SatId, t: GpsTime) -> Result<&'a Ephemeris, Exclusion> {

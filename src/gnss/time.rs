@@ -80,6 +80,13 @@ impl GpsTime {
         Self::new(whole as i64, t_s - whole)
     }
 
+    /// The GPS time of a UTC instant given as seconds since 1970-01-01 00:00:00 UTC (what a
+    /// system clock reads), with the leap seconds of [`gps_minus_utc_s`].
+    pub fn from_unix_utc(unix_s: f64) -> Self {
+        let utc = Self::from_seconds(unix_s - (GPS_ORIGIN_DAYS * SECONDS_PER_DAY) as f64);
+        utc.plus_seconds(f64::from(gps_minus_utc_s(utc)))
+    }
+
     /// Seconds since the GPS origin as one `f64` (the wire format's `t`; resolution
     /// ~2e-7 s near 2024).
     pub fn seconds(self) -> f64 {
@@ -314,5 +321,7 @@ mod tests {
         assert_eq!(gps_minus_utc_s(GpsTime::from_calendar(2017, 1, 1, 0, 0, 18.0)), 18);
         let utc = GpsTime::from_calendar(2024, 5, 3, 0, 0, 0.0).to_utc(0).unwrap();
         assert_eq!((utc.year, utc.month, utc.day, utc.hour, utc.minute, utc.second), (2024, 5, 2, 23, 59, 42));
+        // A system clock's 2024-05-02T23:59:42Z (Unix 1714694382) is GPS 2024-05-03 00:00:00.
+        assert_eq!(GpsTime::from_unix_utc(1_714_694_382.0), GpsTime::from_calendar(2024, 5, 3, 0, 0, 0.0));
     }
 }

@@ -165,6 +165,24 @@ impl StreamDecoder {
         stats
     }
 
+    /// The time MSM times of week and 10-bit ephemeris weeks are dated against: the caller's
+    /// hint, then the latest epoch or dated ephemeris; `None` until one is known.
+    pub fn reference_time(&self) -> Option<GpsTime> {
+        self.reference
+    }
+
+    /// Date the stream from `t` (within half a week of it) if nothing dates it yet: a caller
+    /// that learns the time later (navigation data with full dates, a clock) hands it over
+    /// before the next chunk. A reference already held is kept.
+    pub fn suggest_reference_time(&mut self, t: GpsTime) {
+        self.reference.get_or_insert(t);
+    }
+
+    /// Bytes held for a frame not yet complete (the start of a frame split across chunks).
+    pub fn pending_bytes(&self) -> usize {
+        self.framer.pending_len()
+    }
+
     /// The last station position received.
     pub fn station(&self) -> Option<StationArp> {
         self.station
