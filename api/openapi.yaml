@@ -16,6 +16,16 @@ info:
     same `404 session_not_found`, so a reply never tells whether a session exists. Listing all
     sessions needs the admin token (`RICCATI_PNT_ADMIN_TOKEN`).
 
+    **GNSS receivers.** A session created with `"input": "gnss"` takes a receiver's raw
+    observations instead of epochs — RTCM 3 (MSM4–7 of GPS, Galileo, BeiDou, QZSS; 1002/1004),
+    a RINEX observation file (plain or Compact, gzip allowed) or raw JSON pseudoranges — on
+    `POST .../observations` and its WebSocket (RTCM 3 as binary messages, raw JSON as text), and
+    broadcast ephemerides (a RINEX navigation file, RTCM 3 1019/1042/1044/1045/1046) on `POST
+    .../navigation` or inside the RTCM stream, at any time. Each complete epoch is reduced by the
+    same code as `riccati-pnt solve --rinex-obs` (satellite orbits and clocks, group delay,
+    Klobuchar, Saastamoinen, Sagnac, elevation mask) and gives a fix like any other; an epoch
+    without a usable ephemeris is reported in `dropped` with its reason, not held back.
+
     **Errors.** Every refusal is `{"error": {"code", "message", "details"}}`; `details.path`
     names the place (`epochs[17].satellites[3].range`), `details.line` the 1-based line of an
     NDJSON body. Codes and statuses are listed under `components.schemas.ErrorCode`. A refused
@@ -52,6 +62,7 @@ paths:
             examples:
               gnss: {$ref: '#/components/examples/SessionGnss'}
               gnss_outputs: {$ref: '#/components/examples/SessionGnssOutputs'}
+              gnss_input: {$ref: '#/components/examples/SessionGnssInput'}
               room: {$ref: '#/components/examples/SessionRoom2d'}
               paper: {$ref: '#/components/examples/SessionPaper'}
       responses:
@@ -153,6 +164,99 @@ paths:
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
         '422': {$ref: '#/components/responses/Unprocessable'}
 
+  /v1/sessions/{id}/observations:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    post:
+      tags: [measurements]
+      operationId: postObservations
+      summary: A GNSS receiver's raw observations (RTCM 3, RINEX or raw JSON); a fix per epoch
+      description: |
+        For sessions created with `"input": "gnss"` (others: `409 wrong_input`). By `Content-Type`:
+
+        - `application/rtcm3` (or NTRIP's `gnss/data`): the next bytes of the session's RTCM 3
+          stream, in chunks of any size — a frame split across requests is completed by the next
+          one. MSM4–7 of GPS, Galileo, BeiDou and QZSS (QZSS is decoded, not used), 1002/1004, the
+          ephemerides 1019/1042/1044/1045/1046 (taken into the session's navigation data as they
+          come), 1005/1006. Frames with a bad CRC, unknown message types and garbage are counted
+          (`rtcm`, `/metrics`) and skipped; an epoch spread over several MSMs (multiple-message
+          bit) is complete when its last message arrives. A stream is never refused for its
+          content: an epoch the estimator refuses is reported in `dropped` (`refused`, with its
+          code). RTCM 3 carries only a time of week: give the session `gnss.reference_time`
+          for a recording, or post navigation data first (else the server's clock dates it).
+        - `text/x-rinex`: a RINEX observation file (2.10–4.xx or Compact RINEX 1.0/3.0; gzip
+          recognised by its first bytes). Atomic: a file that does not parse (`400
+          invalid_rinex`, `details.line`), or with an epoch the estimator refuses (its code,
+          `details.line`), changes nothing.
+        - `application/json`: raw pseudoranges (`RawBatch`), atomic like the measurements.
+
+        Epochs the navigation data do not cover yet are `dropped` (`no_ephemeris`); fixes start
+        with the first epoch they cover. Every fix is also pushed to the session's subscribers.
+        At most `max_epochs_per_batch` epochs per request (`413 batch_too_large`).
+      security: [{session: []}]
+      requestBody:
+        required: true
+        content:
+          application/rtcm3:
+            schema: {type: string, format: binary, description: 'RTCM 3 frames (any chunk of the stream).'}
+          text/x-rinex:
+            schema: {type: string, format: binary, description: 'A RINEX or Compact RINEX observation file, gzipped or not.'}
+          application/json:
+            schema: {$ref: '#/components/schemas/RawBatch'}
+            examples:
+              raw: {$ref: '#/components/examples/RawBatch'}
+      responses:
+        '200':
+          description: The fixes, the epochs that gave none, what the RTCM decoder saw.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/ObservationsReply'}
+              examples:
+                reply: {$ref: '#/components/examples/ObservationsReply'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '404': {$ref: '#/components/responses/SessionNotFound'}
+        '409': {$ref: '#/components/responses/WrongInput'}
+        '413': {$ref: '#/components/responses/TooLarge'}
+        '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '422': {$ref: '#/components/responses/Unprocessable'}
+
+  /v1/sessions/{id}/navigation:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    post:
+      tags: [measurements]
+      operationId: postNavigation
+      summary: Broadcast ephemerides for a GNSS session (RINEX navigation file or RTCM 3)
+      description: |
+        For sessions created with `"input": "gnss"` (others: `409 wrong_input`). `text/x-rinex`:
+        a RINEX 2/3/4 navigation file (gzip recognised), with its Klobuchar coefficients;
+        `application/rtcm3` (or `gnss/data`): the next bytes of the session's RTCM 3 navigation
+        stream (1019, 1042, 1044, 1045, 1046; partial frames kept for the next request;
+        observation messages there are ignored). New ephemerides may come at any time; an
+        ephemeris of the same satellite, t_oe and issue of data as one held replaces it, and each
+        epoch is reduced with the ephemeris of t_oe nearest its transmit time.
+      security: [{session: []}]
+      requestBody:
+        required: true
+        content:
+          text/x-rinex:
+            schema: {type: string, format: binary, description: 'A RINEX navigation file, gzipped or not.'}
+          application/rtcm3:
+            schema: {type: string, format: binary, description: 'RTCM 3 ephemeris frames.'}
+      responses:
+        '200':
+          description: What was taken, and what the session now holds.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/NavigationReply'}
+              examples:
+                reply: {$ref: '#/components/examples/NavigationReply'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '404': {$ref: '#/components/responses/SessionNotFound'}
+        '409': {$ref: '#/components/responses/WrongInput'}
+        '413': {$ref: '#/components/responses/TooLarge'}
+        '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+
   /v1/sessions/{id}/fixes:
     parameters:
       - $ref: '#/components/parameters/SessionId'
@@ -197,7 +301,9 @@ paths:
       description: |
         Upgrade to a WebSocket (subprotocol `riccati-pnt.v1` when offered). The server pushes a
         `fix` message for every new fix, whichever client posted the epochs; the client may send
-        `Batch` messages and gets a `fixes` reply. A subscriber more than `stream_capacity` fixes
+        `Batch` messages and gets a `fixes` reply — to a GNSS session (`"input": "gnss"`), RTCM 3
+        bytes as binary messages and `RawBatch` text messages instead, each answered by an
+        `observations` message. A subscriber more than `stream_capacity` fixes
         behind gets a `lagged` message. Authentication: the `Authorization` header, a
         `Sec-WebSocket-Protocol` entry `bearer.<token>` next to `riccati-pnt.v1`, or `?token=`.
         Refusals happen before the upgrade, as plain HTTP errors.
@@ -270,8 +376,15 @@ paths:
         `riccati_pnt_websockets_open` (gauge), `riccati_pnt_websockets_total`,
         `riccati_pnt_websocket_lagged_total`, `riccati_pnt_websocket_missed_fixes_total`,
         `riccati_pnt_websocket_send_timeouts_total`,
-        `riccati_pnt_rejected_requests_total{reason="<error code>"}`, and the histogram
-        `riccati_pnt_epoch_processing_seconds`.
+        `riccati_pnt_rejected_requests_total{reason="<error code>"}`, the histogram
+        `riccati_pnt_epoch_processing_seconds`, and for GNSS sessions
+        `riccati_pnt_rtcm_bytes_total`, `riccati_pnt_rtcm_frames_total`,
+        `riccati_pnt_rtcm_crc_errors_total`, `riccati_pnt_rtcm_bytes_skipped_total`,
+        `riccati_pnt_rtcm_unknown_messages_total`, `riccati_pnt_rtcm_rejected_messages_total`,
+        `riccati_pnt_rtcm_undated_messages_total`, `riccati_pnt_rtcm_stale_messages_total`,
+        `riccati_pnt_gnss_epochs_reduced_total`,
+        `riccati_pnt_gnss_epochs_dropped_total{reason="<drop reason>"}`,
+        `riccati_pnt_ephemerides_accepted_total`, `riccati_pnt_ephemerides_rejected_total`.
       responses:
         '200':
           description: The metrics.
@@ -305,7 +418,7 @@ components:
 
   responses:
     BadRequest:
-      description: '`invalid_json`, `invalid_field`, `invalid_query`, `websocket_required`.'
+      description: '`invalid_json`, `invalid_field`, `invalid_query`, `invalid_rinex`, `websocket_required`.'
       content:
         application/json:
           schema: {$ref: '#/components/schemas/ErrorBody'}
@@ -331,6 +444,13 @@ components:
           schema: {$ref: '#/components/schemas/ErrorBody'}
           examples:
             batch: {$ref: '#/components/examples/ErrorBatchTooLarge'}
+    WrongInput:
+      description: '`wrong_input`: raw observations or navigation data to a session of epochs, or epochs to a GNSS session (`details.path`: `input`).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+          examples:
+            wrong_input: {$ref: '#/components/examples/ErrorWrongInput'}
     UnsupportedMediaType:
       description: '`unsupported_media_type`.'
       content:
@@ -361,11 +481,13 @@ components:
         invalid_json: 400
         invalid_field: 400
         invalid_query: 400
+        invalid_rinex: 400
         websocket_required: 400
         unauthorized: 401
         session_not_found: 404
         not_found: 404
         method_not_allowed: 405
+        wrong_input: 409
         body_too_large: 413
         batch_too_large: 413
         unsupported_media_type: 415
@@ -379,8 +501,8 @@ components:
         numerical_failure: 422
         internal: 500
         too_many_sessions: 503
-      enum: [invalid_json, invalid_field, invalid_query, websocket_required, unauthorized,
-             session_not_found, not_found, method_not_allowed, body_too_large, batch_too_large,
+      enum: [invalid_json, invalid_field, invalid_query, invalid_rinex, websocket_required, unauthorized,
+             session_not_found, not_found, method_not_allowed, wrong_input, body_too_large, batch_too_large,
              unsupported_media_type, invalid_value, wrong_dimension, unknown_model, invalid_tuning,
              duplicate_satellite, non_monotonic_time, too_few_satellites, numerical_failure,
              internal, too_many_sessions]
@@ -397,7 +519,7 @@ components:
         message: {type: string}
         details:
           type: object
-          description: '`path` (JSON path of the problem), `line` (NDJSON line), `column`, `line_in_object`, `limit`, `got`, `parameter`.'
+          description: '`path` (JSON path of the problem), `line` (NDJSON line, RINEX line), `column`, `line_in_object`, `limit`, `got`, `parameter`.'
           additionalProperties: true
 
     # ------------------------------------------------------------------ epochs
@@ -537,6 +659,37 @@ components:
         diagnostics: {$ref: '#/components/schemas/DiagnosticsConfig'}
         refinement: {$ref: '#/components/schemas/Refinement'}
         output: {$ref: '#/components/schemas/Output'}
+        input:
+          type: string
+          enum: [epochs, gnss]
+          default: epochs
+          description: '`epochs`: epochs with satellite positions and corrected ranges (`.../measurements`). `gnss`: a receiver''s raw observations and broadcast ephemerides (`.../observations`, `.../navigation`), reduced by the service; needs `model` `clock_bias`, `dimension` 3, `frame` `ecef` or `auto`.'
+        gnss: {$ref: '#/components/schemas/GnssInputConfig'}
+    GnssInputConfig:
+      description: How a GNSS session's raw observations are decoded and reduced (`input` `gnss` only).
+      type: object
+      additionalProperties: false
+      properties:
+        systems:
+          type: array
+          items: {type: string, enum: [G, E, C]}
+          description: 'Systems used (GPS, Galileo, BeiDou; default `["G"]`). One clock bias serves them all: mixing systems adds their inter-system biases.'
+        elevation_mask_deg: {type: number, default: 10}
+        reference_time:
+          $ref: '#/components/schemas/WeekTow'
+          description: 'A time within half a week of the data: dates RTCM 3 times of week and 10-bit GPS/QZSS ephemeris weeks. Default: the navigation data held, else the server''s clock. A recording needs it (or its navigation data first).'
+        beidou_msm_time:
+          type: string
+          enum: [bdt, gps]
+          default: bdt
+          description: 'Time scale of BeiDou MSM epoch times: BDT as RTCM 10403.3 defines it, or GPS time as some early firmware wrote it.'
+    WeekTow:
+      type: object
+      additionalProperties: false
+      required: [week, tow_s]
+      properties:
+        week: {type: integer, description: 'GPS week, continuous (no 1024-week roll-over).'}
+        tow_s: {type: number, description: 'Seconds of the week, 0 to 604800.'}
     SessionCreated:
       type: object
       required: [id, token, config]
@@ -567,6 +720,22 @@ components:
         history_oldest_t: {type: [number, 'null']}
         subscribers: {type: integer}
         created_unix_s: {type: number}
+        gnss: {$ref: '#/components/schemas/GnssInputInfo'}
+    GnssInputInfo:
+      description: A GNSS session's navigation data and RTCM stream (`input` `gnss` only).
+      type: object
+      required: [epochs_reduced, epochs_dropped, ephemerides, satellites, klobuchar, reference_time, rtcm]
+      properties:
+        epochs_reduced: {type: integer}
+        epochs_dropped: {type: integer}
+        ephemerides: {type: integer, description: 'Ephemerides held.'}
+        satellites: {type: integer, description: 'Satellites with at least one.'}
+        klobuchar: {type: boolean, description: 'Whether Klobuchar coefficients are held (RINEX navigation headers; RTCM 3 has none: no ionospheric delay removed).'}
+        reference_time:
+          anyOf:
+            - $ref: '#/components/schemas/WeekTow'
+            - type: 'null'
+        rtcm: {$ref: '#/components/schemas/RtcmCounts'}
     SessionSummary:
       type: object
       required: [id, model, dimension, epochs, last_t, subscribers]
@@ -584,6 +753,87 @@ components:
         sessions:
           type: array
           items: {$ref: '#/components/schemas/SessionSummary'}
+
+    # ------------------------------------------------------------------ GNSS receivers
+    RawObservation:
+      description: One satellite's first-frequency code observation (GPS L1 C/A, Galileo E1, BeiDou B1I) as the receiver measured it.
+      type: object
+      additionalProperties: false
+      required: [pseudorange_m]
+      properties:
+        pseudorange_m: {type: number, description: 'Code pseudorange (m), receiver clock included.'}
+        doppler_hz: {type: number, description: 'Doppler of the same signal (Hz, positive for an approaching satellite).'}
+        cn0_dbhz: {type: number, description: 'C/N0 of the same signal (dB-Hz).'}
+    RawEpoch:
+      description: 'One epoch of raw observations; its receive time (receiver clock, GPS time) as `time` or `gps_time_s`, exactly one.'
+      type: object
+      additionalProperties: false
+      required: [observations]
+      properties:
+        time: {$ref: '#/components/schemas/WeekTow'}
+        gps_time_s: {type: number, description: 'GPS seconds since 1980-01-06 (the `t` of the fixes).'}
+        observations:
+          type: object
+          description: 'Per satellite id (`G05`, `E11`, `C19`); ids of other systems are accepted and ignored.'
+          additionalProperties: {$ref: '#/components/schemas/RawObservation'}
+    RawBatch:
+      type: object
+      additionalProperties: false
+      required: [epochs]
+      properties:
+        epochs: {type: array, items: {$ref: '#/components/schemas/RawEpoch'}}
+    DroppedEpoch:
+      description: An epoch that gave no fix, and why.
+      type: object
+      required: [t, reason, message]
+      properties:
+        t: {type: number}
+        reason:
+          type: string
+          enum: [no_ephemeris, no_position, no_satellites, refused]
+          description: '`no_ephemeris`: no satellite observed has an ephemeris within 4 h yet; `no_position`: no snapshot solution and no approximate position for the corrections; `no_satellites`: none of the selected systems observed, or all below the mask; `refused`: the estimator refused the epoch (RTCM streams; `code`).'
+        message: {type: string}
+        code: {$ref: '#/components/schemas/ErrorCode'}
+        line: {type: integer, description: 'RINEX: the line of the epoch record.'}
+        path: {type: string, description: 'JSON: `epochs[i]`.'}
+    RtcmCounts:
+      description: What RTCM 3 bytes brought (a reply's body, or the whole stream in `GnssInputInfo`).
+      type: object
+      required: [bytes, frames, crc_errors, bytes_skipped, unknown_messages, rejected_messages, undated_messages, stale_messages, epochs, ephemerides, repeated_ephemerides, pending_bytes]
+      properties:
+        bytes: {type: integer}
+        frames: {type: integer, description: 'Frames with a good CRC-24Q.'}
+        crc_errors: {type: integer, description: 'Frames that failed the CRC (skipped).'}
+        bytes_skipped: {type: integer, description: 'Bytes outside intact frames.'}
+        unknown_messages: {type: integer, description: 'Intact frames of message types not decoded.'}
+        rejected_messages: {type: integer, description: 'Intact frames that could not be decoded or used.'}
+        undated_messages: {type: integer, description: 'Observation messages with no week reference to date them.'}
+        stale_messages: {type: integer, description: 'Observation messages after their epoch was complete.'}
+        epochs: {type: integer}
+        ephemerides: {type: integer, description: 'New ephemerides.'}
+        repeated_ephemerides: {type: integer}
+        pending_bytes: {type: integer, description: 'Bytes of an unfinished frame kept for the next request.'}
+    ObservationsReply:
+      type: object
+      required: [fixes, dropped, warnings]
+      properties:
+        fixes: {type: array, items: {$ref: '#/components/schemas/Fix'}}
+        dropped: {type: array, items: {$ref: '#/components/schemas/DroppedEpoch'}}
+        rtcm: {$ref: '#/components/schemas/RtcmCounts'}
+        warnings: {type: array, items: {type: string}}
+    NavigationReply:
+      type: object
+      required: [accepted, replaced, repeated, rejected, ephemerides, satellites, klobuchar, warnings]
+      properties:
+        accepted: {type: integer, description: 'New ephemerides taken.'}
+        replaced: {type: integer, description: 'Ephemerides that replaced a different broadcast of the same satellite, t_oe and issue of data.'}
+        repeated: {type: integer}
+        rejected: {type: integer, description: 'RTCM ephemeris messages that could not be used.'}
+        ephemerides: {type: integer, description: 'Ephemerides the session holds.'}
+        satellites: {type: integer}
+        klobuchar: {type: boolean}
+        rtcm: {$ref: '#/components/schemas/RtcmCounts'}
+        warnings: {type: array, items: {type: string}}
 
     # ------------------------------------------------------------------ fixes
     Residual:
@@ -773,6 +1023,14 @@ components:
             type: {const: fixes}
             fixes: {type: array, items: {$ref: '#/components/schemas/Fix'}}
         - type: object
+          required: [type, fixes, dropped, warnings]
+          properties:
+            type: {const: observations}
+            fixes: {type: array, items: {$ref: '#/components/schemas/Fix'}}
+            dropped: {type: array, items: {$ref: '#/components/schemas/DroppedEpoch'}}
+            rtcm: {$ref: '#/components/schemas/RtcmCounts'}
+            warnings: {type: array, items: {type: string}}
+        - type: object
           required: [type, missed, resync_from_t]
           properties:
             type: {const: lagged}
@@ -784,14 +1042,20 @@ components:
             type: {const: error}
             error: {$ref: '#/components/schemas/ErrorDetail'}
     ClientMessage:
-      description: What a client may send on the stream (a text frame).
-      $ref: '#/components/schemas/Batch'
+      description: 'What a client may send on the stream: a `Batch` text frame; to a GNSS session a `RawBatch` text frame, or RTCM 3 bytes as a binary frame.'
+      anyOf:
+        - $ref: '#/components/schemas/Batch'
+        - $ref: '#/components/schemas/RawBatch'
 
   examples:
     SessionGnss:
       summary: GNSS receiver known to be static, Earth-fixed frame
       x-type: SessionConfig
       value: {"model": "clock_bias", "dimension": 3, "frame": "ecef", "tuning": {"range_sigma_m": 1.0, "position_random_walk_m2_per_s": 0.0}, "diagnostics": {"uniqueness_every": 10}}
+    SessionGnssInput:
+      summary: A GNSS receiver's raw observations (RTCM 3, RINEX or JSON); the RTKLIB GMSD7 recording's settings
+      x-type: SessionConfig
+      value: {"model": "clock_bias", "dimension": 3, "input": "gnss", "gnss": {"systems": ["G"], "elevation_mask_deg": 10.0, "reference_time": {"week": 1710, "tow_s": 0.0}, "beidou_msm_time": "gps"}}
     SessionRoom2d:
       summary: Six anchors on the walls of a room, 2-D
       x-type: SessionConfig
@@ -817,6 +1081,18 @@ components:
       summary: One epoch of a 2-D room (a `truth` object may follow the satellites)
       x-type: Batch
       value: {"epochs": [{"t": 0.0, "satellites": [{"id": "A1", "position": [0.0, 1.5], "range": 7.8786}, {"id": "A2", "position": [0.0, 6.2], "range": 6.9765}, {"id": "A3", "position": [4.7, 8.0], "range": 6.5354}, {"id": "A4", "position": [10.0, 6.6], "range": 9.6394}, {"id": "A5", "position": [10.0, 2.1], "range": 9.8254}, {"id": "A6", "position": [3.9, 0.0], "velocity": [0.0, 0.0], "range": 7.5755}]}]}
+    RawBatch:
+      summary: The last two epochs of GMSD7 (2012-10-14 00:03:59 and 00:04:00 GPS), by week and time of week and by GPS seconds (C01 is ignored by a GPS-only session)
+      x-type: RawBatch
+      value: {"epochs": [{"time": {"week": 1710, "tow_s": 239.0}, "observations": {"G03": {"pseudorange_m": 20087600.773, "doppler_hz": -832.176, "cn0_dbhz": 52.688}, "G06": {"pseudorange_m": 20984499.609, "doppler_hz": -1951.504, "cn0_dbhz": 49.313}, "G07": {"pseudorange_m": 23048743.57, "doppler_hz": 3205.898, "cn0_dbhz": 42.813}, "G30": {"pseudorange_m": 22631083.336, "doppler_hz": -2033.336, "cn0_dbhz": 45.0}, "C01": {"pseudorange_m": 36660087.234}}}, {"gps_time_s": 1034208240.0, "observations": {"G03": {"pseudorange_m": 20087759.133}, "G06": {"pseudorange_m": 20984871.234}, "G07": {"pseudorange_m": 23048132.859}, "G30": {"pseudorange_m": 22631469.602}}}]}
+    ObservationsReply:
+      summary: The last epoch of the GMSD7 recording posted as RTCM 3 (a 1077 GPS MSM7 closed by a 1127 BeiDou MSM7), and an epoch without ephemerides
+      x-type: ObservationsReply
+      value: {"fixes": [{"t": 1034208240.0, "position": [-3607664.3497, 4147859.5413, 3223733.4913], "clock_bias": 14.9862, "clock_drift": -0.0644, "stage": "refined", "satellites_used": ["G03", "G06", "G07", "G30"], "residuals": [{"id": "G03", "innovation": 14557.19, "residual": 0.2496}, {"id": "G06", "innovation": 13863.22, "residual": 0.277}, {"id": "G07", "innovation": 12691.33, "residual": -0.3088}, {"id": "G30", "innovation": 13012.03, "residual": -0.2925}], "sigma": {"position": [0.5375, 1.0584, 1.1383], "clock_bias": 1.2066, "clock_drift": 1.8039}, "geodetic": {"latitude_deg": 30.556604921, "longitude_deg": 131.015614536, "height_m": 144.649, "geoid_undulation_m": 28.0775, "height_msl_m": 116.5715}, "diagnostics": {"p_eigen_min": 2.446e-16, "p_eigen_max": 9.386e-10, "p_condition": 3837245.3, "rate_bound": 1.5055e-12, "innovation_rms": 13550.68, "scale": 26601266.26, "dop": {"gdop": 6.8792, "pdop": 6.3327, "tdop": 2.687, "hdop": 5.7854, "vdop": 2.5752}}}], "dropped": [{"t": 1034207984.0, "reason": "no_ephemeris", "message": "no healthy ephemeris within 4 h for any of the 12 satellites observed (G01, G03, G06, G07, G11, G13, …; 0 ephemerides held): post navigation data to .../navigation, or wait for the stream's ephemeris messages"}], "rtcm": {"bytes": 2048, "frames": 4, "crc_errors": 0, "bytes_skipped": 0, "unknown_messages": 0, "rejected_messages": 0, "undated_messages": 0, "stale_messages": 0, "epochs": 1, "ephemerides": 0, "repeated_ephemerides": 0, "pending_bytes": 302}, "warnings": ["no Klobuchar coefficients (RTCM 3 does not carry them): no ionospheric delay removed; post a RINEX navigation file with them to .../navigation"]}
+    NavigationReply:
+      summary: RTKLIB convbin's navigation file of GMSD7 (15 GPS ephemerides; its GLONASS records are not used)
+      x-type: NavigationReply
+      value: {"accepted": 15, "replaced": 0, "repeated": 0, "rejected": 0, "ephemerides": 15, "satellites": 15, "klobuchar": false, "warnings": []}
     FixesReply:
       x-type: FixesReply
       value: {"fixes": [{"t": 0.0, "position": [3.6747, 4.6183], "clock_bias": 3.0027, "clock_drift": 0.0, "stage": "refined", "covariance": [[0.00078, -0.000097], [-0.000097, 0.00094]], "satellites_used": ["A1", "A2", "A3", "A4", "A5", "A6"], "residuals": [{"id": "A1", "innovation": 6.3786, "residual": 0.0564}, {"id": "A2", "innovation": 0.7765, "residual": -0.0269}, {"id": "A3", "innovation": -2.743, "residual": -0.001}, {"id": "A4", "innovation": -2.3423, "residual": 0.0081}, {"id": "A5", "innovation": -0.3928, "residual": 0.0144}, {"id": "A6", "innovation": 3.6755, "residual": -0.0511}], "sigma": {"position": [0.028, 0.0307], "clock_bias": 0.0207, "clock_drift": 1000.0}, "diagnostics": {"p_eigen_min": 7.34e-07, "p_eigen_max": 0.000558, "p_condition": 759.7, "rate_bound": 1.25e-05, "innovation_rms": 3.366, "scale": 11.98, "dop": {"gdop": 0.9275, "pdop": 0.8302, "tdop": 0.4136}, "uniqueness": {"verdict": "unique", "margin": 1.786, "rank": 2, "singular_values": [16.557, 7.491], "minimiser": [0.1963, -0.1886], "observability_sigma_min": 0.087, "criteria_agree": true, "tolerance": 1e-09, "satellites": 6}, "refinement": {"engaged": true, "applied": true, "disagreement_m": 0.0233, "resets": 0, "clock_reacquisitions": 0, "exclusions": 0, "riccati_position": [3.6934, 4.6045], "riccati_clock_bias": 3.0905}}}]}
@@ -842,6 +1118,9 @@ components:
     ErrorSessionNotFound:
       x-type: ErrorBody
       value: {"error": {"code": "session_not_found", "message": "no such session, or a missing or wrong session token", "details": {}}}
+    ErrorWrongInput:
+      x-type: ErrorBody
+      value: {"error": {"code": "wrong_input", "message": "this session takes epochs: raw observations need a session created with \"input\": \"gnss\" (post epochs to .../measurements)", "details": {"path": "input"}}}
     ErrorBatchTooLarge:
       x-type: ErrorBody
       value: {"error": {"code": "batch_too_large", "message": "too many items at epochs: 1001, limit 1000", "details": {"path": "epochs", "limit": 1000, "got": 1001}}}

@@ -32,7 +32,7 @@ pub enum Format {
 pub struct BodyLimit(pub usize);
 
 /// The media type of the request, `None` when absent; lower case, parameters dropped.
-fn essence(request: &Request) -> Result<Option<String>, AppError> {
+pub(crate) fn essence(request: &Request) -> Result<Option<String>, AppError> {
     let Some(value) = request.headers().get(header::CONTENT_TYPE) else { return Ok(None) };
     let text = value.to_str().map_err(|_| AppError::unsupported_media_type("application/json"))?;
     Ok(Some(text.split(';').next().unwrap_or("").trim().to_ascii_lowercase()))
@@ -58,11 +58,17 @@ pub async fn read(request: Request, ndjson_allowed: bool) -> Result<(Format, Byt
     let accepted = if ndjson_allowed { "application/json or application/x-ndjson" } else { "application/json" };
     let format = format_of(essence(&request)?.as_deref(), ndjson_allowed)
         .ok_or_else(|| AppError::unsupported_media_type(accepted))?;
+    Ok((format, bytes(request, ErrorCode::InvalidJson).await?))
+}
+
+/// Buffer the body, whatever its type (the caller checked it), under the body limit; a body
+/// that cannot be read is `code`.
+pub async fn bytes(request: Request, code: ErrorCode) -> Result<Bytes, AppError> {
     let limit = request.extensions().get::<BodyLimit>().map_or(DEFAULT_MAX_BODY_BYTES, |l| l.0);
     match Bytes::from_request(request, &()).await {
-        Ok(bytes) => Ok((format, bytes)),
+        Ok(bytes) => Ok(bytes),
         Err(rejection) if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE => Err(AppError::body_too_large(limit)),
-        Err(rejection) => Err(AppError::new(StatusCode::BAD_REQUEST, ErrorCode::InvalidJson, rejection.body_text())),
+        Err(rejection) => Err(AppError::new(StatusCode::BAD_REQUEST, code, rejection.body_text())),
     }
 }
 

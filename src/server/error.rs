@@ -18,12 +18,15 @@ use crate::wire::{ErrorBody, ErrorCode, ErrorDetail, FieldError};
 /// messages use the same codes).
 pub const fn status_of(code: ErrorCode) -> u16 {
     match code {
-        ErrorCode::InvalidJson | ErrorCode::InvalidField | ErrorCode::InvalidQuery | ErrorCode::WebsocketRequired => {
-            400
-        }
+        ErrorCode::InvalidJson
+        | ErrorCode::InvalidField
+        | ErrorCode::InvalidQuery
+        | ErrorCode::InvalidRinex
+        | ErrorCode::WebsocketRequired => 400,
         ErrorCode::Unauthorized => 401,
         ErrorCode::SessionNotFound | ErrorCode::NotFound => 404,
         ErrorCode::MethodNotAllowed => 405,
+        ErrorCode::WrongInput => 409,
         ErrorCode::BodyTooLarge | ErrorCode::BatchTooLarge => 413,
         ErrorCode::UnsupportedMediaType => 415,
         ErrorCode::InvalidValue
@@ -157,7 +160,13 @@ impl AppError {
     /// A refused session object or batch: the session's diagnosis, the full path, and the
     /// epoch's index.
     pub fn from_session(error: &SessionError) -> Self {
-        let mut e = Self::of(error.code(), error.field().message.clone()).at(&error.path());
+        if let SessionError::TooManyEpochs { got, limit } = error {
+            return Self::batch_too_large("epochs", *got, *limit);
+        }
+        let mut e = Self::of(error.code(), error.field().message).at(&error.path());
+        if let Some(line) = error.line() {
+            e = e.with("line", line);
+        }
         e.epoch = error.epoch();
         e
     }

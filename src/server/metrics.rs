@@ -50,6 +50,25 @@ pub struct Metrics {
     // Codes are a closed set, so the map stays a few entries long.
     rejected: Mutex<BTreeMap<&'static str, u64>>,
     epoch_seconds: Histogram,
+    gnss: GnssCounters,
+}
+
+/// What GNSS sessions' raw observations and navigation data brought, over all sessions.
+#[derive(Debug, Default)]
+struct GnssCounters {
+    rtcm_bytes: AtomicU64,
+    rtcm_frames: AtomicU64,
+    rtcm_crc_errors: AtomicU64,
+    rtcm_bytes_skipped: AtomicU64,
+    rtcm_unknown_messages: AtomicU64,
+    rtcm_rejected_messages: AtomicU64,
+    rtcm_undated_messages: AtomicU64,
+    rtcm_stale_messages: AtomicU64,
+    epochs_reduced: AtomicU64,
+    // Drop reasons are a closed set too.
+    epochs_dropped: Mutex<BTreeMap<&'static str, u64>>,
+    ephemerides_accepted: AtomicU64,
+    ephemerides_rejected: AtomicU64,
 }
 
 impl Metrics {
@@ -78,6 +97,38 @@ impl Metrics {
     pub fn rejected(&self, code: crate::wire::ErrorCode) {
         let mut map = self.rejected.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
         *map.entry(code.as_str()).or_default() += 1;
+    }
+
+    /// What one request of raw observations or navigation data brought: its RTCM counters,
+    /// epochs reduced into fixes, epochs dropped (by reason), ephemerides taken and refused.
+    pub fn gnss(
+        &self,
+        rtcm: Option<&crate::wire::RtcmCounts>,
+        reduced: usize,
+        dropped: &[crate::wire::DroppedEpoch],
+        ephemerides_accepted: u64,
+        ephemerides_rejected: u64,
+    ) {
+        let g = &self.gnss;
+        if let Some(c) = rtcm {
+            g.rtcm_bytes.fetch_add(c.bytes, Relaxed);
+            g.rtcm_frames.fetch_add(c.frames, Relaxed);
+            g.rtcm_crc_errors.fetch_add(c.crc_errors, Relaxed);
+            g.rtcm_bytes_skipped.fetch_add(c.bytes_skipped, Relaxed);
+            g.rtcm_unknown_messages.fetch_add(c.unknown_messages, Relaxed);
+            g.rtcm_rejected_messages.fetch_add(c.rejected_messages, Relaxed);
+            g.rtcm_undated_messages.fetch_add(c.undated_messages, Relaxed);
+            g.rtcm_stale_messages.fetch_add(c.stale_messages, Relaxed);
+        }
+        g.epochs_reduced.fetch_add(reduced as u64, Relaxed);
+        if !dropped.is_empty() {
+            let mut map = g.epochs_dropped.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            for d in dropped {
+                *map.entry(d.reason.as_str()).or_default() += 1;
+            }
+        }
+        g.ephemerides_accepted.fetch_add(ephemerides_accepted, Relaxed);
+        g.ephemerides_rejected.fetch_add(ephemerides_rejected, Relaxed);
     }
 
     /// A fix was sent to one subscriber.
@@ -160,6 +211,50 @@ impl Metrics {
             self.ws_send_timeouts.load(Relaxed),
         );
 
+        let g = &self.gnss;
+        for (name, help, counter) in [
+            ("riccati_pnt_rtcm_bytes_total", "RTCM 3 bytes received (observations and navigation).", &g.rtcm_bytes),
+            ("riccati_pnt_rtcm_frames_total", "RTCM 3 frames with a good CRC-24Q.", &g.rtcm_frames),
+            ("riccati_pnt_rtcm_crc_errors_total", "RTCM 3 frames that failed the CRC (skipped).", &g.rtcm_crc_errors),
+            (
+                "riccati_pnt_rtcm_bytes_skipped_total",
+                "RTCM 3 bytes outside intact frames (garbage, corrupt frames).",
+                &g.rtcm_bytes_skipped,
+            ),
+            (
+                "riccati_pnt_rtcm_unknown_messages_total",
+                "Intact RTCM 3 frames of message types not decoded.",
+                &g.rtcm_unknown_messages,
+            ),
+            (
+                "riccati_pnt_rtcm_rejected_messages_total",
+                "Intact RTCM 3 messages that could not be decoded or used.",
+                &g.rtcm_rejected_messages,
+            ),
+            (
+                "riccati_pnt_rtcm_undated_messages_total",
+                "RTCM 3 observation messages with no week reference to date them.",
+                &g.rtcm_undated_messages,
+            ),
+            (
+                "riccati_pnt_rtcm_stale_messages_total",
+                "RTCM 3 observation messages that came after their epoch was complete.",
+                &g.rtcm_stale_messages,
+            ),
+            ("riccati_pnt_gnss_epochs_reduced_total", "Raw observation epochs reduced into fixes.", &g.epochs_reduced),
+            (
+                "riccati_pnt_ephemerides_accepted_total",
+                "Broadcast ephemerides taken (RINEX navigation files, RTCM 3).",
+                &g.ephemerides_accepted,
+            ),
+            (
+                "riccati_pnt_ephemerides_rejected_total",
+                "RTCM 3 ephemeris messages that could not be used.",
+                &g.ephemerides_rejected,
+            ),
+        ] {
+            metric(name, "counter", help, counter.load(Relaxed));
+        }
         let _ = writeln!(
             out,
             "# HELP riccati_pnt_rejected_requests_total Requests and WebSocket messages refused, by reason."
@@ -167,6 +262,15 @@ impl Metrics {
         let _ = writeln!(out, "# TYPE riccati_pnt_rejected_requests_total counter");
         for (code, n) in self.rejected.lock().unwrap_or_else(std::sync::PoisonError::into_inner).iter() {
             let _ = writeln!(out, "riccati_pnt_rejected_requests_total{{reason=\"{code}\"}} {n}");
+        }
+
+        let _ = writeln!(
+            out,
+            "# HELP riccati_pnt_gnss_epochs_dropped_total Raw observation epochs that gave no fix, by reason."
+        );
+        let _ = writeln!(out, "# TYPE riccati_pnt_gnss_epochs_dropped_total counter");
+        for (reason, n) in g.epochs_dropped.lock().unwrap_or_else(std::sync::PoisonError::into_inner).iter() {
+            let _ = writeln!(out, "riccati_pnt_gnss_epochs_dropped_total{{reason=\"{reason}\"}} {n}");
         }
 
         let name = "riccati_pnt_epoch_processing_seconds";

@@ -9,6 +9,7 @@
 //!
 //! Codemap:
 //! - [`routes`] — the router, [`ROUTES`], the HTTP handlers.
+//! - [`gnss`] — raw observations and navigation data of GNSS sessions (HTTP and WebSocket).
 //! - [`stream`] — the WebSocket task of one subscriber.
 //! - [`registry`] — sessions, per-session FIFO of batches on the blocking pool, history, fan-out.
 //! - [`body`] — content types, body limit, decoding with error paths (JSON and NDJSON).
@@ -24,6 +25,7 @@
 pub mod auth;
 pub mod body;
 pub mod error;
+pub mod gnss;
 pub mod limits;
 pub mod metrics;
 pub mod registry;

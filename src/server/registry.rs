@@ -137,6 +137,7 @@ impl SessionEntry {
             history_oldest_t: state.history.front().map(|f| f.t),
             subscribers: state.stream.as_ref().map_or(0, broadcast::Sender::receiver_count),
             created_unix_s: self.created_unix_s,
+            gnss: state.session.gnss_info(),
         }
     }
 
@@ -162,6 +163,11 @@ impl SessionEntry {
         (fixes, more, state.history.front().map(|f| f.t))
     }
 
+    /// What the session takes (its config never changes).
+    pub fn input(&self) -> wire::Input {
+        self.lock().session.input()
+    }
+
     /// Apply a batch: queue behind this session's earlier batches, run the observer on the
     /// blocking pool, commit, store and broadcast. All or nothing, like [`Session::apply`].
     pub async fn apply(
@@ -171,6 +177,26 @@ impl SessionEntry {
         limits: &Limits,
         metrics: &Arc<Metrics>,
     ) -> Result<Vec<StreamedFix>, AppError> {
+        let change = move |session: &Session| {
+            let (next, fixes) = session.apply(&epochs).map_err(|e| AppError::from_session(&e))?;
+            Ok((next, fixes, ()))
+        };
+        Ok(self.apply_with(origin, limits, metrics, true, change).await?.0)
+    }
+
+    /// The one path by which a request changes a session: queue behind this session's earlier
+    /// requests, run `change` on the blocking pool against the current session, then commit the
+    /// session it returns (swap it in), store and broadcast its fixes, and hand back the fixes
+    /// and `change`'s own result. A refusal leaves the session as it was. `batch`: count it in
+    /// the batch and epoch metrics (measurements, observations; not navigation data).
+    pub async fn apply_with<T: Send + 'static>(
+        self: &Arc<Self>,
+        origin: Option<u64>,
+        limits: &Limits,
+        metrics: &Arc<Metrics>,
+        batch: bool,
+        change: impl FnOnce(&Session) -> Result<(Session, Vec<wire::Fix>, T), AppError> + Send + 'static,
+    ) -> Result<(Vec<StreamedFix>, T), AppError> {
         let turn = self.writer.clone().lock_owned().await;
         let entry = Arc::clone(self);
         let metrics = Arc::clone(metrics);
@@ -181,13 +207,13 @@ impl SessionEntry {
             // is still the current session at the commit.
             let current = Arc::clone(&entry.lock().session);
             let started = Instant::now();
-            let outcome = current.apply(&epochs);
+            let outcome = change(&current);
             let elapsed = started.elapsed();
-            let (next, fixes) = match outcome {
+            let (next, fixes, extra) = match outcome {
                 Ok(applied) => applied,
                 Err(e) => {
                     entry.lock().rejected_batches += 1;
-                    return Err(AppError::from_session(&e));
+                    return Err(e);
                 }
             };
             // Serialise before taking the lock again: it is the slow part of the commit.
@@ -198,7 +224,9 @@ impl SessionEntry {
                 .map_err(AppError::internal)?;
             let mut state = entry.lock();
             state.session = Arc::new(next);
-            metrics.batch_applied(streamed.len(), elapsed);
+            if batch {
+                metrics.batch_applied(streamed.len(), elapsed);
+            }
             for fix in &streamed {
                 if state.history.len() == history_len {
                     state.history.pop_front();
@@ -215,7 +243,7 @@ impl SessionEntry {
                     }
                 }
             }
-            Ok(streamed)
+            Ok((streamed, extra))
         };
         tokio::task::spawn_blocking(job).await.map_err(AppError::internal)?
     }

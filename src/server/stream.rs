@@ -8,7 +8,9 @@
 //! `stream_capacity` fixes. A subscriber that falls further behind gets a `lagged` message with
 //! how many fixes it missed and the `t` to resync from (`GET .../fixes?after=t`), then carries
 //! on — it is never silently dropped, and it never makes the server buffer more (each send
-//! waits for the socket, with a timeout). Messages: `api/websocket.md`.
+//! waits for the socket, with a timeout). A GNSS session's socket (`"input": "gnss"`) also takes
+//! RTCM 3 as binary messages (any chunk: frames may be split across messages) and raw JSON
+//! observations as text ([`super::gnss`]). Messages: `api/websocket.md`.
 
 use std::sync::Arc;
 
@@ -24,10 +26,11 @@ use super::AppState;
 use super::auth;
 use super::body;
 use super::error::AppError;
+use super::gnss;
 use super::registry::{SessionEntry, StreamedFix};
 use super::routes::{check_batch, json_list};
-use crate::wire::Batch;
 use crate::wire::service::ServerMessage;
+use crate::wire::{Batch, Input, RawBatch};
 
 /// Close code for a server going down (RFC 6455 §7.4.1 "going away").
 const CLOSE_GOING_AWAY: u16 = 1001;
@@ -64,7 +67,8 @@ pub async fn stream(
         .on_failed_upgrade(|error| tracing::debug!(%error, "websocket upgrade failed"));
     Ok(upgrade.on_upgrade(move |socket| async move {
         let _tracked = tracked;
-        let subscriber = Subscriber { state, entry, connection, last_sent_t: last_t, receiver };
+        let input = entry.input();
+        let subscriber = Subscriber { state, entry, input, connection, last_sent_t: last_t, receiver };
         subscriber.run(socket, last_t).await;
     }))
 }
@@ -80,6 +84,9 @@ enum Stop {
 struct Subscriber {
     state: AppState,
     entry: Arc<SessionEntry>,
+    /// What the session takes: epochs (text batches) or raw observations (RTCM 3 binary, raw
+    /// JSON text).
+    input: Input,
     connection: u64,
     /// `t` of the last fix this socket delivered: where a lagging client resyncs from.
     last_sent_t: Option<f64>,
@@ -122,11 +129,20 @@ impl Subscriber {
                     }
                     Err(Stop::Gone)
                 }
-                Some(Ok(Message::Text(text))) => self.client_batch(socket, text).await,
-                Some(Ok(Message::Binary(_))) => {
-                    let error = AppError::of(crate::wire::ErrorCode::InvalidJson, "send batches as text frames");
-                    self.send_error(socket, error).await
-                }
+                Some(Ok(Message::Text(text))) => match self.input {
+                    Input::Epochs => self.client_batch(socket, text).await,
+                    Input::Gnss => self.client_raw(socket, text).await,
+                },
+                Some(Ok(Message::Binary(bytes))) => match self.input {
+                    Input::Gnss => self.client_observations(socket, gnss::Observations::Rtcm(bytes)).await,
+                    Input::Epochs => {
+                        let error = AppError::of(
+                            crate::wire::ErrorCode::InvalidJson,
+                            "send batches as text frames (binary frames are RTCM 3, for sessions with \"input\": \"gnss\")",
+                        );
+                        self.send_error(socket, error).await
+                    }
+                },
                 Some(Ok(Message::Close(_))) => Err(Stop::Gone),
                 // tungstenite answers pings itself.
                 Some(Ok(Message::Ping(_) | Message::Pong(_))) => Ok(()),
@@ -172,9 +188,46 @@ impl Subscriber {
             Ok(fixes) => fixes,
             Err(error) => return self.send_error(socket, error).await,
         };
+        let reply = json_list("{\"type\":\"fixes\",\"fixes\":[", fixes.iter().map(|f| &f.fix), "]}");
+        self.reply(socket, &fixes, reply).await
+    }
+
+    /// Raw JSON observations sent to a GNSS session's socket: as `POST .../observations`.
+    async fn client_raw(&mut self, socket: &mut WebSocket, text: Utf8Bytes) -> Result<(), Stop> {
+        let state = self.state.clone();
+        let decoded = body::decode::<RawBatch>(text.into()).await;
+        match decoded.and_then(|b| gnss::check_raw(&b, &state).map(|()| b)) {
+            Ok(batch) => self.client_observations(socket, gnss::Observations::Json(batch)).await,
+            Err(error) => self.send_error(socket, error).await,
+        }
+    }
+
+    /// Raw observations (RTCM 3 bytes, raw JSON) on a GNSS session's socket; the reply is one
+    /// `observations` message.
+    async fn client_observations(&mut self, socket: &mut WebSocket, input: gnss::Observations) -> Result<(), Stop> {
+        let state = self.state.clone();
+        let applied = gnss::apply_observations(&state, &self.entry, input, Some(self.connection)).await;
+        let reply = applied.and_then(|(fixes, outcome)| {
+            let r = outcome.reply;
+            let message = ServerMessage::Observations {
+                fixes: Vec::new(),
+                dropped: r.dropped,
+                rtcm: r.rtcm,
+                warnings: r.warnings,
+            };
+            Ok((gnss::reply_json(&fixes, &message)?, fixes))
+        });
+        match reply {
+            Ok((reply, fixes)) => self.reply(socket, &fixes, reply).await,
+            Err(error) => self.send_error(socket, error).await,
+        }
+    }
+
+    /// Send the direct reply to this client's batch, after the fixes others committed before it.
+    async fn reply(&mut self, socket: &mut WebSocket, fixes: &[StreamedFix], reply: Vec<u8>) -> Result<(), Stop> {
         // Keep the stream in commit order: forward what others committed before this batch,
         // stopping at this batch's first fix (at most one ring's worth).
-        for _ in 0..state.limits().stream_capacity {
+        for _ in 0..self.state.limits().stream_capacity {
             match self.receiver.try_recv() {
                 Ok(fix) if fix.origin == Some(self.connection) => break,
                 Ok(fix) => self.forward(socket, fix).await?,
@@ -182,7 +235,6 @@ impl Subscriber {
                 Err(TryRecvError::Empty | TryRecvError::Closed) => break,
             }
         }
-        let reply = json_list("{\"type\":\"fixes\",\"fixes\":[", fixes.iter().map(|f| &f.fix), "]}");
         let text = Utf8Bytes::try_from(reply).map_err(|_| Stop::Gone)?;
         self.send(socket, Message::Text(text)).await?;
         if let Some(last) = fixes.last() {

@@ -7,9 +7,13 @@
 //!   not at all. [`Session::process_batch`] is the same for an owner.
 //! - [`Session::process_epoch`] / [`Session::process_earth_epoch`] run one epoch in place, for
 //!   the CLI, with no copy (an error ends the run there).
+//! - [`Session::apply_observations`] / [`Session::apply_navigation`]: a GNSS session's raw
+//!   observations (RTCM 3, RINEX, JSON) and navigation data, on one copy like `apply`; each
+//!   reduced epoch takes the path of `process_earth_epoch`.
 //!
 //! The rest has its own files: [`model`] (the [`model::ModelSession`] trait every model is run
-//! through, and the table of models), [`clock_bias`] and [`position`] (its implementations),
+//! through, and the table of models), [`gnss_input`] (a GNSS session's navigation data, RTCM
+//! decoders and reduction), [`clock_bias`] and [`position`] (its implementations),
 //! [`config`] (session object → core settings), [`fix`] (the parts of a fix every model shares:
 //! diagnostics, Earth-frame outputs, geoid, NMEA), [`convert`] (wire ⇄ core epochs) and
 //! [`check`] (the stateless uniqueness query).
@@ -24,11 +28,13 @@ mod clock_bias;
 mod config;
 pub mod convert;
 mod fix;
+pub mod gnss_input;
 mod model;
 mod position;
 
 pub use check::check;
 pub use fix::AUTO_ECEF_MIN_SOURCE_RADIUS_M;
+pub use gnss_input::{InputContext, NavigationInput, ObservationInput, ObservationOutcome};
 pub use model::EpochInput;
 
 /// Why a session or a batch was refused. The code and the place are data: the epoch's index,
@@ -57,26 +63,59 @@ pub enum SessionError {
         /// What and which setting.
         error: FieldError,
     },
+    /// The input as a whole is refused: not what the session takes (`wrong_input` at
+    /// `input`), a RINEX file that does not parse (`invalid_rinex`, with its line), an epoch of
+    /// a RINEX file the estimator refuses (its code, with the line); nothing was applied.
+    #[error("{}{error}", line.map(|l| format!("line {l}: ")).unwrap_or_default())]
+    InvalidInput {
+        /// What and where.
+        error: FieldError,
+        /// The line of a RINEX file, when the problem has one.
+        line: Option<usize>,
+    },
+    /// The input holds more epochs than one request may; nothing was applied.
+    #[error("{got} epochs in one request, limit {limit}: split it")]
+    TooManyEpochs {
+        /// Epochs in the input.
+        got: usize,
+        /// The limit.
+        limit: usize,
+    },
 }
 
 impl SessionError {
     /// The diagnosis.
     pub fn code(&self) -> ErrorCode {
-        self.field().code
+        match self {
+            Self::TooManyEpochs { .. } => ErrorCode::BatchTooLarge,
+            _ => self.field().code,
+        }
     }
 
     /// What and where (for an epoch, where within it).
-    pub fn field(&self) -> &FieldError {
+    pub fn field(&self) -> FieldError {
         match self {
-            Self::InvalidConfig(e) | Self::InvalidEpoch { error: e, .. } | Self::UnfitSetting { error: e, .. } => e,
+            Self::InvalidConfig(e)
+            | Self::InvalidEpoch { error: e, .. }
+            | Self::UnfitSetting { error: e, .. }
+            | Self::InvalidInput { error: e, .. } => e.clone(),
+            Self::TooManyEpochs { .. } => FieldError::with_code(ErrorCode::BatchTooLarge, "epochs", self.to_string()),
         }
     }
 
     /// The index of the refused epoch in its batch.
     pub fn epoch(&self) -> Option<usize> {
         match self {
-            Self::InvalidConfig(_) => None,
+            Self::InvalidConfig(_) | Self::InvalidInput { .. } | Self::TooManyEpochs { .. } => None,
             Self::InvalidEpoch { index, .. } | Self::UnfitSetting { index, .. } => Some(*index),
+        }
+    }
+
+    /// The line of a RINEX input the problem is on.
+    pub fn line(&self) -> Option<usize> {
+        match self {
+            Self::InvalidInput { line, .. } => *line,
+            _ => None,
         }
     }
 
@@ -85,7 +124,10 @@ impl SessionError {
     pub fn path(&self) -> String {
         match self {
             Self::InvalidEpoch { index, error } => error.clone().within(&format!("epochs[{index}]")).path,
-            Self::InvalidConfig(e) | Self::UnfitSetting { error: e, .. } => e.path.clone(),
+            Self::InvalidConfig(e) | Self::UnfitSetting { error: e, .. } | Self::InvalidInput { error: e, .. } => {
+                e.path.clone()
+            }
+            Self::TooManyEpochs { .. } => "epochs".to_string(),
         }
     }
 }
@@ -108,14 +150,28 @@ pub struct Session {
     outputs: fix::FixOutputs,
     counters: Counters,
     last_fix: Option<wire::Fix>,
+    /// `input: gnss`: the navigation data, RTCM decoders and reduction (boxed: an epochs
+    /// session carries a pointer, not the decoders).
+    gnss: Option<Box<gnss_input::GnssInput>>,
 }
 
 impl Session {
     /// Validate a session object and build its observer.
     pub fn new(config: SessionConfig) -> Result<Self, SessionError> {
+        let gnss = gnss_input::GnssInput::new(&config).map_err(SessionError::InvalidConfig)?.map(Box::new);
         let model = model::build(&config).map_err(SessionError::InvalidConfig)?;
         let outputs = fix::FixOutputs::new(&config).map_err(SessionError::InvalidConfig)?;
-        Ok(Self { config: Arc::new(config), model, outputs, counters: Counters::default(), last_fix: None })
+        Ok(Self { config: Arc::new(config), model, outputs, counters: Counters::default(), last_fix: None, gnss })
+    }
+
+    /// What the session takes.
+    pub fn input(&self) -> wire::Input {
+        self.config.input
+    }
+
+    /// A GNSS session's navigation data, decoders and counters (`None` for a session of epochs).
+    pub fn gnss_info(&self) -> Option<wire::GnssInputInfo> {
+        self.gnss.as_ref().map(|g| g.info())
     }
 
     /// The session object it was created from.
@@ -166,14 +222,133 @@ impl Session {
         self.process_in_place(EpochInput::Earth(epoch))
     }
 
+    /// Raw observations of a GNSS session on one copy of it: the copy with every reduced epoch
+    /// applied, and the fixes with the epochs that gave none; or the refusal (a RINEX or JSON
+    /// document that is malformed, too long or has an epoch the estimator refuses), the session
+    /// untouched. The caller commits by keeping the copy.
+    pub fn apply_observations(
+        &self,
+        input: ObservationInput<'_>,
+        context: &InputContext,
+    ) -> Result<(Session, ObservationOutcome), SessionError> {
+        let mut next = self.clone();
+        let outcome = next.take_observations(input, context)?;
+        Ok((next, outcome))
+    }
+
+    /// Navigation data for a GNSS session on one copy of it, like [`Self::apply_observations`].
+    pub fn apply_navigation(
+        &self,
+        input: NavigationInput<'_>,
+        context: &InputContext,
+    ) -> Result<(Session, wire::NavigationReply), SessionError> {
+        let mut next = self.clone();
+        let gnss = next.gnss.as_mut().ok_or_else(|| not_gnss("navigation data"))?;
+        let reply = gnss.take_navigation(input, context)?;
+        Ok((next, reply))
+    }
+
+    /// [`Self::apply_observations`] in place, for an owner (the CLI): all of it, or nothing.
+    pub fn process_observations(
+        &mut self,
+        input: ObservationInput<'_>,
+        context: &InputContext,
+    ) -> Result<ObservationOutcome, SessionError> {
+        let (next, outcome) = self.apply_observations(input, context)?;
+        *self = next;
+        Ok(outcome)
+    }
+
+    /// [`Self::apply_navigation`] in place.
+    pub fn process_navigation(
+        &mut self,
+        input: NavigationInput<'_>,
+        context: &InputContext,
+    ) -> Result<wire::NavigationReply, SessionError> {
+        let (next, reply) = self.apply_navigation(input, context)?;
+        *self = next;
+        Ok(reply)
+    }
+
+    fn take_observations(
+        &mut self,
+        input: ObservationInput<'_>,
+        context: &InputContext,
+    ) -> Result<ObservationOutcome, SessionError> {
+        let gnss = self.gnss.as_mut().ok_or_else(|| not_gnss("raw observations"))?;
+        let mut prepared = gnss.take_observations(input, context)?;
+        let epochs = prepared.items.len();
+        if epochs > context.max_epochs {
+            return Err(SessionError::TooManyEpochs { got: epochs, limit: context.max_epochs });
+        }
+        gnss.klobuchar_warning(&mut prepared);
+        let mut fixes: Vec<wire::Fix> = Vec::new();
+        let mut dropped = Vec::new();
+        for item in prepared.items {
+            let (epoch, line, index) = match item {
+                gnss_input::Item::Dropped(d) => {
+                    dropped.push(d);
+                    continue;
+                }
+                gnss_input::Item::Epoch { epoch, line, index } => (epoch, line, index),
+            };
+            let previous = fixes.last();
+            match self.process_one(EpochInput::Earth(&epoch), index, previous) {
+                Ok(fix) => fixes.push(fix),
+                Err(e) if prepared.stream => dropped.push(wire::DroppedEpoch {
+                    t: epoch.t_s,
+                    reason: wire::DropReason::Refused,
+                    message: e.field().to_string(),
+                    code: Some(e.code()),
+                    line: None,
+                    path: None,
+                }),
+                // A RINEX file's epoch is named by its line, a JSON one by its path.
+                Err(e) if line.is_some() => {
+                    return Err(SessionError::InvalidInput { error: e.field(), line });
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        if let Some(gnss) = self.gnss.as_mut() {
+            gnss.tally(fixes.len() as u64, dropped.len() as u64);
+        }
+        self.counters.batches += 1;
+        if let Some(last) = fixes.last() {
+            self.last_fix = Some(last.clone());
+        }
+        Ok(ObservationOutcome {
+            reply: wire::ObservationsReply { fixes, dropped, rtcm: prepared.rtcm, warnings: prepared.warnings },
+            ephemerides_accepted: prepared.ephemerides_accepted,
+            ephemerides_rejected: prepared.ephemerides_rejected,
+        })
+    }
+
     fn process_in_place(&mut self, epoch: EpochInput<'_>) -> Result<wire::Fix, SessionError> {
+        if let EpochInput::Wire(_) = epoch {
+            self.takes_epochs()?;
+        }
         let fix = self.process_one(epoch, 0, None)?;
         self.counters.batches += 1;
         self.last_fix = Some(fix.clone());
         Ok(fix)
     }
 
+    /// Refuse epochs to a GNSS session (it takes raw observations).
+    fn takes_epochs(&self) -> Result<(), SessionError> {
+        match self.config.input {
+            wire::Input::Epochs => Ok(()),
+            wire::Input::Gnss => Err(gnss_input::input_error(
+                ErrorCode::WrongInput,
+                "input",
+                "this session takes raw observations (\"input\": \"gnss\"): post them to .../observations, or \
+                 create a session without \"input\" for epochs",
+            )),
+        }
+    }
+
     fn process_all(&mut self, epochs: &[wire::Epoch]) -> Result<Vec<wire::Fix>, SessionError> {
+        self.takes_epochs()?;
         let mut fixes: Vec<wire::Fix> = Vec::with_capacity(epochs.len());
         for (index, epoch) in epochs.iter().enumerate() {
             let fix = self.process_one(EpochInput::Wire(epoch), index, fixes.last())?;
@@ -199,4 +374,16 @@ impl Session {
         self.counters.epochs += 1;
         Ok(fix)
     }
+}
+
+/// The refusal of `what` (raw observations, navigation data) by a session of epochs.
+fn not_gnss(what: &str) -> SessionError {
+    gnss_input::input_error(
+        ErrorCode::WrongInput,
+        "input",
+        format!(
+            "this session takes epochs (\"input\": \"epochs\"): {what} need a session created with \"input\": \"gnss\" \
+             (post epochs to .../measurements)"
+        ),
+    )
 }

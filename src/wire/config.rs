@@ -218,4 +218,10 @@ pub struct SessionConfig {
     /// What fixes carry besides the estimate: error to a reference point, NMEA sentences.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub output: Option<Output>,
+    /// What the session takes: epochs (default) or a GNSS receiver's raw observations.
+    #[serde(default)]
+    pub input: super::Input,
+    /// With `input: gnss`: how the raw observations are decoded and reduced.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gnss: Option<super::GnssInputConfig>,
 }

@@ -17,6 +17,8 @@ pub enum ErrorCode {
     InvalidField,
     /// A bad query parameter.
     InvalidQuery,
+    /// A RINEX body that does not parse (the line and field say where), or a corrupt gzip stream.
+    InvalidRinex,
     /// A plain request to the WebSocket route.
     WebsocketRequired,
     /// Listing sessions without the admin token.
@@ -27,6 +29,9 @@ pub enum ErrorCode {
     NotFound,
     /// Method not allowed on the route.
     MethodNotAllowed,
+    /// Input the session does not take: raw observations or navigation data to a session of
+    /// epochs, epochs to a session of raw observations (`input` of the session object).
+    WrongInput,
     /// The body or message exceeds the byte limit.
     BodyTooLarge,
     /// Too many epochs, satellites or fixes in one request.
@@ -57,15 +62,17 @@ pub enum ErrorCode {
 
 impl ErrorCode {
     /// Every code, in the order the contract lists them.
-    pub const ALL: [Self; 21] = [
+    pub const ALL: [Self; 23] = [
         Self::InvalidJson,
         Self::InvalidField,
         Self::InvalidQuery,
+        Self::InvalidRinex,
         Self::WebsocketRequired,
         Self::Unauthorized,
         Self::SessionNotFound,
         Self::NotFound,
         Self::MethodNotAllowed,
+        Self::WrongInput,
         Self::BodyTooLarge,
         Self::BatchTooLarge,
         Self::UnsupportedMediaType,
@@ -87,11 +94,13 @@ impl ErrorCode {
             Self::InvalidJson => "invalid_json",
             Self::InvalidField => "invalid_field",
             Self::InvalidQuery => "invalid_query",
+            Self::InvalidRinex => "invalid_rinex",
             Self::WebsocketRequired => "websocket_required",
             Self::Unauthorized => "unauthorized",
             Self::SessionNotFound => "session_not_found",
             Self::NotFound => "not_found",
             Self::MethodNotAllowed => "method_not_allowed",
+            Self::WrongInput => "wrong_input",
             Self::BodyTooLarge => "body_too_large",
             Self::BatchTooLarge => "batch_too_large",
             Self::UnsupportedMediaType => "unsupported_media_type",

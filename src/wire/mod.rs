@@ -8,6 +8,9 @@
 //! - [`epoch`]: [`Epoch`], [`Satellite`], [`Batch`], [`Truth`] — measurements in;
 //! - [`config`]: [`SessionConfig`] and its parts — the observer's set-up;
 //! - [`fix`]: [`Fix`], [`Diagnostics`] and their parts — estimates out;
+//! - [`gnss`]: GNSS receivers straight in — raw observations as JSON ([`RawBatch`]), the
+//!   GNSS input options of a session ([`GnssInputConfig`]) and the replies of the observation
+//!   and navigation endpoints;
 //! - [`service`]: the service's envelopes (session created, fix pages, WebSocket messages) and
 //!   the stateless uniqueness query [`CheckQuery`];
 //! - [`error`]: [`ErrorCode`] and the error body.
@@ -19,12 +22,14 @@ pub mod config;
 pub mod epoch;
 pub mod error;
 pub mod fix;
+pub mod gnss;
 pub mod service;
 
 pub use config::*;
 pub use epoch::*;
 pub use error::*;
 pub use fix::*;
+pub use gnss::*;
 pub use service::{CheckQuery, CheckSatellite};
 
 /// A decoding or validation problem: its code, the path of the offending field, and what is

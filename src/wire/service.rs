@@ -55,6 +55,9 @@ pub struct SessionInfo {
     pub subscribers: usize,
     /// Creation time (Unix seconds).
     pub created_unix_s: f64,
+    /// `input: gnss` only: its navigation data and RTCM stream.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gnss: Option<super::GnssInputInfo>,
 }
 
 /// One line of `GET /v1/sessions`.
@@ -136,6 +139,19 @@ pub enum ServerMessage {
         /// The fixes.
         fixes: Vec<Fix>,
     },
+    /// The direct reply to raw observations this client sent on a GNSS session's socket (an
+    /// RTCM 3 binary message, a raw JSON text message): as the reply of `POST .../observations`.
+    Observations {
+        /// The fixes, in time order (not repeated as `fix` messages on this socket).
+        fixes: Vec<Fix>,
+        /// Epochs that gave no fix.
+        dropped: Vec<super::DroppedEpoch>,
+        /// RTCM 3: what this message's bytes brought.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        rtcm: Option<super::RtcmCounts>,
+        /// Remarks.
+        warnings: Vec<String>,
+    },
     /// This subscriber fell behind and `missed` fixes were dropped for it.
     Lagged {
         /// How many fixes were dropped.
@@ -152,7 +168,8 @@ pub enum ServerMessage {
 }
 
 /// A message a client sends on `GET .../stream`: a batch, same as the body of
-/// `POST .../measurements` ([`super::Batch`]).
+/// `POST .../measurements` ([`super::Batch`]); to a GNSS session, raw observations instead
+/// ([`super::RawBatch`] as text, RTCM 3 bytes as binary).
 pub type ClientMessage = super::Batch;
 
 /// Query of `GET .../fixes`: `?after=<t>&limit=<n>`.

@@ -972,7 +972,9 @@ mod spec {
     use riccati_pnt::wire::service::{
         FixPage, FixesReply, Health, ServerMessage, SessionCreated, SessionInfo, SessionList,
     };
-    use riccati_pnt::wire::{Batch, CheckQuery, ErrorBody, SessionConfig, Uniqueness};
+    use riccati_pnt::wire::{
+        Batch, CheckQuery, ErrorBody, NavigationReply, ObservationsReply, RawBatch, SessionConfig, Uniqueness,
+    };
     use serde_json::{Map, Value, json};
     use yaml_rust2::{Yaml, YamlLoader};
 
@@ -1173,6 +1175,9 @@ mod spec {
             "Health" => strict(wire::decode::<Health>(&text).map(drop)),
             "ErrorBody" => strict(wire::decode::<ErrorBody>(&text).map(drop)),
             "ServerMessage" => strict(wire::decode::<ServerMessage>(&text).map(drop)),
+            "RawBatch" => strict(wire::decode::<RawBatch>(&text).map(drop)),
+            "ObservationsReply" => strict(wire::decode::<ObservationsReply>(&text).map(drop)),
+            "NavigationReply" => strict(wire::decode::<NavigationReply>(&text).map(drop)),
             other => Err(format!("unknown x-type {other}")),
         }
     }
@@ -1265,7 +1270,8 @@ mod spec {
             assert!(text.contains(&format!("#/components/examples/{name}'")), "example {name} is never used");
         }
         // The session files shipped in fixtures/ are valid sessions and match the schema.
-        for file in ["gnss-default.json", "gnss-static.json", "paper-room.json", "room-2d.json"] {
+        for file in ["gnss-default.json", "gnss-static.json", "gnss-rtcm-gmsd7.json", "paper-room.json", "room-2d.json"]
+        {
             let text = std::fs::read_to_string(fixture(&format!("sessions/{file}"))).unwrap();
             decode_as("SessionConfig", &serde_json::from_str(&text).unwrap()).unwrap();
             validator.check("SessionConfig", &serde_json::from_str(&text).unwrap(), false);
@@ -1320,14 +1326,17 @@ mod spec {
                     kinds.insert(value["type"].as_str().unwrap().to_string());
                 }
                 "client" => {
-                    decode_as("Batch", value).unwrap_or_else(|e| panic!("{e}: {value}"));
+                    // An epoch batch, or raw observations for a GNSS session.
+                    decode_as("Batch", value)
+                        .or_else(|_| decode_as("RawBatch", value))
+                        .unwrap_or_else(|e| panic!("{e}: {value}"));
                     validator.check("ClientMessage", value, false);
                 }
                 other => panic!("unknown block kind {other}"),
             }
         }
         let all: BTreeSet<String> =
-            ["subscribed", "fix", "fixes", "lagged", "error"].iter().map(|s| s.to_string()).collect();
+            ["subscribed", "fix", "fixes", "observations", "lagged", "error"].iter().map(|s| s.to_string()).collect();
         assert_eq!(kinds, all, "every server message is shown in api/websocket.md");
         assert!(examples.iter().any(|(side, _)| side == "client"));
     }
@@ -1418,6 +1427,57 @@ mod spec {
             v.check("ErrorBody", &error, false);
         }
 
+        // A GNSS session: navigation data, then the first half of the GMSD7 recording as RTCM 3
+        // by HTTP and the rest on its socket, and raw JSON; every reply as the spec says.
+        let gmsd7 = std::fs::read_to_string(fixture("sessions/gnss-rtcm-gmsd7.json")).unwrap();
+        let (gid, gtoken) = server.create(&serde_json::from_str(&gmsd7).unwrap()).await;
+        let post = |path: &str, kind: &str, body: Vec<u8>| {
+            server
+                .http
+                .post(server.url(&format!("/v1/sessions/{gid}/{path}")))
+                .bearer_auth(&gtoken)
+                .header("content-type", kind)
+                .body(body)
+        };
+        let nav = std::fs::read(fixture("rtcm/GMSD7_20121014.nav")).unwrap();
+        let (status, reply) = server.send(post("navigation", "text/x-rinex", nav)).await;
+        assert_eq!(status, StatusCode::OK, "{reply}");
+        v.check("NavigationReply", &reply, true);
+        note("POST", "/v1/sessions/{id}/navigation");
+        let rtcm = std::fs::read(fixture("rtcm/GMSD7_20121014.rtcm3")).unwrap();
+        // Frames of 1019 sent to the navigation stream give its `rtcm` counters.
+        let (status, reply) = server.send(post("navigation", "application/rtcm3", rtcm[..20_000].to_vec())).await;
+        assert_eq!(status, StatusCode::OK, "{reply}");
+        v.check("NavigationReply", &reply, true);
+        let (status, reply) = server.send(post("observations", "application/rtcm3", rtcm[..100_000].to_vec())).await;
+        assert_eq!(status, StatusCode::OK, "{reply}");
+        assert!(!reply["fixes"].as_array().unwrap().is_empty(), "{reply}");
+        v.check("ObservationsReply", &reply, true);
+        note("POST", "/v1/sessions/{id}/observations");
+        let url = server.ws_url(&format!("/v1/sessions/{gid}/stream"));
+        let mut gws = ws_connect(ws_request(&url, Some(("authorization", format!("Bearer {gtoken}"))))).await.unwrap();
+        let _hello = next_json(&mut gws).await;
+        within("send", gws.send(Message::binary(rtcm[100_000..].to_vec()))).await.unwrap();
+        let reply = next_json(&mut gws).await;
+        assert_eq!(reply["type"], "observations", "{reply}");
+        v.check("ServerMessage", &reply, true);
+        let raw =
+            r#"{"epochs": [{"gps_time_s": 1034208300.0, "observations": {"G03": {"pseudorange_m": 20088000.0}}}]}"#;
+        within("send", gws.send(Message::text(raw))).await.unwrap();
+        let reply = next_json(&mut gws).await;
+        assert_eq!(reply["type"], "observations", "{reply}");
+        v.check("ServerMessage", &reply, true);
+        let (status, reply) =
+            server.send(post("observations", "application/json", raw.replace("300.0", "301.0").into_bytes())).await;
+        assert_eq!(status, StatusCode::OK, "{reply}");
+        v.check("ObservationsReply", &reply, true);
+        let (_, info) = server.get(&format!("/v1/sessions/{gid}"), Some(&gtoken)).await;
+        assert!(info["gnss"]["rtcm"]["frames"].as_u64().unwrap() > 1000, "{info}");
+        v.check("SessionInfo", &info, true);
+        let (status, error) = server.send(post("observations", "text/x-rinex", b"not RINEX\n".to_vec())).await;
+        assert_eq!((status, error["error"]["code"].as_str()), (StatusCode::BAD_REQUEST, Some("invalid_rinex")));
+        v.check("ErrorBody", &error, false);
+
         // A paper-tuned session gives `riccati` fixes (no second stage).
         let paper = json!({"model": "clock_bias", "dimension": 2, "frame": "local", "tuning": {"paper": {"p0": 1.0, "q": 1.0, "v": 0.01}}});
         let (pid, ptoken) = server.create(&paper).await;
@@ -1441,6 +1501,9 @@ mod spec {
             "Fix.satellites_excluded", // needs a faulty satellite (tests/integration/refinement.rs)
             "Diagnostics.excitation",  // paper models and windows (tests/integration/paper_models.rs)
             "Fix.velocity_bias",       // *_velocity_bias models (tests/integration/paper_models.rs)
+            "DroppedEpoch.code", // an epoch of an RTCM stream the estimator refuses (tests/integration/gnss_input.rs)
+            "DroppedEpoch.line", // a RINEX upload (tests/integration/gnss_input.rs)
+            "DroppedEpoch.path", // a raw JSON epoch without ephemerides (tests/integration/gnss_input.rs)
         ]
         .iter()
         .map(|s| s.to_string())
@@ -1458,6 +1521,11 @@ mod spec {
             "Output.",
             "CheckQuery.",
             "CheckSatellite.",
+            "GnssInputConfig.",
+            "WeekTow.",
+            "RawBatch.",
+            "RawEpoch.",
+            "RawObservation.",
         ];
         let missing: Vec<String> =
             missing.into_iter().filter(|p| !input_side.iter().any(|s| p.starts_with(s))).collect();
