@@ -35,8 +35,8 @@ pub enum Command {
         /// Session object (JSON).
         #[arg(long)]
         session: PathBuf,
-        /// Epochs, one JSON object per line; stdin if absent (and no --rinex-obs).
-        #[arg(conflicts_with = "rinex_obs")]
+        /// Epochs, one JSON object per line; stdin if absent (and no --rinex-obs or --rtcm).
+        #[arg(conflicts_with_all = ["rinex_obs", "rtcm"])]
         epochs: Option<PathBuf>,
         /// A RINEX observation file (2.10-4.xx, or Compact RINEX 1.0/3.0; gzipped or not) instead
         /// of epochs; needs --rinex-nav.
@@ -45,6 +45,16 @@ pub enum Command {
         /// The RINEX navigation file (broadcast ephemerides; gzipped or not) for --rinex-obs.
         #[arg(long, requires = "rinex_obs")]
         rinex_nav: Option<PathBuf>,
+        /// An RTCM 3 stream (MSM4-7, 1002/1004, ephemerides 1019/1042/1044/1045/1046) from a file,
+        /// or `-` for stdin (`str2str -in ... | riccati-pnt solve --rtcm -`), reduced as the
+        /// service reduces it: the session's `gnss` options if it has `"input": "gnss"`, else
+        /// --systems and --mask-deg. Fixes are written as they come.
+        #[arg(long, conflicts_with = "rinex_obs")]
+        rtcm: Option<PathBuf>,
+        /// A RINEX navigation file (gzipped or not) to seed the ephemerides of --rtcm (a stream
+        /// may carry none, or start without them); it also dates the stream.
+        #[arg(long, requires = "rtcm")]
+        rtcm_nav: Option<PathBuf>,
         /// How RINEX files are reduced to epochs.
         #[command(flatten)]
         reduction: ReductionArgs,
@@ -155,7 +165,13 @@ fn rinex_epochs(obs: &PathBuf, nav: &PathBuf, reduction: &ReductionArgs) -> Resu
     for d in &reduced.dropped {
         tracing::warn!("{}: line {}: epoch dropped: {}", obs.display(), d.line, d.reason);
     }
-    Ok(reduced.epochs)
+    // An epoch left with no satellite (none with an ephemeris, all below the mask) gives no
+    // fix; the service drops it too (`no_ephemeris`, `no_satellites`).
+    let (epochs, empty): (Vec<_>, Vec<_>) = reduced.epochs.into_iter().partition(|e| !e.epoch.satellites.is_empty());
+    for e in &empty {
+        tracing::warn!("{}: line {}: epoch dropped: no satellite left after the reduction", obs.display(), e.line);
+    }
+    Ok(epochs)
 }
 
 fn rinex(obs: &PathBuf, nav: &PathBuf, reduction: &ReductionArgs) -> Result<()> {
@@ -250,9 +266,20 @@ fn read_all(path: Option<&PathBuf>) -> Result<String> {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Serve(args) => crate::serve(args),
-        Command::Solve { session, epochs, rinex_obs, rinex_nav, reduction, format, reference_position } => {
-            let input = match (rinex_obs, rinex_nav) {
-                (Some(obs), Some(nav)) => SolveInput::Rinex { obs, nav, reduction },
+        Command::Solve {
+            session,
+            epochs,
+            rinex_obs,
+            rinex_nav,
+            rtcm,
+            rtcm_nav,
+            reduction,
+            format,
+            reference_position,
+        } => {
+            let input = match (rinex_obs, rinex_nav, rtcm) {
+                (Some(obs), Some(nav), _) => SolveInput::Rinex { obs, nav, reduction },
+                (_, _, Some(stream)) => SolveInput::Rtcm { stream, nav: rtcm_nav, reduction },
                 _ => SolveInput::Lines(epochs),
             };
             solve(&session, input, format, reference_position)
@@ -305,6 +332,8 @@ enum SolveInput {
     Lines(Option<PathBuf>),
     /// RINEX files, reduced.
     Rinex { obs: PathBuf, nav: PathBuf, reduction: ReductionArgs },
+    /// An RTCM 3 stream (a file or `-`), with optional RINEX navigation data.
+    Rtcm { stream: PathBuf, nav: Option<PathBuf>, reduction: ReductionArgs },
 }
 
 fn solve(
@@ -319,6 +348,18 @@ fn solve(
         wire::decode(&text).map_err(|e| anyhow::anyhow!("invalid session {}: {e}", session_path.display()))?;
     if reference_position.is_some() {
         config.output.get_or_insert_with(Default::default).reference_position = reference_position;
+    }
+    if let SolveInput::Rtcm { reduction, .. } = &input
+        && config.input == wire::Input::Epochs
+    {
+        // The service's GNSS input, with the reduction flags as its options.
+        let options = reduction.options()?;
+        config.input = wire::Input::Gnss;
+        config.gnss = Some(wire::GnssInputConfig {
+            systems: Some(options.systems.iter().map(|s| s.letter().to_string()).collect()),
+            elevation_mask_deg: Some(options.elevation_mask_deg),
+            ..Default::default()
+        });
     }
     let mut session = Session::new(config).map_err(|e| anyhow::anyhow!("invalid session: {}", e.field()))?;
     let stdout = std::io::stdout();
@@ -350,10 +391,89 @@ fn solve(
                 out.write_all(writer.push(fix).as_bytes())?;
             }
         }
+        SolveInput::Rtcm { stream, nav, .. } => solve_rtcm(&mut session, &stream, nav.as_ref(), &mut writer, &mut out)?,
     }
     out.write_all(writer.finish().as_bytes())?;
     out.flush()?;
     Ok(())
+}
+
+/// `solve --rtcm`: the stream through the session's GNSS input chunk by chunk, as it arrives;
+/// every fix written (and flushed, unless stdout is a file) as soon as its epoch is complete.
+fn solve_rtcm(
+    session: &mut Session,
+    stream: &PathBuf,
+    nav: Option<&PathBuf>,
+    writer: &mut FixWriter,
+    out: &mut impl Write,
+) -> Result<()> {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .ok()
+        .map(|d| gnss::GpsTime::from_unix_utc(d.as_secs_f64()));
+    let context = session::InputContext { now, ..Default::default() };
+    let refused = |e: SessionError| anyhow::anyhow!("{} ({})", e, e.code());
+    if let Some(nav) = nav {
+        let bytes = std::fs::read(nav).with_context(|| format!("cannot read {}", nav.display()))?;
+        let reply = session
+            .process_navigation(session::NavigationInput::Rinex(&bytes), &context)
+            .map_err(|e| anyhow::anyhow!("{}: {}", nav.display(), refused(e)))?;
+        tracing::info!("{}: {} ephemerides of {} satellites", nav.display(), reply.ephemerides, reply.satellites);
+    }
+    let mut input: Box<dyn Read> = if stream.as_os_str() == "-" {
+        Box::new(std::io::stdin())
+    } else {
+        Box::new(std::fs::File::open(stream).with_context(|| format!("cannot open {}", stream.display()))?)
+    };
+    let flush_each = !stdout_is_a_file();
+    let mut warned = std::collections::BTreeSet::new();
+    let mut buffer = vec![0u8; 64 * 1024];
+    loop {
+        let n = match input.read(&mut buffer) {
+            Ok(n) => n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(e).with_context(|| format!("cannot read {}", stream.display())),
+        };
+        let chunk =
+            if n == 0 { session::ObservationInput::RtcmEnd } else { session::ObservationInput::Rtcm(&buffer[..n]) };
+        let outcome = session.process_observations(chunk, &context).map_err(refused)?;
+        for d in &outcome.reply.dropped {
+            tracing::warn!("epoch {} dropped ({}): {}", d.t, d.reason.as_str(), d.message);
+        }
+        for w in outcome.reply.warnings {
+            if warned.insert(w.clone()) {
+                tracing::warn!("{w}");
+            }
+        }
+        for fix in outcome.reply.fixes {
+            out.write_all(writer.push(fix).as_bytes())?;
+            if flush_each {
+                out.flush()?;
+            }
+        }
+        if n == 0 {
+            return Ok(());
+        }
+    }
+}
+
+/// Whether stdout is a regular file (then fixes are buffered; a pipe or a terminal gets each
+/// fix at once).
+fn stdout_is_a_file() -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::fd::AsFd;
+        std::io::stdout()
+            .as_fd()
+            .try_clone_to_owned()
+            .ok()
+            .and_then(|fd| std::fs::File::from(fd).metadata().ok())
+            .is_some_and(|m| m.is_file())
+    }
+    #[cfg(not(unix))]
+    {
+        false
+    }
 }
 
 fn simulate(name: &str, cfg: &ScenarioConfig) -> Result<()> {
