@@ -4,6 +4,7 @@
 
 mod cli;
 mod earth_frame;
+mod gnss_input;
 mod golden;
 mod observer;
 mod paper_form;
