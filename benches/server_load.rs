@@ -10,6 +10,12 @@
 //! * `post_parallel/2x10` — two sessions posting 10-epoch batches at once (both cores).
 //! * `stream/1000` — one WebSocket subscriber: from the start of a 1000-epoch POST until the
 //!   subscriber has received all 1000 `fix` messages. Throughput in fixes/s end to end.
+//! * `rtcm/whole`, `rtcm/epoch_posts`, `rtcm/epoch_messages` — the real RTCM 3 recording of
+//!   `fixtures/rtcm/` (GMSD7: 256 KiB, 257 epochs of GPS, GLONASS, QZSS and BeiDou MSM7, 1019s)
+//!   into a GNSS session (`"input": "gnss"`, navigation file posted outside the timing): in one
+//!   `POST .../observations`, in 257 posts of one epoch's worth of bytes each (what a 1 Hz
+//!   receiver sends), and as 257 WebSocket binary messages each answered before the next.
+//!   Framing, CRC, MSM decoding, epoch assembly, reduction, estimator, reply. Epochs/s.
 //!
 //! Request bodies are serialised before the clock starts; each iteration posts epochs later
 //! than the last (a pool of simulated epochs replayed with shifted times), and a fresh session
@@ -127,8 +133,115 @@ impl Bench {
     }
 }
 
+impl Bench {
+    /// A GNSS session for the GMSD7 recording with its navigation file (untimed).
+    async fn gnss_session(&self) -> Feed {
+        let session: Value = serde_json::from_str(include_str!("../fixtures/sessions/gnss-rtcm-gmsd7.json")).unwrap();
+        let request = self.http.post(format!("{}/v1/sessions", self.base)).json(&session);
+        let reply: Value = tokio::time::timeout(STEP, async { request.send().await?.json().await })
+            .await
+            .expect("create in time")
+            .expect("session created");
+        let feed = Feed {
+            id: reply["id"].as_str().unwrap().to_string(),
+            token: reply["token"].as_str().unwrap().to_string(),
+            next: 0,
+        };
+        self.post_to(&feed, "navigation", "text/x-rinex", GMSD7_NAV.to_vec()).await;
+        feed
+    }
+
+    async fn post_to(&self, feed: &Feed, route: &str, kind: &str, body: Vec<u8>) -> usize {
+        let request = self
+            .http
+            .post(format!("{}/v1/sessions/{}/{route}", self.base, feed.id))
+            .bearer_auth(&feed.token)
+            .header("content-type", kind)
+            .body(body);
+        let response = tokio::time::timeout(STEP, request.send()).await.expect("post in time").expect("post sent");
+        assert!(response.status().is_success(), "{}", response.status());
+        tokio::time::timeout(STEP, response.bytes()).await.expect("reply in time").expect("reply read").len()
+    }
+}
+
+/// The recording and its navigation file (fixtures/rtcm/README.md).
+const GMSD7: &[u8] = include_bytes!("../fixtures/rtcm/GMSD7_20121014.rtcm3");
+const GMSD7_NAV: &[u8] = include_bytes!("../fixtures/rtcm/GMSD7_20121014.nav");
+/// Its epochs.
+const GMSD7_EPOCHS: u64 = 257;
+
 fn benches(c: &mut Criterion) {
     let bench = Bench::new();
+
+    let mut group = c.benchmark_group("rtcm");
+    group.throughput(Throughput::Elements(GMSD7_EPOCHS));
+    group.sample_size(10);
+    let chunk = GMSD7.len().div_ceil(GMSD7_EPOCHS as usize);
+    group.bench_function("whole", |b| {
+        b.iter_custom(|iters| {
+            bench.runtime.block_on(async {
+                let mut total = Duration::ZERO;
+                for _ in 0..iters {
+                    let feed = bench.gnss_session().await;
+                    let started = Instant::now();
+                    bench.post_to(&feed, "observations", "application/rtcm3", GMSD7.to_vec()).await;
+                    total += started.elapsed();
+                }
+                total
+            })
+        })
+    });
+    group.bench_function("epoch_posts", |b| {
+        b.iter_custom(|iters| {
+            bench.runtime.block_on(async {
+                let mut total = Duration::ZERO;
+                for _ in 0..iters {
+                    let feed = bench.gnss_session().await;
+                    let started = Instant::now();
+                    for part in GMSD7.chunks(chunk) {
+                        bench.post_to(&feed, "observations", "application/rtcm3", part.to_vec()).await;
+                    }
+                    total += started.elapsed();
+                }
+                total
+            })
+        })
+    });
+    group.bench_function("epoch_messages", |b| {
+        b.iter_custom(|iters| {
+            bench.runtime.block_on(async {
+                use futures_util::SinkExt;
+                let mut total = Duration::ZERO;
+                for _ in 0..iters {
+                    let feed = bench.gnss_session().await;
+                    let url = format!("ws://{}/v1/sessions/{}/stream", bench.running.local_addr(), feed.id);
+                    let mut request = url.into_client_request().unwrap();
+                    request.headers_mut().insert("authorization", format!("Bearer {}", feed.token).parse().unwrap());
+                    let (mut ws, _) = tokio::time::timeout(STEP, tokio_tungstenite::connect_async(request))
+                        .await
+                        .expect("connect in time")
+                        .expect("subscribed");
+                    let _hello = tokio::time::timeout(STEP, ws.next()).await.expect("hello in time");
+                    let started = Instant::now();
+                    for part in GMSD7.chunks(chunk) {
+                        tokio::time::timeout(STEP, ws.send(Message::binary(part.to_vec()))).await.unwrap().unwrap();
+                        loop {
+                            match tokio::time::timeout(STEP, ws.next()).await.expect("reply in time") {
+                                Some(Ok(Message::Text(text))) if text.starts_with("{\"type\":\"observations\"") => {
+                                    break;
+                                }
+                                Some(Ok(_)) => {}
+                                other => panic!("stream ended: {other:?}"),
+                            }
+                        }
+                    }
+                    total += started.elapsed();
+                }
+                total
+            })
+        })
+    });
+    group.finish();
 
     let mut group = c.benchmark_group("post");
     group.throughput(Throughput::Elements(10));
