@@ -130,8 +130,10 @@ pub(crate) struct GnssInput {
     previous: Option<Vector3<f64>>,
     epochs_reduced: u64,
     epochs_dropped: u64,
-    /// Whether the observation stream was dated by the caller's clock (said once).
+    /// Whether the observation stream was dated by the caller's clock, and whether the reply
+    /// said so yet (once, with the first epoch).
     clock_dated: bool,
+    clock_said: bool,
 }
 
 /// The refusal of a GNSS session object at `path`.
@@ -295,6 +297,7 @@ impl GnssInput {
             epochs_reduced: 0,
             epochs_dropped: 0,
             clock_dated: false,
+            clock_said: false,
         }))
     }
 
@@ -493,7 +496,6 @@ impl GnssInput {
     /// The next RTCM bytes (`None`: the end of the stream) through the decoder; each epoch is
     /// reduced with the ephemerides received before it in the stream.
     fn rtcm(&mut self, bytes: Option<&[u8]>, context: &InputContext) -> Prepared {
-        let was_dated = self.observations.reference_time().is_some();
         self.date(false, context.now);
         let before = self.observations.stats();
         let events = match bytes {
@@ -532,12 +534,13 @@ impl GnssInput {
                 counts.undated_messages
             ));
         }
-        if !was_dated && self.clock_dated && counts.epochs > 0 {
+        if self.clock_dated && !self.clock_said && counts.epochs > 0 {
+            self.clock_said = true;
             if let Some(t) = self.observations.reference_time() {
                 let (y, mo, d, ..) = t.calendar();
                 prepared.warnings.push(format!(
-                    "the stream's times of week were dated by the server's clock (week {}, {y}-{mo:02}-{d:02}): for a \
-                     recording, give the session gnss.reference_time",
+                    "the stream's times of week were dated by the clock (week {}, {y}-{mo:02}-{d:02}): for a recording, \
+                     give the session gnss.reference_time",
                     t.week()
                 ));
             }
@@ -896,6 +899,40 @@ mod tests {
             ErrorCode::InvalidValue,
             "epochs[0].time.tow_s",
         );
+    }
+
+    /// Without `reference_time` or navigation data, the caller's clock dates the stream, and the
+    /// reply says so once; navigation data with full dates date it otherwise.
+    #[test]
+    fn a_stream_is_dated_by_the_navigation_data_else_by_the_clock() {
+        let undated = || {
+            session(r#"{"model": "clock_bias", "dimension": 3, "input": "gnss", "gnss": {"beidou_msm_time": "gps"}}"#)
+                .unwrap()
+        };
+        let now = GpsTime::from_calendar(2012, 10, 14, 1, 0, 0.0);
+        let context = InputContext { now: Some(now), ..InputContext::default() };
+        let mut s = undated();
+        let first = s.process_observations(ObservationInput::Rtcm(&GMSD7[..50_000]), &context).unwrap().reply;
+        assert_eq!(
+            first.warnings.iter().filter(|w| w.contains("dated by the clock (week 1710, 2012-10-14)")).count(),
+            1
+        );
+        let rest = s.process_observations(ObservationInput::Rtcm(&GMSD7[50_000..]), &context).unwrap().reply;
+        assert!(!rest.warnings.iter().any(|w| w.contains("dated by the clock")), "{:?}", rest.warnings);
+        assert_eq!(first.fixes.len() + rest.fixes.len(), 76);
+        // No clock, no reference, no navigation data: nothing can be dated, and the reply says why.
+        let mut s = undated();
+        let reply = s.process_observations(ObservationInput::Rtcm(GMSD7), &InputContext::default()).unwrap().reply;
+        assert!(reply.fixes.is_empty() && reply.dropped.is_empty());
+        assert!(reply.rtcm.unwrap().undated_messages > 1000);
+        assert!(reply.warnings.iter().any(|w| w.contains("could not be dated")), "{:?}", reply.warnings);
+        // The navigation file's dates win over a wrong clock.
+        let mut s = undated();
+        s.process_navigation(NavigationInput::Rinex(GMSD7_NAV), &context).unwrap();
+        let wrong = InputContext { now: Some(GpsTime::from_calendar(2026, 12, 16, 0, 0, 0.0)), ..context };
+        let reply = s.process_observations(ObservationInput::Rtcm(GMSD7), &wrong).unwrap().reply;
+        assert_eq!(reply.fixes.len(), 257);
+        assert_eq!(s.gnss_info().unwrap().reference_time.map(|w| w.week), Some(1710));
     }
 
     /// Observations before their ephemerides: dropped with the reason, then fixes start as soon
