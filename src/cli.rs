@@ -138,8 +138,8 @@ pub struct RunArgs {
     /// Session object (JSON).
     #[arg(long)]
     pub session: PathBuf,
-    /// Epochs, one JSON object per line; stdin if absent or `-` (and no --rinex-obs).
-    #[arg(conflicts_with = "rinex_obs")]
+    /// Epochs, one JSON object per line; stdin if absent or `-` (and no --rinex-obs or --rtcm).
+    #[arg(conflicts_with_all = ["rinex_obs", "rtcm"])]
     pub epochs: Option<PathBuf>,
     /// A RINEX observation file (2.10-4.xx, or Compact RINEX 1.0/3.0; gzipped or not) instead
     /// of epochs; needs --rinex-nav.
@@ -148,6 +148,16 @@ pub struct RunArgs {
     /// The RINEX navigation file (broadcast ephemerides; gzipped or not) for --rinex-obs.
     #[arg(long, requires = "rinex_obs")]
     pub rinex_nav: Option<PathBuf>,
+    /// An RTCM 3 stream (MSM4-7, 1002/1004, ephemerides 1019/1042/1044/1045/1046) from a file,
+    /// or `-` for stdin (`str2str -in ... | riccati-pnt solve --rtcm -`), reduced as the
+    /// service reduces it: the session's `gnss` options if it has `"input": "gnss"`, else
+    /// --systems and --mask-deg. Fixes are written as they come.
+    #[arg(long, conflicts_with = "rinex_obs")]
+    pub rtcm: Option<PathBuf>,
+    /// A RINEX navigation file (gzipped or not) to seed the ephemerides of --rtcm (a stream
+    /// may carry none, or start without them); it also dates the stream.
+    #[arg(long, requires = "rtcm")]
+    pub rtcm_nav: Option<PathBuf>,
     /// How RINEX files are reduced to epochs.
     #[command(flatten)]
     pub reduction: ReductionArgs,
@@ -218,7 +228,13 @@ fn rinex_epochs(obs: &PathBuf, nav: &PathBuf, reduction: &ReductionArgs) -> Resu
     for d in &reduced.dropped {
         tracing::warn!("{}: line {}: epoch dropped: {}", obs.display(), d.line, d.reason);
     }
-    Ok(reduced.epochs)
+    // An epoch left with no satellite (none with an ephemeris, all below the mask) gives no
+    // fix; the service drops it too (`no_ephemeris`, `no_satellites`).
+    let (epochs, empty): (Vec<_>, Vec<_>) = reduced.epochs.into_iter().partition(|e| !e.epoch.satellites.is_empty());
+    for e in &empty {
+        tracing::warn!("{}: line {}: epoch dropped: no satellite left after the reduction", obs.display(), e.line);
+    }
+    Ok(epochs)
 }
 
 fn rinex(obs: &PathBuf, nav: &PathBuf, reduction: &ReductionArgs) -> Result<()> {
@@ -455,6 +471,16 @@ fn open_session(run: &RunArgs) -> Result<(SessionConfig, Session)> {
     if run.reference_position.is_some() {
         config.output.get_or_insert_with(Default::default).reference_position = run.reference_position.clone();
     }
+    if run.rtcm.is_some() && config.input == wire::Input::Epochs {
+        // The service's GNSS input, with the reduction flags as its options.
+        let options = run.reduction.options()?;
+        config.input = wire::Input::Gnss;
+        config.gnss = Some(wire::GnssInputConfig {
+            systems: Some(options.systems.iter().map(|s| s.letter().to_string()).collect()),
+            elevation_mask_deg: Some(options.elevation_mask_deg),
+            ..Default::default()
+        });
+    }
     let session = Session::new(config.clone()).map_err(|e| anyhow::anyhow!("invalid session: {}", e.field()))?;
     Ok((config, session))
 }
@@ -464,6 +490,9 @@ fn open_session(run: &RunArgs) -> Result<(SessionConfig, Session)> {
 fn drive(run: &RunArgs, session: &mut Session, emit: &mut dyn FnMut(wire::Fix) -> Result<()>) -> Result<()> {
     // One epoch's refusal, named by `place` (its line) and its path within the epoch.
     let refused = |place: &str, e: SessionError| anyhow::anyhow!("{place}: {} ({})", e.field(), e.code());
+    if let Some(stream) = &run.rtcm {
+        return solve_rtcm(session, stream, run.rtcm_nav.as_ref(), emit);
+    }
     match (&run.rinex_obs, &run.rinex_nav) {
         (Some(obs), Some(nav)) => {
             // Straight from the reduction to the observer: no round trip through JSON types.
@@ -506,6 +535,9 @@ fn drive(run: &RunArgs, session: &mut Session, emit: &mut dyn FnMut(wire::Fix) -
 /// What the input of `run` is called (a report's source).
 fn source_name(run: &RunArgs) -> String {
     match (&run.rinex_obs, &run.epochs) {
+        _ if run.rtcm.as_ref().is_some_and(|p| p.as_os_str() != "-") => {
+            run.rtcm.as_ref().map(|p| p.display().to_string()).unwrap_or_default()
+        }
         (Some(obs), _) => obs.display().to_string(),
         (None, Some(p)) if p.as_os_str() != "-" => p.display().to_string(),
         _ => "stdin".to_string(),
@@ -575,6 +607,60 @@ fn health(addr: &str, timeout_s: f64) -> Result<()> {
     }
     let body = reply.split_once("\r\n\r\n").map_or("", |(_, b)| b);
     print_line(body.trim())
+}
+
+/// `solve --rtcm`: the stream through the session's GNSS input chunk by chunk, as it arrives;
+/// every fix written (and flushed, unless stdout is a file) as soon as its epoch is complete.
+fn solve_rtcm(
+    session: &mut Session,
+    stream: &PathBuf,
+    nav: Option<&PathBuf>,
+    emit: &mut dyn FnMut(wire::Fix) -> Result<()>,
+) -> Result<()> {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .ok()
+        .map(|d| gnss::GpsTime::from_unix_utc(d.as_secs_f64()));
+    let context = session::InputContext { now, ..Default::default() };
+    let refused = |e: SessionError| anyhow::anyhow!("{} ({})", e, e.code());
+    if let Some(nav) = nav {
+        let bytes = std::fs::read(nav).with_context(|| format!("cannot read {}", nav.display()))?;
+        let reply = session
+            .process_navigation(session::NavigationInput::Rinex(&bytes), &context)
+            .map_err(|e| anyhow::anyhow!("{}: {}", nav.display(), refused(e)))?;
+        tracing::info!("{}: {} ephemerides of {} satellites", nav.display(), reply.ephemerides, reply.satellites);
+    }
+    let mut input: Box<dyn Read> = if stream.as_os_str() == "-" {
+        Box::new(std::io::stdin())
+    } else {
+        Box::new(std::fs::File::open(stream).with_context(|| format!("cannot open {}", stream.display()))?)
+    };
+    let mut warned = std::collections::BTreeSet::new();
+    let mut buffer = vec![0u8; 64 * 1024];
+    loop {
+        let n = match input.read(&mut buffer) {
+            Ok(n) => n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(e).with_context(|| format!("cannot read {}", stream.display())),
+        };
+        let chunk =
+            if n == 0 { session::ObservationInput::RtcmEnd } else { session::ObservationInput::Rtcm(&buffer[..n]) };
+        let outcome = session.process_observations(chunk, &context).map_err(refused)?;
+        for d in &outcome.reply.dropped {
+            tracing::warn!("epoch {} dropped ({}): {}", d.t, d.reason.as_str(), d.message);
+        }
+        for w in outcome.reply.warnings {
+            if warned.insert(w.clone()) {
+                tracing::warn!("{w}");
+            }
+        }
+        for fix in outcome.reply.fixes {
+            emit(fix)?;
+        }
+        if n == 0 {
+            return Ok(());
+        }
+    }
 }
 
 fn simulate(name: &str, cfg: &ScenarioConfig) -> Result<()> {

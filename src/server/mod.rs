@@ -11,6 +11,7 @@
 //! - [`routes`] — the router, [`ROUTES`], the HTTP handlers, the per-request log line.
 //! - [`dashboard`] — the page at `/` (assets in `dashboard/`) and the offline report.
 //! - [`cors`] — which browser origins may call the API; preflights.
+//! - [`gnss`] — raw observations and navigation data of GNSS sessions (HTTP and WebSocket).
 //! - [`stream`] — the WebSocket task of one subscriber.
 //! - [`registry`] — sessions, per-session FIFO of batches on the blocking pool, history, fan-out.
 //! - [`body`] — content types, body limit, decoding with error paths (JSON and NDJSON).
@@ -28,6 +29,7 @@ pub mod body;
 pub mod cors;
 pub mod dashboard;
 pub mod error;
+pub mod gnss;
 pub mod limits;
 pub mod metrics;
 pub mod registry;

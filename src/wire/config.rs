@@ -256,4 +256,10 @@ pub struct SessionConfig {
     /// Which receiver clocks the ranges are biased by (default `auto`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clock_groups: Option<ClockGroups>,
+    /// What the session takes: epochs (default) or a GNSS receiver's raw observations.
+    #[serde(default)]
+    pub input: super::Input,
+    /// With `input: gnss`: how the raw observations are decoded and reduced.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gnss: Option<super::GnssInputConfig>,
 }

@@ -409,8 +409,9 @@ async fn start_server(limits: Limits) -> (Running, String) {
 #[tokio::test(flavor = "multi_thread")]
 async fn dashboard_shows_a_live_session_in_a_real_browser() {
     let Some(binary) = browser_or_skip("dashboard_shows_a_live_session_in_a_real_browser") else { return };
-    // A ring of 4 fixes: a batch of 60 makes the page's subscription lag.
-    let (running, base) = start_server(Limits { stream_capacity: 4, ..Limits::DEFAULT }).await;
+    // A ring of one fix: a batch of 60 makes the page's subscription lag whatever the scheduling
+    // (keeping up would take 59 perfectly interleaved hand-overs).
+    let (running, base) = start_server(Limits { stream_capacity: 1, ..Limits::DEFAULT }).await;
     let http = reqwest::Client::new();
     let session = std::fs::read_to_string(fixture("sessions/gnss-nya1-outputs.json")).unwrap();
     let created: Value = within(

@@ -5,6 +5,7 @@
 mod cli;
 mod dashboard;
 mod earth_frame;
+mod gnss_input;
 mod golden;
 mod observer;
 mod operations;
