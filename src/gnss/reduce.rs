@@ -71,8 +71,9 @@ pub struct ReductionOptions {
     /// Satellites below this elevation (degrees) are dropped.
     pub elevation_mask_deg: f64,
     /// Systems to use. Each system's signals reach the receiver with its own hardware delay
-    /// and the system's own time offset, which the one clock bias `b` of the model does not
-    /// separate: mixing systems costs metres unless the receiver's inter-system biases are small.
+    /// and the system's own time offset: a session's `clock_groups` (`auto` or `by_system`)
+    /// gives each system its own clock; the correction snapshot here keeps one clock and
+    /// leaves the inter-system biases in its residuals (metres: enough to place the delays).
     pub systems: Vec<System>,
     /// Where the delays and the mask are evaluated.
     pub correction_position: CorrectionPosition,
@@ -202,6 +203,9 @@ struct Candidate<'a> {
     position_tx: Vector3<f64>,
     /// Velocity in that frame (m/s), by a central difference of the orbit over ±0.5 s.
     velocity_tx: Vector3<f64>,
+    /// The Doppler's pseudorange rate with the satellite clock's rate put back (m/s), when the
+    /// epoch has the Doppler of the signal: `−λ·D + c·ḋt_sv` ([`pseudorange_rate_m_per_s`]).
+    range_rate_m_per_s: Option<f64>,
     /// P − c·T_GD + c·Δt_sv (m).
     range_without_delays_m: f64,
     satellite_clock_m: f64,
@@ -309,16 +313,22 @@ impl<'a> Reducer<'a> {
             };
             let t_tx = t_sv.plus_seconds(-clock_polynomial_s(eph, t_sv));
             let (position_tx, clock_s) = position_and_clock(eph, t_tx);
-            let velocity_tx =
-                position_and_clock(eph, t_tx.plus_seconds(0.5)).0 - position_and_clock(eph, t_tx.plus_seconds(-0.5)).0;
+            let (after, after_clock_s) = position_and_clock(eph, t_tx.plus_seconds(0.5));
+            let (before, before_clock_s) = position_and_clock(eph, t_tx.plus_seconds(-0.5));
+            let velocity_tx = after - before;
             let satellite_clock_m = SPEED_OF_LIGHT_M_PER_S * clock_s;
             let group_delay_m = SPEED_OF_LIGHT_M_PER_S * eph.group_delay_s;
-            let iono_scale = if p.sat.system == System::BeiDou { (F_L1_HZ / F_B1I_HZ).powi(2) } else { 1.0 };
+            let carrier_hz = carrier_hz(p.sat.system);
+            let iono_scale = (F_L1_HZ / carrier_hz).powi(2);
+            let range_rate_m_per_s = p.doppler_hz.and_then(|doppler_hz| {
+                pseudorange_rate_m_per_s(doppler_hz, carrier_hz, after_clock_s - before_clock_s)
+            });
             out.push(Candidate {
                 sat: p.sat,
                 eph,
                 position_tx,
                 velocity_tx,
+                range_rate_m_per_s,
                 range_without_delays_m: p.range_m - group_delay_m + satellite_clock_m,
                 satellite_clock_m,
                 group_delay_m,
@@ -494,6 +504,10 @@ impl<'a> Reducer<'a> {
                 c.range_without_delays_m - seen.ionosphere_m - seen.troposphere_m,
             );
             satellite.range_sigma_m = Some(range_sigma_m(c.eph, seen.elevation_rad, seen.ionosphere_m));
+            if let Some(rate) = c.range_rate_m_per_s {
+                satellite.range_rate_m_per_s = Some(rate);
+                satellite.range_rate_sigma_m_per_s = Some(range_rate_sigma_m_per_s(seen.elevation_rad));
+            }
             satellites.push(satellite);
             details.push(SatelliteDetail {
                 sat: c.sat,
@@ -518,6 +532,47 @@ impl<'a> Reducer<'a> {
         })
     }
 }
+
+/// The carrier frequency of the signal whose code and Doppler are read for `system` (Hz):
+/// GPS L1 C/A and Galileo E1 at 1575.42 MHz, BeiDou B1I at 1561.098 MHz
+/// ([`super::obs::code_preference`]).
+pub fn carrier_hz(system: System) -> f64 {
+    match system {
+        System::Gps | System::Galileo => F_L1_HZ,
+        System::BeiDou => F_B1I_HZ,
+    }
+}
+
+/// A Doppler observation as the pseudorange rate the estimator takes (m/s): `−λ·D`
+/// (RINEX 3.05 §5.9: the Doppler is positive for an approaching satellite, so the range
+/// shrinks), plus the satellite clock's rate `c·ḋt_sv` — the corrected range has the satellite
+/// clock put back (`P + c·dt_sv`), so its rate has it too. `satellite_clock_change_s` is the
+/// clock's change over one second (a central difference of the broadcast polynomial with its
+/// relativistic term). The receiver clock's drift stays in: the estimator solves for it.
+/// `None` for a Doppler that is not finite or faster than any satellite could make it.
+pub fn pseudorange_rate_m_per_s(doppler_hz: f64, carrier_hz: f64, satellite_clock_change_s: f64) -> Option<f64> {
+    let rate = -doppler_hz * SPEED_OF_LIGHT_M_PER_S / carrier_hz + SPEED_OF_LIGHT_M_PER_S * satellite_clock_change_s;
+    (rate.is_finite() && rate.abs() < MAX_PSEUDORANGE_RATE_M_PER_S).then_some(rate)
+}
+
+/// Pseudorange rates beyond this (m/s) are not a satellite's: a GNSS satellite's line-of-sight
+/// speed stays below ~1 km/s for a ground receiver; an aircraft, a receiver clock drift of
+/// 100 ppm (30 km/s) … a generous bound that still throws out garbage Doppler fields.
+const MAX_PSEUDORANGE_RATE_M_PER_S: f64 = 1.0e5;
+
+/// The σ a reduced pseudorange rate carries (m/s): `√(0.05² + (0.02/sin el)²)`. On the two
+/// fixture stations with Doppler the post-fit residuals of the static receiver scatter by
+/// 0.005–0.015 m/s (NYA1, D1C: about 0.004/sin el) and by 0.045–0.06 m/s (CIBG: GPS D1C,
+/// Galileo D1X, BeiDou D2I); the model covers the noisier one (docs/refinement.md).
+pub fn range_rate_sigma_m_per_s(elevation_rad: f64) -> f64 {
+    let sin = elevation_rad.sin().max(0.05);
+    RANGE_RATE_SIGMA_FLOOR_M_PER_S.hypot(RANGE_RATE_SIGMA_ZENITH_M_PER_S / sin)
+}
+
+/// The pseudorange rate's σ floor and its elevation term at the zenith (m/s): see
+/// [`range_rate_sigma_m_per_s`].
+const RANGE_RATE_SIGMA_FLOOR_M_PER_S: f64 = 0.05;
+const RANGE_RATE_SIGMA_ZENITH_M_PER_S: f64 = 0.02;
 
 /// The σ a reduced pseudorange carries to the estimator (m):
 /// `√(1.8² + (0.3/sin el)² + (0.3·URA)²)` — a floor for what the broadcast models leave

@@ -41,6 +41,6 @@ pub use constellation::WalkerConstellation;
 pub use error::SimError;
 pub use rng::Rng;
 pub use scenario::{
-    Scenario, ScenarioConfig, SimEpoch, Simulation, Truth, dimension_of, generate_2d, generate_3d, scenario_names,
-    simulate_2d, simulate_3d, simulate_static,
+    GNSS_MULTI_INTER_SYSTEM_BIASES_M, Scenario, ScenarioConfig, SimEpoch, Simulation, Truth, dimension_of, generate_2d,
+    generate_3d, scenario_names, simulate_2d, simulate_3d, simulate_static,
 };

@@ -435,7 +435,23 @@ async fn dashboard_shows_a_live_session_in_a_real_browser() {
     let mut fixes = post_ndjson(&http, &base, &id, &token, &lines[..60]).await;
     browser.wait_for("60 fixes", "document.getElementById('fix-count').textContent === '60'").await;
     let events = browser.eval("document.getElementById('events').textContent").await;
-    assert!(events.as_str().unwrap().contains("lagged"), "the lag notice is shown: {events}");
+    // The page shows a lag exactly when the server sent one (a ring of one fix against a batch
+    // of 60 makes that all but certain; the server's own lag tests are in server.rs).
+    let metrics = within("metrics", async { http.get(format!("{base}/metrics")).send().await?.text().await })
+        .await
+        .unwrap();
+    let lag_notices: u64 = metrics
+        .lines()
+        .find_map(|l| l.strip_prefix("riccati_pnt_websocket_lagged_total "))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no lag counter in /metrics:\n{metrics}"));
+    let page_lags = browser.eval("window.riccatiDashboard.state.lagged").await;
+    assert_eq!(page_lags, json!(lag_notices), "every lag notice the server sent is counted by the page: {events}");
+    if lag_notices > 0 {
+        assert!(events.as_str().unwrap().contains("lagged"), "the lag notice is shown: {events}");
+    } else {
+        eprintln!("the page's subscriber kept up with a batch of 60 on a ring of one: no lag to show ({events})");
+    }
 
     // Drop the socket: the page reconnects and fetches what it missed meanwhile.
     browser.eval("window.riccatiDashboard.state.ws.close(4000, 'test'), true").await;

@@ -7,6 +7,7 @@ mod dashboard;
 mod earth_frame;
 mod gnss_input;
 mod golden;
+mod motion;
 mod observer;
 mod operations;
 mod paper_form;
