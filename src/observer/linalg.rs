@@ -15,13 +15,22 @@ pub fn symmetrize<const N: usize>(m: &Matrix<N>) -> Matrix<N> {
     (m + m.transpose()) * 0.5
 }
 
+/// A remaining diagonal below this fraction of its original value is a direction the pivots
+/// already taken explain (to 1 part in 10⁹): [`psd_factor`] treats it as zero.
+const DEPENDENT_FRACTION: f64 = 1e-9;
+
 /// A factor `L` with `M = L Lᵀ` for a symmetric positive semi-definite `M`.
 ///
 /// Outer-product Cholesky with diagonal pivoting: each step takes the largest remaining
 /// diagonal, so a rank-deficient `M` (no information in some direction, zero process noise
-/// on some component) yields zero columns instead of a failed factorisation. Diagonals at or
-/// below `N·ε·max diag` are treated as zero, as are negative ones produced by round-off.
-/// `L` is not triangular (the pivoting permutes it); callers only need `M = L Lᵀ`.
+/// on some component) yields zero columns instead of a failed factorisation. A remaining
+/// diagonal at or below [`DEPENDENT_FRACTION`] of its own original value is treated as zero
+/// (that direction is a combination of the ones already taken, up to round-off), as are
+/// negative ones produced by round-off. The test is relative to each component's own scale, not to the largest
+/// diagonal: a state whose clock is loosened to 10¹⁴ m² beside positions known to 10⁻² m²
+/// keeps its positions (relative to the largest, they were dropped and their covariance
+/// collapsed to zero). `L` is not triangular (the pivoting permutes it); callers only need
+/// `M = L Lᵀ`.
 pub fn psd_factor<const N: usize>(m: &Matrix<N>) -> Matrix<N> {
     let mut work = symmetrize(m);
     let mut factor = Matrix::<N>::zeros();
@@ -29,14 +38,15 @@ pub fn psd_factor<const N: usize>(m: &Matrix<N>) -> Matrix<N> {
     if max_diag.is_nan() || max_diag <= 0.0 || !max_diag.is_finite() {
         return factor;
     }
-    let threshold = (N as f64) * f64::EPSILON * max_diag;
+    let scale: [f64; N] = std::array::from_fn(|i| work[(i, i)]);
     let mut done = [false; N];
     for column in 0..N {
         let mut pivot = None;
-        let mut best = threshold;
+        let mut best = 0.0;
         for i in 0..N {
-            if !done[i] && work[(i, i)] > best {
-                best = work[(i, i)];
+            let d = work[(i, i)];
+            if !done[i] && scale[i] > 0.0 && d > DEPENDENT_FRACTION * scale[i] && d > best {
+                best = d;
                 pivot = Some(i);
             }
         }
@@ -135,6 +145,20 @@ mod tests {
 
         let zero = nalgebra::Matrix3::<f64>::zeros();
         assert_eq!(psd_factor(&zero), zero);
+    }
+
+    /// A clock loosened to 10¹⁴ m² beside positions known to centimetres: the factor keeps the
+    /// positions (a threshold relative to the largest diagonal dropped them, and the posterior
+    /// covariance of the positions collapsed to zero).
+    #[test]
+    fn psd_factor_keeps_small_components_beside_huge_ones() {
+        let a = nalgebra::Matrix3::new(1e14, 1e5, 0.0, 1e5, 0.05, 0.01, 0.0, 0.01, 0.04);
+        let l = psd_factor(&a);
+        let back = l * l.transpose();
+        for (i, j) in [(1, 1), (1, 2), (2, 2)] {
+            assert_relative_eq!(back[(i, j)], a[(i, j)], max_relative = 1e-9);
+        }
+        assert_relative_eq!(back[(0, 0)], a[(0, 0)], max_relative = 1e-12);
     }
 
     #[test]

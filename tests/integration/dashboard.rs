@@ -437,9 +437,8 @@ async fn dashboard_shows_a_live_session_in_a_real_browser() {
     let events = browser.eval("document.getElementById('events').textContent").await;
     // The page shows a lag exactly when the server sent one (a ring of one fix against a batch
     // of 60 makes that all but certain; the server's own lag tests are in server.rs).
-    let metrics = within("metrics", async { http.get(format!("{base}/metrics")).send().await?.text().await })
-        .await
-        .unwrap();
+    let metrics =
+        within("metrics", async { http.get(format!("{base}/metrics")).send().await?.text().await }).await.unwrap();
     let lag_notices: u64 = metrics
         .lines()
         .find_map(|l| l.strip_prefix("riccati_pnt_websocket_lagged_total "))

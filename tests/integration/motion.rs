@@ -9,6 +9,7 @@
 
 use nalgebra::{DMatrix, DVector, Vector3};
 use riccati_pnt::observer::Satellite;
+use riccati_pnt::observer::refine::{ReceiverDynamics, RefineTuning};
 use riccati_pnt::session::Session;
 use riccati_pnt::session::convert::wire_epoch;
 use riccati_pnt::sim::{GNSS_MULTI_INTER_SYSTEM_BIASES_M, ScenarioConfig, SimEpoch, generate_3d};
@@ -414,5 +415,143 @@ fn a_real_mixed_station_gets_one_clock_per_system() {
     for (name, fixes) in [("GPS", &gps), ("G+E+C", &mixed)] {
         let beyond = beyond_sigmas(&fixes[10..], &truths[10..], 5.0);
         assert!(beyond <= 0.02, "{name}: {:.2}% beyond 5σ", 100.0 * beyond);
+    }
+}
+
+/// The second stage with one dynamics preset, from a cold start (the first stage's static
+/// tuning for `static`, its default otherwise).
+fn preset_estimator(dynamics: ReceiverDynamics) -> riccati_pnt::observer::supervised::SupervisedClockBias<3, 5, 8> {
+    use riccati_pnt::observer::{Parameterisation, PhysicalTuning};
+    let tuning = if dynamics == ReceiverDynamics::Static {
+        crate::statistics::static_tuning(1.0)
+    } else {
+        PhysicalTuning { range_sigma_m: 1.0, ..PhysicalTuning::DEFAULT }
+    };
+    let refine = RefineTuning { dynamics, ..RefineTuning::for_ranges(1.0, tuning.position_random_walk_m2_per_s) };
+    riccati_pnt::observer::supervised::SupervisedClockBias::new(
+        crate::statistics::cold_start(),
+        Parameterisation::Physical(tuning),
+        Some(refine),
+    )
+    .unwrap()
+}
+
+/// The clock model of the second stage's defaults: `(q_b, q_d)`.
+fn clock_model() -> (f64, f64) {
+    let r = RefineTuning::for_ranges(1.0, 0.0);
+    (r.clock_random_walk_m2_per_s, r.drift_random_walk_m2_per_s3)
+}
+
+/// Each dynamics preset on a receiver that moves exactly as its model says, with and without
+/// Doppler, 150 runs each (their own seeds): the mean normalised estimation error squared of the position (3 degrees
+/// of freedom), the velocity (3), the clock bias and the drift (1 each) at epochs 90 and 120
+/// is inside the two-sided 99% interval of χ²(k·150)/150 — the covariances the fixes report
+/// are the errors' own. `auto` is run on the vehicle's model, and only held to the upper end
+/// (its mixture covariance may be conservative).
+#[test]
+fn every_dynamics_preset_reports_the_covariance_of_its_errors() {
+    let runs = 150u64;
+    let at = [90usize, 120];
+    let presets = [
+        (ReceiverDynamics::Static, 0.0),
+        (ReceiverDynamics::Pedestrian, 0.5),
+        (ReceiverDynamics::Vehicle, 4.0),
+        (ReceiverDynamics::Airborne, 25.0),
+        (ReceiverDynamics::Auto, 4.0),
+    ];
+    let interval = |k: f64| {
+        let n = k * runs as f64;
+        ((n - 2.576 * (2.0 * n).sqrt()) / runs as f64, (n + 2.576 * (2.0 * n).sqrt()) / runs as f64)
+    };
+    let mut failures = Vec::new();
+    for (p, (dynamics, psd)) in presets.into_iter().enumerate() {
+        for (d, doppler) in [None, Some(0.05)].into_iter().enumerate() {
+            // [position, velocity, bias, drift] at each of `at`.
+            let mut nees = [[0.0; 4]; 2];
+            for seed in 0..runs {
+                let run = crate::statistics::matched_run(
+                    10_000 * (2 * p + d + 1) as u64 + seed,
+                    120,
+                    1.0,
+                    doppler,
+                    psd,
+                    clock_model(),
+                );
+                let mut estimator = preset_estimator(dynamics);
+                for (k, e) in run.iter().enumerate() {
+                    let (_, refined) = estimator.process(&e.epoch).unwrap();
+                    let Some(slot) = at.iter().position(|&n| n == k + 1) else { continue };
+                    let r = refined.expect("engaged");
+                    let ep = r.position - e.truth.position;
+                    let ev = r.velocity - e.truth.velocity;
+                    let (bias, bias_sigma) = r.first_clock();
+                    let n = &mut nees[slot];
+                    n[0] += ep.dot(&(r.position_covariance.try_inverse().unwrap() * ep)) / runs as f64;
+                    if psd > 0.0 {
+                        n[1] += ev.dot(&(r.velocity_covariance.try_inverse().unwrap() * ev)) / runs as f64;
+                    }
+                    n[2] += ((bias - e.truth.clock_bias_m) / bias_sigma).powi(2) / runs as f64;
+                    n[3] += ((r.clock_drift_m_per_s - e.truth.clock_drift_m_per_s) / r.clock_drift_sigma_m_per_s)
+                        .powi(2)
+                        / runs as f64;
+                }
+            }
+            for (slot, n) in nees.iter().enumerate() {
+                eprintln!(
+                    "{dynamics:?}, Doppler {doppler:?}, epoch {}: NEES position {:.2}, velocity {:.2}, bias {:.2}, drift {:.2}",
+                    at[slot], n[0], n[1], n[2], n[3]
+                );
+                for (i, (name, dof)) in
+                    [("position", 3.0), ("velocity", 3.0), ("bias", 1.0), ("drift", 1.0)].iter().enumerate()
+                {
+                    if i == 1 && psd == 0.0 {
+                        continue;
+                    }
+                    let (low, high) = interval(*dof);
+                    // `auto` reports the IMM's mixture covariance, which includes the spread
+                    // between its modes' estimates: it may be conservative, never optimistic.
+                    let low = if dynamics == ReceiverDynamics::Auto { 0.0 } else { low };
+                    if !(low..high).contains(&n[i]) {
+                        failures.push(format!(
+                            "{dynamics:?} Doppler {doppler:?} epoch {}: {name} {:.2} not in {low:.2}..{high:.2}",
+                            at[slot], n[i]
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// The kinematic second stage (vehicle preset, on the vehicle's own model) against the
+/// posterior Cramér–Rao bound of that model, with and without Doppler: over 100 runs the
+/// position RMS at epoch 120 is within 1.2× the bound (and not below it by more than Monte
+/// Carlo scatter).
+#[test]
+fn the_kinematic_filter_reaches_its_cramer_rao_bound() {
+    let runs = 100u64;
+    let n = 120;
+    for doppler in [None, Some(0.05)] {
+        let (mut squares, mut bound) = (0.0, 0.0);
+        for seed in 0..runs {
+            let run = crate::statistics::matched_run(9000 + seed, n, 1.0, doppler, 4.0, clock_model());
+            let crb = crate::statistics::kinematic_crb_position_m(&run, 1.0, doppler, 4.0, clock_model());
+            let mut estimator = preset_estimator(ReceiverDynamics::Vehicle);
+            let mut last = None;
+            for e in &run {
+                last = estimator.process(&e.epoch).unwrap().1;
+            }
+            let r = last.expect("engaged");
+            squares += (r.position - run[n - 1].truth.position).norm_squared() / runs as f64;
+            bound += crb[n - 1].powi(2) / runs as f64;
+        }
+        let (rms, bound) = (squares.sqrt(), bound.sqrt());
+        eprintln!("vehicle, Doppler {doppler:?}: RMS {rms:.3} m, posterior CRB {bound:.3} m, ratio {:.3}", rms / bound);
+        assert!(rms / bound <= 1.2, "Doppler {doppler:?}: {rms} m against the bound {bound} m");
+        assert!(
+            rms / bound >= 0.85,
+            "Doppler {doppler:?}: {rms} m below the bound {bound} m: the bound or the test is wrong"
+        );
     }
 }

@@ -181,3 +181,137 @@ pub fn moving_against_ekf(name: &str, sigma_m: f64, runs: u64, epochs: usize, fr
     }
     ((ours / count).sqrt(), (reference / count).sqrt())
 }
+
+/// A receiver that moves exactly as a dynamics preset's model says (white acceleration of
+/// spectral density `acceleration_psd` per axis, none for `static`), its clock exactly as the
+/// second stage's clock model (white frequency noise `q_b`, random-walk frequency noise `q_d`),
+/// seen by the gps-static constellation: ranges with σ `sigma_m` and, when `range_rate_sigma`
+/// is given, pseudorange rates. Sampled exactly (the discrete-time covariance of each model).
+pub fn matched_run(
+    seed: u64,
+    epochs: usize,
+    sigma_m: f64,
+    range_rate_sigma: Option<f64>,
+    acceleration_psd: f64,
+    clock: (f64, f64),
+) -> Vec<SimEpoch<3>> {
+    let mut run = scenario_run("gps-static", seed, epochs, sigma_m);
+    let mut noise = riccati_pnt::sim::Rng::seed_from(seed ^ 0x5eed);
+    let (qb, qd) = clock;
+    let (mut x, mut v) = (run[0].truth.position, Vector3::zeros());
+    let (mut b, mut d) = (1.0e5, 0.5);
+    let mut previous_t = run[0].epoch.t_s;
+    for e in &mut run {
+        let dt = e.epoch.t_s - previous_t;
+        previous_t = e.epoch.t_s;
+        if dt > 0.0 {
+            // Per axis: w_v = √(q dt) n₁, w_x = w_v dt/2 + √(q dt³/12) n₂ (Var w_x = q dt³/3,
+            // Cov = q dt²/2); the clock the same with q_d, plus √(q_b dt) n₃ on the bias.
+            for j in 0..3 {
+                let wv = (acceleration_psd * dt).sqrt() * noise.gaussian();
+                let wx = wv * dt / 2.0 + (acceleration_psd * dt.powi(3) / 12.0).sqrt() * noise.gaussian();
+                x[j] += v[j] * dt + wx;
+                v[j] += wv;
+            }
+            let wd = (qd * dt).sqrt() * noise.gaussian();
+            b += d * dt
+                + wd * dt / 2.0
+                + (qd * dt.powi(3) / 12.0).sqrt() * noise.gaussian()
+                + (qb * dt).sqrt() * noise.gaussian();
+            d += wd;
+        }
+        e.truth.position = x;
+        e.truth.velocity = v;
+        e.truth.clock_bias_m = b;
+        e.truth.clock_drift_m_per_s = d;
+        for s in &mut e.epoch.satellites {
+            let los = x - s.position;
+            let rho = los.norm();
+            s.range_m = rho + b + sigma_m * noise.gaussian();
+            s.range_rate_m_per_s = range_rate_sigma.map(|sigma| {
+                los.dot(&(v - s.velocity.unwrap_or_else(Vector3::zeros))) / rho + d + sigma * noise.gaussian()
+            });
+            s.range_rate_sigma_m_per_s = range_rate_sigma;
+        }
+    }
+    run
+}
+
+/// The posterior Cramér–Rao bound of the kinematic model (Tichavský, Muravchik & Nehorai 1998)
+/// for one run: the information recursion `Jₖ₊₁ = (Q + F Jₖ⁻¹ Fᵀ)⁻¹ + Hᵀ R⁻¹ H` on
+/// `[x, v, b, d]` with `H` at the truth, from a diffuse prior — written here with dynamic
+/// matrices, independently of the library's filter. Returns `√tr` of the position block of
+/// `J⁻¹` at every epoch (m). `acceleration_psd` 0 is a static receiver (velocity held at 0).
+pub fn kinematic_crb_position_m(
+    run: &[SimEpoch<3>],
+    sigma_m: f64,
+    range_rate_sigma: Option<f64>,
+    acceleration_psd: f64,
+    clock: (f64, f64),
+) -> Vec<f64> {
+    use nalgebra::{DMatrix, DVector};
+    let n = 8;
+    let (qb, qd) = clock;
+    let moving = acceleration_psd > 0.0;
+    // Diffuse on everything; the static model's velocity known to be 0 (a 1 µm/s prior that
+    // no process noise ever loosens).
+    let mut covariance = DMatrix::<f64>::from_diagonal(&DVector::from_element(n, 1.0e12));
+    if !moving {
+        for j in 3..6 {
+            covariance[(j, j)] = 1e-12;
+        }
+    }
+    let mut previous_t = run[0].epoch.t_s;
+    let mut out = Vec::with_capacity(run.len());
+    for (k, e) in run.iter().enumerate() {
+        let dt = e.epoch.t_s - previous_t;
+        previous_t = e.epoch.t_s;
+        if k > 0 {
+            let mut f = DMatrix::<f64>::identity(n, n);
+            let mut q = DMatrix::<f64>::zeros(n, n);
+            for j in 0..3 {
+                if moving {
+                    f[(j, 3 + j)] = dt;
+                    q[(j, j)] = acceleration_psd * dt.powi(3) / 3.0;
+                    q[(j, 3 + j)] = acceleration_psd * dt * dt / 2.0;
+                    q[(3 + j, j)] = q[(j, 3 + j)];
+                    q[(3 + j, 3 + j)] = acceleration_psd * dt;
+                }
+            }
+            f[(6, 7)] = dt;
+            q[(6, 6)] = qb * dt + qd * dt.powi(3) / 3.0;
+            q[(6, 7)] = qd * dt * dt / 2.0;
+            q[(7, 6)] = q[(6, 7)];
+            q[(7, 7)] = qd * dt;
+            covariance = &f * &covariance * f.transpose() + q;
+        }
+        let x = e.truth.position;
+        let mut information = covariance.clone().try_inverse().unwrap();
+        for s in &e.epoch.satellites {
+            let los = x - s.position;
+            let rho = los.norm();
+            let u = los / rho;
+            let mut h = DVector::<f64>::zeros(n);
+            for j in 0..3 {
+                h[j] = u[j];
+            }
+            h[6] = 1.0;
+            information += &h * h.transpose() / (sigma_m * sigma_m);
+            if let Some(sigma) = range_rate_sigma {
+                // ∂(uᵀ(v − ż) + d)/∂x = (I − uuᵀ)(v − ż)/ρ, ∂/∂v = u, ∂/∂d = 1.
+                let relative = e.truth.velocity - s.velocity.unwrap_or_else(Vector3::zeros);
+                let dx = (relative - u * u.dot(&relative)) / rho;
+                let mut h = DVector::<f64>::zeros(n);
+                for j in 0..3 {
+                    h[j] = dx[j];
+                    h[3 + j] = u[j];
+                }
+                h[7] = 1.0;
+                information += &h * h.transpose() / (sigma * sigma);
+            }
+        }
+        covariance = information.try_inverse().unwrap();
+        out.push((covariance[(0, 0)] + covariance[(1, 1)] + covariance[(2, 2)]).sqrt());
+    }
+    out
+}
