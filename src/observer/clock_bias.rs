@@ -37,7 +37,7 @@
 use nalgebra::SVector;
 
 use super::engine::{Dynamics, Information, RiccatiEngine};
-use super::epoch::{Epoch, MAX_COORDINATE_M, MAX_RANGE_M, ModelError, validate_time_and_velocity};
+use super::epoch::{Epoch, MAX_COORDINATE_M, MAX_RANGE_M, MAX_SPEED_M_PER_S, ModelError, validate_time_and_velocity};
 use super::linalg::{Matrix, Vector};
 use super::tuning::{Form, PaperTuning, PhysicalTuning};
 
@@ -298,9 +298,21 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             if sat.range_m.abs() > MAX_RANGE_M {
                 return Err(ModelError::BadSatellite { index, field: "range", problem: "absurd (beyond 4e9 m)" });
             }
+            // A pseudorange is a distance plus a clock offset: one below zero is a sign error or a
+            // clock the receiver has not offset (add a constant to every range; b absorbs it).
+            if sat.range_m < 0.0 {
+                return Err(ModelError::BadSatellite { index, field: "range", problem: "negative" });
+            }
             if let Some(v) = &sat.velocity {
                 if !v.iter().all(|c| c.is_finite()) {
                     return Err(ModelError::BadSatellite { index, field: "velocity", problem: "not finite" });
+                }
+                if v.norm() > MAX_SPEED_M_PER_S {
+                    return Err(ModelError::BadSatellite {
+                        index,
+                        field: "velocity",
+                        problem: "absurd (faster than 100 km/s)",
+                    });
                 }
             }
             if let Some(first) = epoch.satellites[..index].iter().position(|o| o.id == sat.id) {

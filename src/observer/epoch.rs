@@ -20,6 +20,10 @@ pub const MAX_RANGE_M: f64 = 4.0e9;
 pub const MAX_COORDINATE_M: f64 = 4.0e9;
 /// Velocities beyond this are rejected as absurd (m/s).
 pub const MAX_SPEED_M_PER_S: f64 = 1.0e5;
+/// Epoch times beyond this magnitude are rejected (s): 1e10 s is year 2286 in Unix seconds, and
+/// below it a double still resolves 2 µs, so intervals between epochs stay exact enough; above
+/// it (1e15: 0.125 s steps) the propagation over the interval degrades, and at 1e300 it overflows.
+pub const MAX_ABS_TIME_S: f64 = 1.0e10;
 
 /// One source (satellite, anchor, beacon) seen at an epoch.
 #[derive(Clone, Debug, PartialEq)]
@@ -130,7 +134,8 @@ pub enum ModelError {
 }
 
 /// The checks every model makes of an epoch's time and measured velocity: `t` finite and
-/// strictly after the last epoch, `u` finite and below [`MAX_SPEED_M_PER_S`].
+/// within ±[`MAX_ABS_TIME_S`] and strictly after the last epoch, `u` finite and below
+/// [`MAX_SPEED_M_PER_S`].
 pub(crate) fn validate_time_and_velocity<const D: usize>(
     t_s: f64,
     last_t_s: Option<f64>,
@@ -138,6 +143,9 @@ pub(crate) fn validate_time_and_velocity<const D: usize>(
 ) -> Result<(), ModelError> {
     if !t_s.is_finite() {
         return Err(ModelError::BadEpoch { field: "t", problem: "not a finite number" });
+    }
+    if t_s.abs() > MAX_ABS_TIME_S {
+        return Err(ModelError::BadEpoch { field: "t", problem: "absurd (beyond ±1e10 s)" });
     }
     if let Some(previous_t_s) = last_t_s {
         if t_s <= previous_t_s {

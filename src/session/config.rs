@@ -20,11 +20,125 @@ pub(crate) fn tuning_error(e: TuningError) -> FieldError {
         | TuningError::WrongShape { field, .. }
         | TuningError::NotPositive { field, .. } => *field,
     };
+    // The paper's fields and the physical ones have distinct names: the paper's sit under
+    // `tuning.paper`.
+    let under = if PAPER_FIELDS.contains(&field) { "tuning.paper" } else { "tuning" };
     FieldError::with_code(
         ErrorCode::InvalidTuning,
-        format!("tuning.{field}").trim_end_matches('.').to_string(),
+        format!("{under}.{field}").trim_end_matches('.').to_string(),
         e.to_string(),
     )
+}
+
+/// The fields of `tuning.paper`.
+const PAPER_FIELDS: [&str; 5] = ["k", "p0", "q", "v", "alpha"];
+
+/// The documented range of each number of a session object (`api/openapi.yaml`, `SessionConfig`):
+/// beyond them the observer cannot process an epoch — products overflow, `P` turns singular — so
+/// a session asking for them is refused at creation, naming the field. They are wide: each spans
+/// many orders of magnitude around every use the tests and the docs make.
+pub mod ranges {
+    /// `tuning.range_sigma_m` (m): a micrometre to 1000 km.
+    pub const RANGE_SIGMA_M: (f64, f64) = (1e-6, 1e6);
+    /// `tuning.position_random_walk_m2_per_s` (m²/s).
+    pub const POSITION_RANDOM_WALK: (f64, f64) = (0.0, 1e10);
+    /// `tuning.clock_random_walk_m2_per_s` (m²/s), also the second stage's.
+    pub const CLOCK_RANDOM_WALK: (f64, f64) = (0.0, 1e14);
+    /// `tuning.initial_position_sigma_m` (m): up to 100 000 km (a cold start needs 1e7).
+    pub const INITIAL_POSITION_SIGMA_M: (f64, f64) = (1e-6, 1e8);
+    /// `tuning.initial_clock_sigma_m` (m): up to 1e9 m (3 s of clock).
+    pub const INITIAL_CLOCK_SIGMA_M: (f64, f64) = (1e-6, 1e9);
+    /// `tuning.paper.k`: the paper's k ≥ 1/2, at most 1000.
+    pub const PAPER_K: (f64, f64) = (0.5, 1e3);
+    /// Every entry of `tuning.paper.p0`, `q` and `v`, in absolute value.
+    pub const PAPER_ENTRY_MAX: f64 = 1e12;
+    /// `refinement.drift_random_walk_m2_per_s3` (m²/s³).
+    pub const DRIFT_RANDOM_WALK: (f64, f64) = (0.0, 1e10);
+    /// `refinement.initial_drift_sigma_m_per_s` (m/s).
+    pub const INITIAL_DRIFT_SIGMA: (f64, f64) = (1e-6, 1e6);
+    /// `refinement.gate_sigmas`.
+    pub const GATE_SIGMAS: (f64, f64) = (1.0, 1e3);
+    /// `refinement.disagreement_floor_m` (m).
+    pub const DISAGREEMENT_FLOOR_M: (f64, f64) = (1e-6, 1e8);
+    /// `diagnostics.excitation_window_s` (s): at most 10 days.
+    pub const EXCITATION_WINDOW_S: (f64, f64) = (1e-6, 864_000.0);
+}
+
+/// `value` at `path` within `range`, inclusive; `code` names the diagnosis.
+fn within(code: ErrorCode, path: &str, value: f64, (low, high): (f64, f64)) -> Result<(), FieldError> {
+    if value.is_finite() && (low..=high).contains(&value) {
+        return Ok(());
+    }
+    Err(FieldError::with_code(code, path, format!("{value} is outside its documented range [{low:e}, {high:e}]")))
+}
+
+/// Refuse every number of the session object outside its documented range ([`ranges`]), and
+/// initial estimates beyond the epochs' own bounds.
+pub(crate) fn check_numbers(config: &SessionConfig) -> Result<(), FieldError> {
+    use ranges::*;
+    let tuning = |path: &str, value: Option<f64>, range| match value {
+        Some(v) => within(ErrorCode::InvalidTuning, path, v, range),
+        None => Ok(()),
+    };
+    match &config.tuning {
+        Some(wire::Tuning::Physical(t)) => {
+            tuning("tuning.range_sigma_m", t.range_sigma_m, RANGE_SIGMA_M)?;
+            tuning("tuning.position_random_walk_m2_per_s", t.position_random_walk_m2_per_s, POSITION_RANDOM_WALK)?;
+            tuning("tuning.clock_random_walk_m2_per_s", t.clock_random_walk_m2_per_s, CLOCK_RANDOM_WALK)?;
+            tuning("tuning.initial_position_sigma_m", t.initial_position_sigma_m, INITIAL_POSITION_SIGMA_M)?;
+            tuning("tuning.initial_clock_sigma_m", t.initial_clock_sigma_m, INITIAL_CLOCK_SIGMA_M)?;
+        }
+        Some(wire::Tuning::Paper { paper }) => {
+            tuning("tuning.paper.k", Some(paper.k), PAPER_K)?;
+            for (field, matrix) in [("p0", &paper.p0), ("q", &paper.q), ("v", &paper.v)] {
+                let entries: Vec<f64> = match matrix {
+                    wire::MatrixValue::Scalar(s) => vec![*s],
+                    wire::MatrixValue::Diagonal(d) => d.clone(),
+                    wire::MatrixValue::Full(rows) => rows.iter().flatten().copied().collect(),
+                };
+                let path = format!("tuning.paper.{field}");
+                for value in entries {
+                    within(ErrorCode::InvalidTuning, &path, value, (-PAPER_ENTRY_MAX, PAPER_ENTRY_MAX))?;
+                }
+            }
+            for value in paper.alpha.iter().flatten() {
+                within(ErrorCode::InvalidTuning, "tuning.paper.alpha", *value, (0.0, 1.0))?;
+            }
+        }
+        None => {}
+    }
+    if let Some(r) = &config.refinement {
+        let value = |path: &str, value: Option<f64>, range| match value {
+            Some(v) => within(ErrorCode::InvalidValue, path, v, range),
+            None => Ok(()),
+        };
+        value("refinement.clock_random_walk_m2_per_s", r.clock_random_walk_m2_per_s, CLOCK_RANDOM_WALK)?;
+        value("refinement.drift_random_walk_m2_per_s3", r.drift_random_walk_m2_per_s3, DRIFT_RANDOM_WALK)?;
+        value("refinement.initial_drift_sigma_m_per_s", r.initial_drift_sigma_m_per_s, INITIAL_DRIFT_SIGMA)?;
+        value("refinement.gate_sigmas", r.gate_sigmas, GATE_SIGMAS)?;
+        value("refinement.disagreement_floor_m", r.disagreement_floor_m, DISAGREEMENT_FLOOR_M)?;
+    }
+    if let Some(w) = config.diagnostics.excitation_window_s {
+        within(ErrorCode::InvalidValue, "diagnostics.excitation_window_s", w, EXCITATION_WINDOW_S)?;
+    }
+    let bound = crate::observer::epoch::MAX_COORDINATE_M;
+    for (path, values) in
+        [("initial.position", &config.initial.position), ("initial.velocity_bias", &config.initial.velocity_bias)]
+    {
+        let limit = if path == "initial.position" { bound } else { crate::observer::epoch::MAX_SPEED_M_PER_S };
+        for value in values.iter().flatten() {
+            within(ErrorCode::InvalidValue, path, *value, (-limit, limit))?;
+        }
+    }
+    if let Some(b) = config.initial.clock_bias {
+        within(
+            ErrorCode::InvalidValue,
+            "initial.clock_bias",
+            b,
+            (-crate::observer::epoch::MAX_RANGE_M, crate::observer::epoch::MAX_RANGE_M),
+        )?;
+    }
+    Ok(())
 }
 
 /// A model's refusal of its set-up (initial estimate, tuning) as a session-object error.

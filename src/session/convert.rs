@@ -9,6 +9,19 @@ use nalgebra::SVector;
 use crate::observer::{self, Source, SourceEpoch};
 use crate::wire::{self, FieldError};
 
+/// Longest source id accepted (bytes of UTF-8). Real ids are a few characters (`G05`, `A3`);
+/// every fix repeats each id several times, so an unbounded one multiplies into the reply, the
+/// history and every subscriber's stream.
+pub const MAX_ID_BYTES: usize = 64;
+
+/// A source id within [`MAX_ID_BYTES`].
+pub fn check_id(id: &str, path: &str) -> Result<(), FieldError> {
+    if id.len() > MAX_ID_BYTES {
+        return Err(FieldError::new(path, format!("an id has at most {MAX_ID_BYTES} bytes, got {}", id.len())));
+    }
+    Ok(())
+}
+
 /// A vector of exactly `D` components.
 pub fn vector<const D: usize>(values: &[f64], path: &str) -> Result<SVector<f64, D>, FieldError> {
     if values.len() != D {
@@ -26,6 +39,7 @@ pub fn clock_epoch<const D: usize>(epoch: &wire::Epoch) -> Result<observer::Epoc
         .enumerate()
         .map(|(i, s)| {
             let at = |field: &str| format!("satellites[{i}].{field}");
+            check_id(&s.id, &at("id"))?;
             Ok(observer::Satellite {
                 id: s.id.clone(),
                 position: vector::<D>(&s.position, &at("position"))?,
@@ -49,6 +63,7 @@ pub fn source_epoch<const D: usize>(epoch: &wire::Epoch) -> Result<SourceEpoch<D
         .enumerate()
         .map(|(i, s)| {
             let at = |field: &str| format!("satellites[{i}].{field}");
+            check_id(&s.id, &at("id"))?;
             Ok(Source {
                 id: s.id.clone(),
                 position: vector::<D>(&s.position, &at("position"))?,

@@ -23,6 +23,7 @@ pub mod check;
 mod clock_bias;
 mod config;
 pub mod convert;
+mod finite;
 mod fix;
 mod model;
 mod position;
@@ -90,6 +91,17 @@ impl SessionError {
     }
 }
 
+/// What [`Session::reset`] carries over from the session it restarts.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ResetState {
+    /// The time the next epoch must be after.
+    pub t_floor: Option<f64>,
+    /// The counters, which carry on.
+    pub counters: Counters,
+    /// The last fix (RMC's speed and course are taken from it).
+    pub last_fix: Option<wire::Fix>,
+}
+
 /// Counters a session keeps.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Counters {
@@ -108,6 +120,9 @@ pub struct Session {
     outputs: fix::FixOutputs,
     counters: Counters,
     last_fix: Option<wire::Fix>,
+    /// After a [`Self::reset`], the last epoch's time before it: later epochs must still come
+    /// after it (the fix history stays ordered by `t`).
+    t_floor: Option<f64>,
 }
 
 impl Session {
@@ -115,7 +130,37 @@ impl Session {
     pub fn new(config: SessionConfig) -> Result<Self, SessionError> {
         let model = model::build(&config).map_err(SessionError::InvalidConfig)?;
         let outputs = fix::FixOutputs::new(&config).map_err(SessionError::InvalidConfig)?;
-        Ok(Self { config: Arc::new(config), model, outputs, counters: Counters::default(), last_fix: None })
+        Ok(Self {
+            config: Arc::new(config),
+            model,
+            outputs,
+            counters: Counters::default(),
+            last_fix: None,
+            t_floor: None,
+        })
+    }
+
+    /// The session with its observer restarted from the session object, as at creation, but
+    /// keeping its counters, its last fix (NMEA's speed) and its time: the next epoch must come
+    /// after the last one applied. What a session that cannot process epochs any more is
+    /// recovered with (`POST /v1/sessions/{id}/reset`).
+    pub fn reset(&self) -> Result<Self, SessionError> {
+        let state = self.reset_state();
+        Self::after_reset((*self.config).clone(), state)
+    }
+
+    /// What a reset keeps, to record it (the store logs it) and rebuild it ([`Self::after_reset`]).
+    pub fn reset_state(&self) -> ResetState {
+        ResetState { t_floor: self.last_t(), counters: self.counters, last_fix: self.last_fix.clone() }
+    }
+
+    /// A fresh session from `config`, continuing after a reset that kept `state`.
+    pub fn after_reset(config: SessionConfig, state: ResetState) -> Result<Self, SessionError> {
+        let mut session = Self::new(config)?;
+        session.t_floor = state.t_floor;
+        session.counters = state.counters;
+        session.last_fix = state.last_fix;
+        Ok(session)
     }
 
     /// The session object it was created from.
@@ -135,7 +180,7 @@ impl Session {
 
     /// Time of the last accepted epoch.
     pub fn last_t(&self) -> Option<f64> {
-        self.model.last_t()
+        self.model.last_t().or(self.t_floor)
     }
 
     /// Run a batch on one copy of the session: the copy with every epoch applied and their
@@ -187,15 +232,39 @@ impl Session {
     }
 
     /// Epoch `index` of its batch through the model, then the outputs that need the previous
-    /// fix (`previous`, else the session's last).
+    /// fix (`previous`, else the session's last). A fix with a non-finite number anywhere is
+    /// refused as [`ErrorCode::NumericalFailure`] (the caller drops the copy it ran on, so the
+    /// session is never left holding it).
     fn process_one(
         &mut self,
         epoch: EpochInput<'_>,
         index: usize,
         previous: Option<&wire::Fix>,
     ) -> Result<wire::Fix, SessionError> {
+        if let Some(floor) = self.t_floor.filter(|_| self.model.last_t().is_none()) {
+            let t = match epoch {
+                EpochInput::Wire(e) => e.t,
+                EpochInput::Earth(e) => e.t_s,
+            };
+            // `!(t > floor)`: a NaN is refused by the model with its own message.
+            if t <= floor {
+                let message =
+                    format!("epoch time {t} s is not after the session's last epoch ({floor} s, before its reset)");
+                let error = FieldError::with_code(ErrorCode::NonMonotonicTime, "t", message);
+                return Err(SessionError::InvalidEpoch { index, error });
+            }
+        }
         let mut fix = self.model.process(epoch, &mut self.outputs, self.counters.epochs).map_err(|r| r.at(index))?;
         self.outputs.attach_nmea(&mut fix, previous.or(self.last_fix.as_ref()));
+        if let Some(at) = finite::non_finite_path(&fix) {
+            let message = format!(
+                "the observer produced a non-finite number ({at}) for this epoch (degenerate geometry or \
+                 numbers it cannot carry): the batch is refused and the session is unchanged; \
+                 POST /v1/sessions/{{id}}/reset restarts its observer"
+            );
+            let error = FieldError::with_code(ErrorCode::NumericalFailure, "", message);
+            return Err(SessionError::InvalidEpoch { index, error });
+        }
         self.counters.epochs += 1;
         Ok(fix)
     }

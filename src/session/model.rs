@@ -94,6 +94,7 @@ impl Clone for Box<dyn ModelSession> {
 
 /// The model of a session object: one line per (model, dimension), with the state size.
 pub(crate) fn build(config: &SessionConfig) -> Result<Box<dyn ModelSession>, FieldError> {
+    super::config::check_numbers(config)?;
     match (config.model, config.dimension) {
         (Model::ClockBias, 2) => clock_bias::build::<2, 4>(config),
         (Model::ClockBias, 3) => clock_bias::build::<3, 5>(config),

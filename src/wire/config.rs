@@ -106,8 +106,11 @@ pub struct PhysicalTuning {
     pub bias_compensation: Option<bool>,
 }
 
-/// `"tuning"`: `{"paper": {...}}` or the physical fields.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// `"tuning"`: `{"paper": {...}}` or the physical fields. Decoded by hand ([`Tuning`]'s
+/// `Deserialize`), not as an untagged enum: an untagged enum drops unknown fields of the variant
+/// that matches (`{"paper": {…}, "form": "hold"}` would lose `form`) and loses the path of an
+/// error inside a variant.
+#[derive(Clone, Debug, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum Tuning {
     /// The paper's raw parameterisation.
@@ -117,6 +120,120 @@ pub enum Tuning {
     },
     /// Physical units.
     Physical(PhysicalTuning),
+}
+
+impl<'de> Deserialize<'de> for Tuning {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        deserializer.deserialize_map(TuningVisitor)
+    }
+}
+
+/// The fields of [`PhysicalTuning`], as `Tuning`'s decoding checks keys before the derived
+/// decoding sees them (a unit test keeps the list equal to the struct).
+const PHYSICAL_FIELDS: &[&str] = &[
+    "range_sigma_m",
+    "position_random_walk_m2_per_s",
+    "clock_random_walk_m2_per_s",
+    "initial_position_sigma_m",
+    "initial_clock_sigma_m",
+    "form",
+    "bias_compensation",
+];
+
+struct TuningVisitor;
+
+impl<'de> serde::de::Visitor<'de> for TuningVisitor {
+    type Value = Tuning;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("an object: {\"paper\": {...}} or the physical tuning fields")
+    }
+
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<Tuning, A::Error> {
+        // Every key is read through `map` with a seed that refuses what does not belong, so an
+        // error names its full path (`tuning.paper.k`, `tuning.form`, `tuning.colour`).
+        let Some(first) = map.next_key_seed(Key { paper_allowed: true })? else {
+            return Ok(Tuning::Physical(PhysicalTuning::default()));
+        };
+        if first == "paper" {
+            let paper = map.next_value::<PaperTuning>()?;
+            if map.next_key_seed(Key { paper_allowed: false })?.is_some() {
+                return Err(refuse(&mut map, "the paper's tuning stands alone: no physical field next to \"paper\""));
+            }
+            return Ok(Tuning::Paper { paper });
+        }
+        let rest = Physical { first: Some(first), map };
+        PhysicalTuning::deserialize(serde::de::value::MapAccessDeserializer::new(rest)).map(Tuning::Physical)
+    }
+}
+
+/// The error of a value refused whatever it is, read through the map so its path names the key.
+fn refuse<'de, A: serde::de::MapAccess<'de>>(map: &mut A, message: &'static str) -> A::Error {
+    match map.next_value_seed(Refuse(message)) {
+        Err(e) => e,
+        Ok(never) => match never {},
+    }
+}
+
+/// A key of `tuning`: `paper` (only first) or a physical field.
+struct Key {
+    paper_allowed: bool,
+}
+
+impl<'de> serde::de::DeserializeSeed<'de> for Key {
+    type Value = String;
+
+    fn deserialize<D: serde::Deserializer<'de>>(self, deserializer: D) -> Result<String, D::Error> {
+        let key = String::deserialize(deserializer)?;
+        if key == "paper" && !self.paper_allowed {
+            return Err(serde::de::Error::custom(
+                "\"paper\" stands alone: give either the paper's tuning or the physical fields",
+            ));
+        }
+        if key != "paper" && !PHYSICAL_FIELDS.contains(&key.as_str()) {
+            return Err(serde::de::Error::custom(format!(
+                "unknown field `{key}`, expected `paper` or one of `{}`",
+                PHYSICAL_FIELDS.join("`, `")
+            )));
+        }
+        Ok(key)
+    }
+}
+
+/// The physical fields: the first key (already read) and then the rest of the map.
+struct Physical<A> {
+    first: Option<String>,
+    map: A,
+}
+
+impl<'de, A: serde::de::MapAccess<'de>> serde::de::MapAccess<'de> for Physical<A> {
+    type Error = A::Error;
+
+    fn next_key_seed<K: serde::de::DeserializeSeed<'de>>(&mut self, seed: K) -> Result<Option<K::Value>, A::Error> {
+        let key = match self.first.take() {
+            Some(first) => first,
+            None => match self.map.next_key_seed(Key { paper_allowed: false })? {
+                Some(key) => key,
+                None => return Ok(None),
+            },
+        };
+        seed.deserialize(serde::de::value::StringDeserializer::<A::Error>::new(key)).map(Some)
+    }
+
+    fn next_value_seed<V: serde::de::DeserializeSeed<'de>>(&mut self, seed: V) -> Result<V::Value, A::Error> {
+        self.map.next_value_seed(seed)
+    }
+}
+
+/// A value that is refused whatever it is, with this message.
+struct Refuse(&'static str);
+
+impl<'de> serde::de::DeserializeSeed<'de> for Refuse {
+    type Value = std::convert::Infallible;
+
+    fn deserialize<D: serde::Deserializer<'de>>(self, _deserializer: D) -> Result<Self::Value, D::Error> {
+        Err(serde::de::Error::custom(self.0))
+    }
 }
 
 /// Initial estimate.
@@ -218,4 +335,68 @@ pub struct SessionConfig {
     /// What fixes carry besides the estimate: error to a reference point, NMEA sentences.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub output: Option<Output>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_physical_field_list_is_the_struct() {
+        let all = PhysicalTuning {
+            range_sigma_m: Some(1.0),
+            position_random_walk_m2_per_s: Some(1.0),
+            clock_random_walk_m2_per_s: Some(1.0),
+            initial_position_sigma_m: Some(1.0),
+            initial_clock_sigma_m: Some(1.0),
+            form: Some(Form::Hold),
+            bias_compensation: Some(true),
+        };
+        let value = serde_json::to_value(&all).unwrap();
+        let keys: Vec<&str> = value.as_object().unwrap().keys().map(String::as_str).collect();
+        let mut listed = PHYSICAL_FIELDS.to_vec();
+        listed.sort_unstable();
+        let mut keys = keys.clone();
+        keys.sort_unstable();
+        assert_eq!(keys, listed);
+    }
+
+    fn error_of(text: &str) -> crate::wire::FieldError {
+        crate::wire::decode::<SessionConfig>(text).unwrap_err()
+    }
+
+    #[test]
+    fn tuning_refuses_unknown_and_mixed_fields_naming_them() {
+        let base = |tuning: &str| format!("{{\"model\": \"clock_bias\", \"dimension\": 3, \"tuning\": {tuning}}}");
+        for (tuning, path) in [
+            ("{\"paper\": {\"p0\": 1, \"q\": 1, \"v\": 0.01}, \"form\": \"hold\"}", "tuning.form"),
+            ("{\"form\": \"hold\", \"paper\": {\"p0\": 1, \"q\": 1, \"v\": 0.01}}", "tuning.paper"),
+            ("{\"colour\": 1}", "tuning.colour"),
+            ("{\"range_sigma_m\": 1, \"colour\": 1}", "tuning.colour"),
+            ("{\"paper\": {\"p0\": 1, \"q\": 1, \"v\": 0.01, \"w\": 1}}", "tuning.paper.w"),
+            ("{\"paper\": {\"p0\": 1, \"q\": 1, \"v\": 0.01, \"k\": \"1\"}}", "tuning.paper.k"),
+            ("{\"range_sigma_m\": \"2\"}", "tuning.range_sigma_m"),
+            ("{\"paper\": {\"q\": 1, \"v\": 0.01}}", "tuning.paper.p0"),
+            ("[1]", "tuning"),
+        ] {
+            let e = error_of(&base(tuning));
+            assert_eq!((e.code, e.path.as_str()), (crate::wire::ErrorCode::InvalidField, path), "{tuning}: {e}");
+        }
+        let ok: SessionConfig = crate::wire::decode(&base("{\"range_sigma_m\": 1, \"form\": \"hold\"}")).unwrap();
+        assert_eq!(
+            ok.tuning,
+            Some(Tuning::Physical(PhysicalTuning {
+                range_sigma_m: Some(1.0),
+                form: Some(Form::Hold),
+                ..Default::default()
+            }))
+        );
+        let paper: SessionConfig =
+            crate::wire::decode(&base("{\"paper\": {\"p0\": 1, \"q\": 1, \"v\": 0.01}}")).unwrap();
+        assert!(matches!(paper.tuning, Some(Tuning::Paper { .. })));
+        let empty: SessionConfig = crate::wire::decode(&base("{}")).unwrap();
+        assert_eq!(empty.tuning, Some(Tuning::Physical(PhysicalTuning::default())));
+        // What is decoded serialises back to what was given.
+        assert_eq!(serde_json::to_value(&paper.tuning).unwrap()["paper"]["k"], 1.0);
+    }
 }

@@ -118,6 +118,12 @@ fn classify(text: &str, path: String, error: &serde_json::Error) -> FieldError {
     if path.ends_with("model") && message.contains("unknown variant") {
         return FieldError::with_code(ErrorCode::UnknownModel, path, message);
     }
+    // serde names a missing field only in its message (at the path of the object that lacks it):
+    // the path names the field itself.
+    if let Some(field) = message.strip_prefix("missing field `").and_then(|m| m.split('`').next()) {
+        let path = if path.is_empty() { field.to_string() } else { format!("{path}.{field}") };
+        return FieldError::with_code(ErrorCode::InvalidField, path, message);
+    }
     FieldError::with_code(ErrorCode::InvalidField, path, message)
 }
 
