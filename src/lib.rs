@@ -7,4 +7,5 @@ pub mod reproduce;
 pub mod server;
 pub mod session;
 pub mod sim;
+pub mod store;
 pub mod wire;

@@ -47,11 +47,11 @@ const fn layer(module: &'static str, may_use: &'static [&'static str], kind: Kin
 
 /// Every module of the library, and of the library and the binary together.
 const LIBRARY: &[&str] =
-    &["geodesy", "observer", "observability", "sim", "wire", "gnss", "reproduce", "session", "server"];
+    &["geodesy", "observer", "observability", "sim", "wire", "gnss", "reproduce", "session", "store", "server"];
 #[rustfmt::skip]
 const EVERYTHING: &[&str] = &[
-    "geodesy", "observer", "observability", "sim", "wire", "gnss", "reproduce", "session", "server",
-    "lib", "main", "cli",
+    "geodesy", "observer", "observability", "sim", "wire", "gnss", "reproduce", "session", "store",
+    "server", "lib", "main", "cli",
 ];
 /// The binary's modules: no library module may use them.
 const BINARY: &[&str] = &["main", "cli"];
@@ -71,8 +71,10 @@ const LAYERS: &[Layer] = &[
     layer("gnss",          &["geodesy", "observer", "observability", "sim", "wire"],         Plain),
     layer("reproduce",     &["geodesy", "observer", "observability", "sim"],                 Plain),
     layer("session",       &["geodesy", "observer", "observability", "sim", "wire", "gnss"], Plain),
+    // Durable sessions: strings and numbers in a database, knowing nothing of the crate.
+    layer("store",         &[],                                                              Plain),
     // The service: no linear algebra of its own, so not the core directly.
-    layer("server",        &["session", "wire", "gnss"],                                     Async),
+    layer("server",        &["session", "wire", "gnss", "store"],                            Async),
     // The crate root only declares the modules; the binary may use everything.
     layer("lib",           LIBRARY,                                                          Plain),
     layer("main",          EVERYTHING,                                                       Async),
