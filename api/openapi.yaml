@@ -21,11 +21,37 @@ info:
     NDJSON body. Codes and statuses are listed under `components.schemas.ErrorCode`. A refused
     batch changes nothing in the session.
 
+    **Durability.** Sessions outlive the process (`--data-dir`, SQLite; `--ephemeral`: memory
+    only). A batch is answered `200` only once it is committed to disk; after a crash and
+    restart every acknowledged batch, fix and token is there, and the next batch's fixes are
+    bit for bit those of a server that never stopped. A retry that carries the same
+    `Idempotency-Key` (header, or `idempotency_key` in a JSON or WebSocket batch) gets the
+    original reply (`Idempotent-Replayed: true`) instead of being applied twice or refused as
+    non-monotonic; a key is remembered per session for its 256 newest batches, since the last
+    reset. On SIGTERM every queued batch is applied and answered (or refused with
+    `503 shutting_down` past `--shutdown-grace-s`), every committed fix is streamed to the
+    subscribers, and only then are their sockets closed.
+
+    **Numbers.** Every number in and out is finite: a fix with a non-finite number is never
+    committed (the batch is refused, `422 numerical_failure` at the epoch, the session
+    unchanged; `POST .../reset` restarts an observer that keeps failing). Inputs: `t` within
+    ±1e10 s; coordinates within ±4e9 m; ranges in [0, 4e9] m (negative pseudoranges are
+    refused, for every model); speeds (the body's and the satellites') at most 1e5 m/s; ids at
+    most 64 bytes. Session objects: each number within the range its schema states
+    (`minimum`/`maximum`), else `422` at its path.
+
     **Limits** (flags of `riccati-pnt serve`, defaults in brackets): `--max-body-bytes`
     [16777216], `--max-epochs-per-batch` [1000], `--max-satellites-per-epoch` [256],
     `--history-len` [2048], `--stream-capacity` [1024], `--max-sessions` [1000],
     `--max-fixes-per-page` [1000], `--ws-send-timeout-s` [10], `--shutdown-grace-s` [5],
-    `--tcp-send-buffer-bytes` [kernel default].
+    `--tcp-send-buffer-bytes` [kernel default], `--header-read-timeout-s` [10],
+    `--body-read-timeout-s` [60], `--idle-timeout-s` [60], `--write-timeout-s` [30],
+    `--max-connections` [4096] (lowered to stay below the open-file limit),
+    `--max-uri-bytes` [8192], `--history-max-bytes` [8388608], `--max-session-log-bytes`
+    [268435456], `--session-idle-expiry-s` [86400], `--create-burst` [10],
+    `--create-per-minute` [10], `--metrics-admin-only` [off]. Creating a session needs the
+    creation token when `RICCATI_PNT_CREATE_TOKEN` is set, and is rate-limited per client
+    address otherwise.
   license:
     name: MIT OR Apache-2.0
 servers:
@@ -69,8 +95,10 @@ paths:
         '400': {$ref: '#/components/responses/BadRequest'}
         '413': {$ref: '#/components/responses/TooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '422': {$ref: '#/components/responses/Unprocessable'}
-        '503': {$ref: '#/components/responses/TooManySessions'}
+        '429': {$ref: '#/components/responses/RateLimited'}
+        '503': {$ref: '#/components/responses/Unavailable'}
     get:
       tags: [sessions]
       operationId: listSessions
@@ -102,7 +130,9 @@ paths:
               schema: {$ref: '#/components/schemas/SessionInfo'}
               examples:
                 info: {$ref: '#/components/examples/SessionInfo'}
+        '400': {$ref: '#/components/responses/BadRequest'}
         '404': {$ref: '#/components/responses/SessionNotFound'}
+        '414': {$ref: '#/components/responses/UriTooLong'}
     delete:
       tags: [sessions]
       operationId: deleteSession
@@ -128,6 +158,17 @@ paths:
         `epochs[i]` in an error is then the i-th epoch line and `details.line` its line number.
         No `Content-Type` is read as JSON.
       security: [{session: []}]
+      parameters:
+        - name: Idempotency-Key
+          in: header
+          required: false
+          description: >-
+            1 to 255 visible ASCII characters, unique per batch. A batch posted again with the same
+            key and the same epochs (a retry after a lost reply) gets the original reply, with the
+            header `Idempotent-Replayed: true`, and is not applied again; the same key with other
+            epochs is `409 idempotency_conflict`. The body's `idempotency_key` does the same (both
+            given: they must agree).
+          schema: {type: string, minLength: 1, maxLength: 255}
       requestBody:
         required: true
         content:
@@ -141,7 +182,11 @@ paths:
               description: One `Epoch` object per line.
       responses:
         '200':
-          description: The fixes.
+          description: The fixes, committed to the store before this reply.
+          headers:
+            Idempotent-Replayed:
+              description: '`true` when this is the original reply of a batch applied before under the same key.'
+              schema: {type: string}
           content:
             application/json:
               schema: {$ref: '#/components/schemas/FixesReply'}
@@ -149,9 +194,38 @@ paths:
                 fixes: {$ref: '#/components/examples/FixesReply'}
         '400': {$ref: '#/components/responses/BadRequest'}
         '404': {$ref: '#/components/responses/SessionNotFound'}
+        '408': {$ref: '#/components/responses/RequestTimeout'}
+        '409': {$ref: '#/components/responses/IdempotencyConflict'}
         '413': {$ref: '#/components/responses/TooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
         '422': {$ref: '#/components/responses/Unprocessable'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+        '507': {$ref: '#/components/responses/QuotaExceeded'}
+
+  /v1/sessions/{id}/reset:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    post:
+      tags: [sessions]
+      operationId: resetSession
+      summary: Restart the session's observer from its session object
+      description: |
+        Recovery for a session whose batches keep failing (`numerical_failure`) or whose log is
+        full (`quota_exceeded`): the observer is rebuilt from the session object as at creation;
+        the fix history, the counters and the token stay, and the next epoch must still come
+        after the last one applied. The session's log starts anew (a restart replays from here)
+        and the idempotency keys seen before are forgotten. Durable like a batch. No body.
+      security: [{session: []}]
+      responses:
+        '200':
+          description: The session after the reset.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/SessionInfo'}
+              examples:
+                info: {$ref: '#/components/examples/SessionInfo'}
+        '404': {$ref: '#/components/responses/SessionNotFound'}
+        '503': {$ref: '#/components/responses/Unavailable'}
 
   /v1/sessions/{id}/fixes:
     parameters:
@@ -264,20 +338,24 @@ paths:
       operationId: metrics
       summary: Prometheus metrics (text format 0.0.4)
       description: |
-        `riccati_pnt_sessions` (gauge), `riccati_pnt_sessions_created_total`,
-        `riccati_pnt_sessions_deleted_total`, `riccati_pnt_batches_processed_total`,
+        Open, or behind the admin token with `--metrics-admin-only` (else `401`).
+        `riccati_pnt_sessions` (gauge), `riccati_pnt_connections_open` (gauge),
+        `riccati_pnt_connections_refused_total`, `riccati_pnt_sessions_created_total`,
+        `riccati_pnt_sessions_deleted_total`, `riccati_pnt_sessions_expired_total`,
+        `riccati_pnt_batches_processed_total`,
         `riccati_pnt_epochs_processed_total`, `riccati_pnt_fixes_streamed_total`,
         `riccati_pnt_websockets_open` (gauge), `riccati_pnt_websockets_total`,
         `riccati_pnt_websocket_lagged_total`, `riccati_pnt_websocket_missed_fixes_total`,
         `riccati_pnt_websocket_send_timeouts_total`,
-        `riccati_pnt_rejected_requests_total{reason="<error code>"}`, and the histogram
-        `riccati_pnt_epoch_processing_seconds`.
+        `riccati_pnt_rejected_requests_total{reason="<error code>"}`, and the histograms
+        `riccati_pnt_epoch_processing_seconds` and `riccati_pnt_store_commit_seconds`.
       responses:
         '200':
           description: The metrics.
           content:
             text/plain:
               schema: {type: string}
+        '401': {$ref: '#/components/responses/Unauthorized'}
 
 components:
   securitySchemes:
@@ -305,7 +383,7 @@ components:
 
   responses:
     BadRequest:
-      description: '`invalid_json`, `invalid_field`, `invalid_query`, `websocket_required`.'
+      description: '`invalid_json`, `invalid_field`, `invalid_query`, `websocket_required`, `invalid_path` (a session id that is not UTF-8, at `details.path` `id`).'
       content:
         application/json:
           schema: {$ref: '#/components/schemas/ErrorBody'}
@@ -313,7 +391,7 @@ components:
             invalid_field: {$ref: '#/components/examples/ErrorInvalidField'}
             invalid_json: {$ref: '#/components/examples/ErrorInvalidJson'}
     Unauthorized:
-      description: '`unauthorized` (listing sessions needs the admin token).'
+      description: '`unauthorized`: listing sessions (and, with `--metrics-admin-only`, the metrics) needs the admin token; creating a session needs the creation token when one is set.'
       content:
         application/json:
           schema: {$ref: '#/components/schemas/ErrorBody'}
@@ -346,8 +424,37 @@ components:
           examples:
             invalid_value: {$ref: '#/components/examples/ErrorInvalidValue'}
             non_monotonic_time: {$ref: '#/components/examples/ErrorNonMonotonic'}
-    TooManySessions:
-      description: '`too_many_sessions` (`details.limit`).'
+    Unavailable:
+      description: >-
+        `too_many_sessions` (`details.limit`), `shutting_down` (the batch was not applied: retry it
+        with the same `Idempotency-Key` once the server is back), `storage_unavailable` (the store
+        could not commit: not applied), `too_many_connections` (every connection busy; written
+        before any request is read). `Retry-After` says when to retry.
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+    RateLimited:
+      description: '`rate_limited`: too many sessions created from this address; `Retry-After` (and `details.retry_after_s`) says when one is available.'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+    RequestTimeout:
+      description: '`request_timeout`: the body did not arrive within `--body-read-timeout-s` (the connection is closed).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+    IdempotencyConflict:
+      description: '`idempotency_conflict`: the key was used for other epochs (`details.reason` `different_batch`), or its batch was applied but its fixes have left the history (`reply_expired`).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+    QuotaExceeded:
+      description: '`quota_exceeded`: the session''s log would exceed `--max-session-log-bytes` (`details.limit`, `details.got`); `POST .../reset` starts a new log.'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+    UriTooLong:
+      description: '`uri_too_long` at `details.path` `uri`: the request line exceeds `--max-uri-bytes`.'
       content:
         application/json:
           schema: {$ref: '#/components/schemas/ErrorBody'}
@@ -379,11 +486,22 @@ components:
         numerical_failure: 422
         internal: 500
         too_many_sessions: 503
+        invalid_path: 400
+        uri_too_long: 414
+        request_timeout: 408
+        rate_limited: 429
+        idempotency_conflict: 409
+        quota_exceeded: 507
+        shutting_down: 503
+        storage_unavailable: 503
+        too_many_connections: 503
       enum: [invalid_json, invalid_field, invalid_query, websocket_required, unauthorized,
              session_not_found, not_found, method_not_allowed, body_too_large, batch_too_large,
              unsupported_media_type, invalid_value, wrong_dimension, unknown_model, invalid_tuning,
              duplicate_satellite, non_monotonic_time, too_few_satellites, numerical_failure,
-             internal, too_many_sessions]
+             internal, too_many_sessions, invalid_path, uri_too_long, request_timeout,
+             rate_limited, idempotency_conflict, quota_exceeded, shutting_down,
+             storage_unavailable, too_many_connections]
     ErrorBody:
       type: object
       required: [error]
@@ -397,7 +515,7 @@ components:
         message: {type: string}
         details:
           type: object
-          description: '`path` (JSON path of the problem), `line` (NDJSON line), `column`, `line_in_object`, `limit`, `got`, `parameter`.'
+          description: '`path` (JSON path of the problem; `id` for the session id, `uri` for the request line), `line` (NDJSON line), `column`, `line_in_object`, `limit`, `got`, `parameter`, `reason`, `retry_after_s`, `limit_s`.'
           additionalProperties: true
 
     # ------------------------------------------------------------------ epochs
@@ -410,10 +528,10 @@ components:
       additionalProperties: false
       required: [id, position]
       properties:
-        id: {type: string, description: 'Stable id, unique within an epoch (e.g. `G05`).'}
-        position: {$ref: '#/components/schemas/Vector'}
-        velocity: {$ref: '#/components/schemas/Vector'}
-        range: {type: number, description: 'Range (m): biased for `clock_bias`, geometric for the `range` models; required by them.'}
+        id: {type: string, maxLength: 64, description: 'Stable id, unique within an epoch (e.g. `G05`); at most 64 bytes.'}
+        position: {$ref: '#/components/schemas/Vector', description: 'Each coordinate within ±4e9 m.'}
+        velocity: {$ref: '#/components/schemas/Vector', description: 'At most 1e5 m/s.'}
+        range: {type: number, minimum: 0, maximum: 4.0e9, description: 'Range (m), ≥ 0: biased for `clock_bias` (a negative pseudorange is refused: offset every range by a constant, the clock bias absorbs it), geometric for the `range` models; required by them.'}
         direction: {$ref: '#/components/schemas/Vector', description: 'Unit vector from the source to the body; required by the direction models.'}
     Truth:
       description: Simulation truth; ignored by the observer.
@@ -431,8 +549,8 @@ components:
       additionalProperties: false
       required: [t, satellites]
       properties:
-        t: {type: number, description: 'Time (s); strictly increasing within a session.'}
-        velocity: {$ref: '#/components/schemas/Vector', description: 'Mean body velocity over the interval ending here (m/s); absent = static.'}
+        t: {type: number, minimum: -1.0e10, maximum: 1.0e10, description: 'Time (s), within ±1e10 s; strictly increasing within a session.'}
+        velocity: {$ref: '#/components/schemas/Vector', description: 'Mean body velocity over the interval ending here (m/s), at most 1e5 m/s; absent = static.'}
         satellites:
           type: array
           minItems: 1
@@ -446,6 +564,7 @@ components:
         epochs:
           type: array
           items: {$ref: '#/components/schemas/Epoch'}
+        idempotency_key: {type: string, minLength: 1, maxLength: 255, description: 'As the `Idempotency-Key` header (the WebSocket''s way to give one).'}
 
     # ------------------------------------------------------------------ sessions
     MatrixValue:
@@ -463,23 +582,25 @@ components:
       additionalProperties: false
       required: [p0, q, v]
       properties:
-        k: {type: number, minimum: 0.5, default: 1}
-        p0: {$ref: '#/components/schemas/MatrixValue'}
-        q: {$ref: '#/components/schemas/MatrixValue'}
-        v: {$ref: '#/components/schemas/MatrixValue'}
+        k: {type: number, minimum: 0.5, maximum: 1000, default: 1}
+        p0: {$ref: '#/components/schemas/MatrixValue', description: 'Symmetric positive definite; every entry within ±1e12.'}
+        q: {$ref: '#/components/schemas/MatrixValue', description: 'Symmetric positive definite; every entry within ±1e12.'}
+        v: {$ref: '#/components/schemas/MatrixValue', description: 'Symmetric positive semi-definite; every entry within ±1e12.'}
         alpha:
           type: [array, 'null']
-          items: {type: number}
+          items: {type: number, minimum: 0, maximum: 1}
     PhysicalTuning:
+      description: 'Every number within its range, else `422 invalid_tuning` at its path. `paper` and these fields never mix.'
       type: object
       additionalProperties: false
       properties:
-        range_sigma_m: {type: number}
-        position_random_walk_m2_per_s: {type: number}
-        clock_random_walk_m2_per_s: {type: number}
-        initial_position_sigma_m: {type: number}
-        initial_clock_sigma_m: {type: number}
+        range_sigma_m: {type: number, minimum: 1.0e-6, maximum: 1.0e6}
+        position_random_walk_m2_per_s: {type: number, minimum: 0, maximum: 1.0e10}
+        clock_random_walk_m2_per_s: {type: number, minimum: 0, maximum: 1.0e14}
+        initial_position_sigma_m: {type: number, minimum: 1.0e-6, maximum: 1.0e8}
+        initial_clock_sigma_m: {type: number, minimum: 1.0e-6, maximum: 1.0e9}
         form: {type: string, enum: [hold, continuous_discrete]}
+        bias_compensation: {type: boolean}
     Tuning:
       anyOf:
         - type: object
@@ -492,27 +613,27 @@ components:
       type: object
       additionalProperties: false
       properties:
-        position: {$ref: '#/components/schemas/Vector'}
-        clock_bias: {type: number}
-        velocity_bias: {$ref: '#/components/schemas/Vector', description: 'Initial velocity-bias estimate (m/s) for the *_velocity_bias models; default 0.'}
+        position: {$ref: '#/components/schemas/Vector', description: 'Each coordinate within ±4e9 m.'}
+        clock_bias: {type: number, minimum: -4.0e9, maximum: 4.0e9}
+        velocity_bias: {$ref: '#/components/schemas/Vector', description: 'Initial velocity-bias estimate (m/s) for the *_velocity_bias models, each component within ±1e5; default 0.'}
     DiagnosticsConfig:
       type: object
       additionalProperties: false
       properties:
         uniqueness_every: {type: integer, minimum: 0, description: 'Every this many epochs (default 1; 0 = never).'}
         uniqueness_tolerance: {type: number}
-        excitation_window_s: {type: number, description: 'Window of the persistent-excitation diagnostics (s; default 10).'}
+        excitation_window_s: {type: number, minimum: 1.0e-6, maximum: 864000, description: 'Window of the persistent-excitation diagnostics (s; default 10).'}
     Refinement:
       description: The second stage (default on with physical tuning, off with the paper's).
       type: object
       additionalProperties: false
       properties:
         enabled: {type: boolean}
-        clock_random_walk_m2_per_s: {type: number}
-        drift_random_walk_m2_per_s3: {type: number}
-        initial_drift_sigma_m_per_s: {type: number}
-        gate_sigmas: {type: number}
-        disagreement_floor_m: {type: number}
+        clock_random_walk_m2_per_s: {type: number, minimum: 0, maximum: 1.0e14}
+        drift_random_walk_m2_per_s3: {type: number, minimum: 0, maximum: 1.0e10}
+        initial_drift_sigma_m_per_s: {type: number, minimum: 1.0e-6, maximum: 1.0e6}
+        gate_sigmas: {type: number, minimum: 1, maximum: 1000}
+        disagreement_floor_m: {type: number, minimum: 1.0e-6, maximum: 1.0e8}
     Output:
       description: >-
         What fixes carry besides the estimate. Both settings need an Earth-fixed frame (model
@@ -553,7 +674,7 @@ components:
         rejected_batches: {type: integer}
     SessionInfo:
       type: object
-      required: [id, config, counters, last_t, last_fix, history_len, history_oldest_t, subscribers, created_unix_s]
+      required: [id, config, counters, last_t, last_fix, history_len, history_oldest_t, subscribers, created_unix_s, last_active_unix_s, expires_unix_s, log_bytes]
       properties:
         id: {type: string}
         config: {$ref: '#/components/schemas/SessionConfig'}
@@ -567,6 +688,9 @@ components:
         history_oldest_t: {type: [number, 'null']}
         subscribers: {type: integer}
         created_unix_s: {type: number}
+        last_active_unix_s: {type: number, description: 'Last batch, reset, or subscriber seen (Unix s).'}
+        expires_unix_s: {type: [number, 'null'], description: 'When the session is deleted if it stays idle (no batch, no subscriber) until then; `null`: never (`--session-idle-expiry-s 0`).'}
+        log_bytes: {type: integer, description: 'Bytes of epochs in the session''s log since its last reset (`--max-session-log-bytes`).'}
     SessionSummary:
       type: object
       required: [id, model, dimension, epochs, last_t, subscribers]
@@ -734,17 +858,17 @@ components:
       additionalProperties: false
       required: [position]
       properties:
-        position: {$ref: '#/components/schemas/Vector'}
-        id: {type: string}
+        position: {$ref: '#/components/schemas/Vector', description: 'Each coordinate within ±4e9 m.'}
+        id: {type: string, maxLength: 64}
     CheckQuery:
       type: object
       additionalProperties: false
       required: [position, satellites]
       properties:
-        position: {$ref: '#/components/schemas/Vector'}
+        position: {$ref: '#/components/schemas/Vector', description: 'Each coordinate within ±4e9 m.'}
         satellites: {type: array, items: {$ref: '#/components/schemas/CheckSatellite'}}
         tolerance: {type: number}
-        clock_bias: {type: number}
+        clock_bias: {type: number, minimum: -4.0e9, maximum: 4.0e9}
     Health:
       type: object
       required: [status, sessions]
@@ -812,7 +936,7 @@ components:
       value: {"sessions": [{"id": "8a2e87b3e9d8e6f6", "model": "clock_bias", "dimension": 2, "epochs": 2, "last_t": 0.1, "subscribers": 1}]}
     SessionInfo:
       x-type: SessionInfo
-      value: {"id": "8a2e87b3e9d8e6f6", "config": {"model": "clock_bias", "dimension": 2, "frame": "local", "initial": {}, "diagnostics": {}}, "counters": {"epochs": 0, "batches": 0, "rejected_batches": 0}, "last_t": null, "last_fix": null, "history_len": 0, "history_oldest_t": null, "subscribers": 0, "created_unix_s": 1765620000.5}
+      value: {"id": "8a2e87b3e9d8e6f6", "config": {"model": "clock_bias", "dimension": 2, "frame": "local", "initial": {}, "diagnostics": {}}, "counters": {"epochs": 0, "batches": 0, "rejected_batches": 0}, "last_t": null, "last_fix": null, "history_len": 0, "history_oldest_t": null, "subscribers": 0, "created_unix_s": 1765620000.5, "last_active_unix_s": 1765620000.5, "expires_unix_s": 1765706400.5, "log_bytes": 0}
     Batch:
       summary: One epoch of a 2-D room (a `truth` object may follow the satellites)
       x-type: Batch

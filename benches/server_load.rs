@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use futures_util::StreamExt;
-use riccati_pnt::server::{self, Config, Limits, Running};
+use riccati_pnt::server::{self, Config, Running};
 use riccati_pnt::sim::{ScenarioConfig, generate_3d};
 use riccati_pnt::wire::{Batch, Epoch};
 use serde_json::{Value, json};
@@ -53,7 +53,7 @@ struct Feed {
 impl Bench {
     fn new() -> Self {
         let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime");
-        let config = Config { addr: "127.0.0.1:0".into(), limits: Limits::DEFAULT, admin_token: None };
+        let config = Config { addr: "127.0.0.1:0".into(), ..Config::default() };
         let running = runtime.block_on(server::spawn(config)).expect("server starts");
         let base = format!("http://{}", running.local_addr());
         let cfg =
@@ -98,7 +98,7 @@ impl Bench {
             })
             .collect();
         feed.next += n;
-        serde_json::to_string(&Batch { epochs }).unwrap()
+        serde_json::to_string(&Batch { epochs, idempotency_key: None }).unwrap()
     }
 
     async fn post(&self, feed: &Feed, body: String) -> usize {

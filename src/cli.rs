@@ -3,6 +3,7 @@
 
 use std::io::{BufRead, BufWriter, Read, Write};
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
@@ -12,6 +13,7 @@ use riccati_pnt::gnss::{self, output::FixWriter};
 use riccati_pnt::server::{self, auth::Token, limits};
 use riccati_pnt::session::{self, Session, SessionError};
 use riccati_pnt::sim::{self, ScenarioConfig};
+use riccati_pnt::store::{MemoryStore, SqliteStore, Store};
 use riccati_pnt::wire::{self, CheckQuery, SessionConfig};
 
 /// Position and clock bias from biased ranges with the Riccati observers of Hamel & Samson.
@@ -205,7 +207,56 @@ pub struct ServeArgs {
     /// Kernel send buffer per connection (bytes); absent: the kernel's autotuning.
     #[arg(long)]
     pub tcp_send_buffer_bytes: Option<usize>,
+    /// Where sessions are kept across restarts (a SQLite file inside); default: the environment
+    /// variable RICCATI_PNT_DATA_DIR, else ./riccati-pnt-data.
+    #[arg(long, conflicts_with = "ephemeral")]
+    pub data_dir: Option<PathBuf>,
+    /// Keep sessions in memory only: nothing survives the process.
+    #[arg(long)]
+    pub ephemeral: bool,
+    /// Time a client has to send a request's headers (seconds).
+    #[arg(long, default_value_t = limits::DEFAULT_HEADER_READ_TIMEOUT.as_secs_f64())]
+    pub header_read_timeout_s: f64,
+    /// Time a request body may take to arrive (seconds).
+    #[arg(long, default_value_t = limits::DEFAULT_BODY_READ_TIMEOUT.as_secs_f64())]
+    pub body_read_timeout_s: f64,
+    /// A keep-alive connection with no request for this long is closed (seconds).
+    #[arg(long, default_value_t = limits::DEFAULT_IDLE_TIMEOUT.as_secs_f64())]
+    pub idle_timeout_s: f64,
+    /// A write the peer takes nothing of for this long closes the connection (seconds).
+    #[arg(long, default_value_t = limits::DEFAULT_WRITE_TIMEOUT.as_secs_f64())]
+    pub write_timeout_s: f64,
+    /// Connections held at once (lowered to stay below the open-file limit).
+    #[arg(long, default_value_t = limits::DEFAULT_MAX_CONNECTIONS)]
+    pub max_connections: usize,
+    /// Longest request line (URI) accepted (bytes).
+    #[arg(long, default_value_t = limits::DEFAULT_MAX_URI_BYTES)]
+    pub max_uri_bytes: usize,
+    /// Bytes of fix JSON kept per session for GET .../fixes.
+    #[arg(long, default_value_t = limits::DEFAULT_HISTORY_MAX_BYTES)]
+    pub history_max_bytes: usize,
+    /// Bytes of epochs a session's log may hold (what a restart replays).
+    #[arg(long, default_value_t = limits::DEFAULT_MAX_SESSION_LOG_BYTES)]
+    pub max_session_log_bytes: usize,
+    /// A session idle (no batch, no subscriber) this long is deleted (seconds; 0: never).
+    #[arg(long, default_value_t = limits::DEFAULT_SESSION_IDLE_EXPIRY.as_secs_f64())]
+    pub session_idle_expiry_s: f64,
+    /// Sessions one client address may create at once (0: no rate limit). With
+    /// RICCATI_PNT_CREATE_TOKEN set, creating needs that token instead.
+    #[arg(long, default_value_t = limits::DEFAULT_CREATE_BURST)]
+    pub create_burst: u32,
+    /// Sessions one client address may create per minute after the burst.
+    #[arg(long, default_value_t = limits::DEFAULT_CREATE_PER_MINUTE)]
+    pub create_per_minute: u32,
+    /// GET /metrics needs the admin token (RICCATI_PNT_ADMIN_TOKEN).
+    #[arg(long)]
+    pub metrics_admin_only: bool,
 }
+
+/// Environment variable of the data directory (`--data-dir` wins).
+pub const DATA_DIR_ENV: &str = "RICCATI_PNT_DATA_DIR";
+/// The data directory when neither `--data-dir` nor the environment names one.
+pub const DEFAULT_DATA_DIR: &str = "riccati-pnt-data";
 
 impl ServeArgs {
     /// The server configuration these flags (and the environment's admin token) describe.
@@ -225,9 +276,37 @@ impl ServeArgs {
             ws_send_timeout: seconds("ws-send-timeout-s", self.ws_send_timeout_s)?,
             shutdown_grace: seconds("shutdown-grace-s", self.shutdown_grace_s)?,
             tcp_send_buffer_bytes: self.tcp_send_buffer_bytes,
+            header_read_timeout: seconds("header-read-timeout-s", self.header_read_timeout_s)?,
+            body_read_timeout: seconds("body-read-timeout-s", self.body_read_timeout_s)?,
+            idle_timeout: seconds("idle-timeout-s", self.idle_timeout_s)?,
+            write_timeout: seconds("write-timeout-s", self.write_timeout_s)?,
+            max_connections: self.max_connections,
+            max_uri_bytes: self.max_uri_bytes,
+            history_max_bytes: self.history_max_bytes,
+            max_session_log_bytes: self.max_session_log_bytes,
+            session_idle_expiry: seconds("session-idle-expiry-s", self.session_idle_expiry_s)?,
+            create_burst: self.create_burst,
+            create_per_minute: self.create_per_minute,
+            metrics_admin_only: self.metrics_admin_only,
         };
-        let admin_token = std::env::var(server::ADMIN_TOKEN_ENV).ok().filter(|t| !t.is_empty()).map(Token::from_secret);
-        Ok(server::Config { addr: self.addr.clone(), limits, admin_token })
+        let secret = |name: &str| std::env::var(name).ok().filter(|t| !t.is_empty()).map(Token::from_secret);
+        let store: Arc<dyn Store> = if self.ephemeral {
+            Arc::new(MemoryStore::discarding())
+        } else {
+            let dir = self
+                .data_dir
+                .clone()
+                .or_else(|| std::env::var_os(DATA_DIR_ENV).filter(|d| !d.is_empty()).map(PathBuf::from))
+                .unwrap_or_else(|| PathBuf::from(DEFAULT_DATA_DIR));
+            Arc::new(SqliteStore::open(&dir).with_context(|| format!("data directory {}", dir.display()))?)
+        };
+        Ok(server::Config {
+            addr: self.addr.clone(),
+            limits,
+            admin_token: secret(server::ADMIN_TOKEN_ENV),
+            create_token: secret(server::CREATE_TOKEN_ENV),
+            store,
+        })
     }
 }
 

@@ -13,7 +13,7 @@ use axum::http::{StatusCode, header};
 use serde::de::DeserializeOwned;
 
 use super::error::AppError;
-use super::limits::{DECODE_INLINE_MAX_BYTES, DEFAULT_MAX_BODY_BYTES};
+use super::limits::{DECODE_INLINE_MAX_BYTES, DEFAULT_BODY_READ_TIMEOUT, DEFAULT_MAX_BODY_BYTES};
 use crate::wire::{self, Batch, Epoch, ErrorCode};
 
 /// How a body is encoded.
@@ -30,6 +30,11 @@ pub enum Format {
 /// can name it (axum's own rejection does not carry the number).
 #[derive(Clone, Copy, Debug)]
 pub struct BodyLimit(pub usize);
+
+/// How long the body may take to arrive (`Limits::body_read_timeout`), put in the request's
+/// extensions by the router.
+#[derive(Clone, Copy, Debug)]
+pub struct BodyTimeout(pub std::time::Duration);
 
 /// The media type of the request, `None` when absent; lower case, parameters dropped.
 fn essence(request: &Request) -> Result<Option<String>, AppError> {
@@ -59,7 +64,15 @@ pub async fn read(request: Request, ndjson_allowed: bool) -> Result<(Format, Byt
     let format = format_of(essence(&request)?.as_deref(), ndjson_allowed)
         .ok_or_else(|| AppError::unsupported_media_type(accepted))?;
     let limit = request.extensions().get::<BodyLimit>().map_or(DEFAULT_MAX_BODY_BYTES, |l| l.0);
-    match Bytes::from_request(request, &()).await {
+    let timeout = request.extensions().get::<BodyTimeout>().map_or(DEFAULT_BODY_READ_TIMEOUT, |t| t.0);
+    let Ok(read) = tokio::time::timeout(timeout, Bytes::from_request(request, &())).await else {
+        return Err(AppError::of(
+            ErrorCode::RequestTimeout,
+            format!("the body did not arrive within {} s", timeout.as_secs_f64()),
+        )
+        .with("limit_s", timeout.as_secs_f64()));
+    };
+    match read {
         Ok(bytes) => Ok((format, bytes)),
         Err(rejection) if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE => Err(AppError::body_too_large(limit)),
         Err(rejection) => Err(AppError::new(StatusCode::BAD_REQUEST, ErrorCode::InvalidJson, rejection.body_text())),
@@ -89,6 +102,8 @@ pub struct DecodedBatch {
     pub epochs: Vec<Epoch>,
     /// For NDJSON: the 1-based line number of each epoch.
     pub lines: Option<Vec<usize>>,
+    /// The JSON body's `idempotency_key` field.
+    pub idempotency_key: Option<String>,
 }
 
 impl DecodedBatch {
@@ -106,7 +121,11 @@ impl DecodedBatch {
 /// NDJSON stops at `max_epochs + 1` epochs (`413 batch_too_large`) without parsing the rest.
 pub async fn decode_batch(format: Format, bytes: Bytes, max_epochs: usize) -> Result<DecodedBatch, AppError> {
     offload(bytes.len(), move || match format {
-        Format::Json => decode_bytes::<Batch>(&bytes).map(|b| DecodedBatch { epochs: b.epochs, lines: None }),
+        Format::Json => decode_bytes::<Batch>(&bytes).map(|b| DecodedBatch {
+            epochs: b.epochs,
+            lines: None,
+            idempotency_key: b.idempotency_key,
+        }),
         Format::NdJson => decode_ndjson(&bytes, max_epochs),
     })
     .await
@@ -133,7 +152,7 @@ fn decode_ndjson(bytes: &[u8], max_epochs: usize) -> Result<DecodedBatch, AppErr
         epochs.push(epoch);
         lines.push(number + 1);
     }
-    Ok(DecodedBatch { epochs, lines: Some(lines) })
+    Ok(DecodedBatch { epochs, lines: Some(lines), idempotency_key: None })
 }
 
 fn utf8(bytes: &[u8]) -> Result<&str, AppError> {
@@ -166,10 +185,10 @@ mod tests {
         check::<Batch>("{\"epochs\": [{\"t\": NaN, \"satellites\": []}]}", 400, "invalid_json", Some("epochs[0].t"));
         check::<Batch>("{\"epochs\": [{\"t\": 1e999, \"satellites\": []}]}", 422, "invalid_value", Some("epochs[0].t"));
         check::<Batch>("{\"epochs\": [{\"t\": \"1\", \"satellites\": []}]}", 400, "invalid_field", Some("epochs[0].t"));
-        check::<Batch>("{\"epochs\": [{\"satellites\": []}]}", 400, "invalid_field", Some("epochs[0]"));
+        check::<Batch>("{\"epochs\": [{\"satellites\": []}]}", 400, "invalid_field", Some("epochs[0].t"));
         check::<Batch>("{\"epochs\": [], \"x\": 1}", 400, "invalid_field", Some("x"));
         check::<SessionConfig>("{\"model\": \"kalman\", \"dimension\": 3}", 422, "unknown_model", Some("model"));
-        check::<SessionConfig>("{\"model\": \"clock_bias\"}", 400, "invalid_field", None);
+        check::<SessionConfig>("{\"model\": \"clock_bias\"}", 400, "invalid_field", Some("dimension"));
     }
 
     #[test]

@@ -18,12 +18,19 @@ use crate::wire::{ErrorBody, ErrorCode, ErrorDetail, FieldError};
 /// messages use the same codes).
 pub const fn status_of(code: ErrorCode) -> u16 {
     match code {
-        ErrorCode::InvalidJson | ErrorCode::InvalidField | ErrorCode::InvalidQuery | ErrorCode::WebsocketRequired => {
-            400
-        }
+        ErrorCode::InvalidJson
+        | ErrorCode::InvalidField
+        | ErrorCode::InvalidQuery
+        | ErrorCode::WebsocketRequired
+        | ErrorCode::InvalidPath => 400,
         ErrorCode::Unauthorized => 401,
         ErrorCode::SessionNotFound | ErrorCode::NotFound => 404,
         ErrorCode::MethodNotAllowed => 405,
+        ErrorCode::RequestTimeout => 408,
+        ErrorCode::IdempotencyConflict => 409,
+        ErrorCode::UriTooLong => 414,
+        ErrorCode::RateLimited => 429,
+        ErrorCode::QuotaExceeded => 507,
         ErrorCode::BodyTooLarge | ErrorCode::BatchTooLarge => 413,
         ErrorCode::UnsupportedMediaType => 415,
         ErrorCode::InvalidValue
@@ -35,7 +42,10 @@ pub const fn status_of(code: ErrorCode) -> u16 {
         | ErrorCode::TooFewSatellites
         | ErrorCode::NumericalFailure => 422,
         ErrorCode::Internal => 500,
-        ErrorCode::TooManySessions => 503,
+        ErrorCode::TooManySessions
+        | ErrorCode::ShuttingDown
+        | ErrorCode::StorageUnavailable
+        | ErrorCode::TooManyConnections => 503,
     }
 }
 
@@ -202,6 +212,13 @@ impl IntoResponse for AppError {
         let mut response = (self.status, axum::Json(body)).into_response();
         if self.status == StatusCode::UNAUTHORIZED {
             response.headers_mut().insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+        }
+        if let Some(seconds) = self.details.get("retry_after_s").and_then(Value::as_u64) {
+            response.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(seconds));
+        }
+        if self.code == ErrorCode::RequestTimeout {
+            // The body was not read to its end: the connection cannot carry another request.
+            response.headers_mut().insert(header::CONNECTION, HeaderValue::from_static("close"));
         }
         response.extensions_mut().insert(RejectionCode(self.code));
         response

@@ -13,7 +13,11 @@ use std::time::Duration;
 const EPOCH_SECONDS_BUCKETS: [f64; 12] =
     [1e-5, 2.5e-5, 5e-5, 1e-4, 2.5e-4, 5e-4, 1e-3, 2.5e-3, 5e-3, 1e-2, 2.5e-2, 5e-2];
 
-/// A fixed-bucket histogram.
+/// Upper bounds (s) of the store-commit histogram: from a page-cache write to a slow disk's
+/// fsync.
+const COMMIT_SECONDS_BUCKETS: [f64; 12] = [1e-4, 2.5e-4, 5e-4, 1e-3, 2.5e-3, 5e-3, 1e-2, 2.5e-2, 5e-2, 0.1, 0.25, 1.0];
+
+/// A fixed-bucket histogram (both kinds here have 12 bounds).
 #[derive(Debug, Default)]
 struct Histogram {
     /// Non-cumulative counts; the last one is `+Inf`.
@@ -25,8 +29,12 @@ struct Histogram {
 impl Histogram {
     /// Record `n` observations of `each`.
     fn observe_n(&self, each: Duration, n: u64) {
+        self.observe_in(&EPOCH_SECONDS_BUCKETS, each, n);
+    }
+
+    fn observe_in(&self, buckets: &[f64; 12], each: Duration, n: u64) {
         let seconds = each.as_secs_f64();
-        let bucket = EPOCH_SECONDS_BUCKETS.iter().position(|b| seconds <= *b).unwrap_or(EPOCH_SECONDS_BUCKETS.len());
+        let bucket = buckets.iter().position(|b| seconds <= *b).unwrap_or(buckets.len());
         self.counts[bucket].fetch_add(n, Relaxed);
         self.sum_ns.fetch_add(u64::try_from(each.as_nanos()).unwrap_or(u64::MAX).saturating_mul(n), Relaxed);
         self.count.fetch_add(n, Relaxed);
@@ -39,6 +47,7 @@ impl Histogram {
 pub struct Metrics {
     sessions_created: AtomicU64,
     sessions_deleted: AtomicU64,
+    sessions_expired: AtomicU64,
     batches: AtomicU64,
     epochs: AtomicU64,
     fixes_streamed: AtomicU64,
@@ -50,12 +59,19 @@ pub struct Metrics {
     // Codes are a closed set, so the map stays a few entries long.
     rejected: Mutex<BTreeMap<&'static str, u64>>,
     epoch_seconds: Histogram,
+    commit_seconds: Histogram,
+    connections_refused: AtomicU64,
 }
 
 impl Metrics {
     /// A session was created.
     pub fn session_created(&self) {
         self.sessions_created.fetch_add(1, Relaxed);
+    }
+
+    /// A session expired (idle past `--session-idle-expiry-s`).
+    pub fn session_expired(&self) {
+        self.sessions_expired.fetch_add(1, Relaxed);
     }
 
     /// A session was deleted.
@@ -72,6 +88,16 @@ impl Metrics {
         if n > 0 {
             self.epoch_seconds.observe_n(elapsed / u32::try_from(n).unwrap_or(u32::MAX), n);
         }
+    }
+
+    /// A batch was made durable in `elapsed` (the store's commit, group commit included).
+    pub fn store_committed(&self, elapsed: Duration) {
+        self.commit_seconds.observe_in(&COMMIT_SECONDS_BUCKETS, elapsed, 1);
+    }
+
+    /// A connection was refused at the cap with every connection busy.
+    pub fn connection_refused(&self) {
+        self.connections_refused.fetch_add(1, Relaxed);
     }
 
     /// A request or WebSocket message was refused with `code`.
@@ -109,11 +135,28 @@ impl Metrics {
 
     /// The Prometheus text exposition (format 0.0.4).
     pub fn render(&self, sessions: usize) -> String {
+        self.render_with(sessions, 0)
+    }
+
+    /// [`Self::render`] with the connections open now.
+    pub fn render_with(&self, sessions: usize, connections: usize) -> String {
         let mut out = String::with_capacity(4096);
         let mut metric = |name: &str, kind: &str, help: &str, value: u64| {
             let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}");
         };
         metric("riccati_pnt_sessions", "gauge", "Observer sessions held.", sessions as u64);
+        metric(
+            "riccati_pnt_connections_open",
+            "gauge",
+            "TCP connections held (HTTP and WebSocket).",
+            connections as u64,
+        );
+        metric(
+            "riccati_pnt_connections_refused_total",
+            "counter",
+            "Connections refused at the cap with none idle to close.",
+            self.connections_refused.load(Relaxed),
+        );
         metric(
             "riccati_pnt_sessions_created_total",
             "counter",
@@ -125,6 +168,12 @@ impl Metrics {
             "counter",
             "Sessions deleted.",
             self.sessions_deleted.load(Relaxed),
+        );
+        metric(
+            "riccati_pnt_sessions_expired_total",
+            "counter",
+            "Sessions deleted for idleness.",
+            self.sessions_expired.load(Relaxed),
         );
         metric(
             "riccati_pnt_batches_processed_total",
@@ -169,18 +218,31 @@ impl Metrics {
             let _ = writeln!(out, "riccati_pnt_rejected_requests_total{{reason=\"{code}\"}} {n}");
         }
 
-        let name = "riccati_pnt_epoch_processing_seconds";
-        let h = &self.epoch_seconds;
-        let _ = writeln!(out, "# HELP {name} Time to apply one epoch (batch time / epochs of the batch).");
-        let _ = writeln!(out, "# TYPE {name} histogram");
-        let mut cumulative = 0;
-        for (i, count) in h.counts.iter().enumerate() {
-            cumulative += count.load(Relaxed);
-            let le = EPOCH_SECONDS_BUCKETS.get(i).map_or("+Inf".to_string(), |b| format!("{b}"));
-            let _ = writeln!(out, "{name}_bucket{{le=\"{le}\"}} {cumulative}");
+        for (name, help, h, buckets) in [
+            (
+                "riccati_pnt_epoch_processing_seconds",
+                "Time to apply one epoch (batch time / epochs of the batch).",
+                &self.epoch_seconds,
+                &EPOCH_SECONDS_BUCKETS,
+            ),
+            (
+                "riccati_pnt_store_commit_seconds",
+                "Time to make one batch durable (the store's commit, fsync included).",
+                &self.commit_seconds,
+                &COMMIT_SECONDS_BUCKETS,
+            ),
+        ] {
+            let _ = writeln!(out, "# HELP {name} {help}");
+            let _ = writeln!(out, "# TYPE {name} histogram");
+            let mut cumulative = 0;
+            for (i, count) in h.counts.iter().enumerate() {
+                cumulative += count.load(Relaxed);
+                let le = buckets.get(i).map_or("+Inf".to_string(), |b| format!("{b}"));
+                let _ = writeln!(out, "{name}_bucket{{le=\"{le}\"}} {cumulative}");
+            }
+            let _ = writeln!(out, "{name}_sum {}", h.sum_ns.load(Relaxed) as f64 * 1e-9);
+            let _ = writeln!(out, "{name}_count {}", h.count.load(Relaxed));
         }
-        let _ = writeln!(out, "{name}_sum {}", h.sum_ns.load(Relaxed) as f64 * 1e-9);
-        let _ = writeln!(out, "{name}_count {}", h.count.load(Relaxed));
         out
     }
 }

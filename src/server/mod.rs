@@ -3,11 +3,15 @@
 //! HTTP (JSON or NDJSON) or a WebSocket, and streams every fix to the session's subscribers.
 //!
 //! Entry points: [`spawn`] (in-process, any port including 0; used by tests and benchmarks) and
-//! [`serve_until_signal`] (the binary: runs until SIGINT/SIGTERM). Both shut down gracefully:
-//! HTTP connections drain, and every WebSocket — which axum 0.8 does not wait for once upgraded —
-//! gets a Close frame (1001 "going away") and is waited for, up to `Limits::shutdown_grace`.
+//! [`serve_until_signal`] (the binary: runs until SIGINT/SIGTERM). At start every session the
+//! [`Config::store`] keeps is rebuilt (`Registry::restore`). Shutdown keeps its word, in this
+//! order: stop accepting; every batch already queued is applied (or, past
+//! `Limits::shutdown_grace`, refused with `503 shutting_down`) and answered, later ones are
+//! refused; HTTP connections finish their request in flight and close; then every WebSocket is
+//! sent every fix committed so far, and a Close frame (1001 "going away"); the store is closed.
 //!
 //! Codemap:
+//! - [`conn`] — the accept loop: connection cap, header-read, idle and write timeouts.
 //! - [`routes`] — the router, [`ROUTES`], the HTTP handlers.
 //! - [`stream`] — the WebSocket task of one subscriber.
 //! - [`registry`] — sessions, per-session FIFO of batches on the blocking pool, history, fan-out.
@@ -23,6 +27,7 @@
 
 pub mod auth;
 pub mod body;
+pub mod conn;
 pub mod error;
 pub mod limits;
 pub mod metrics;
@@ -33,6 +38,7 @@ pub mod stream;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
 
 use tokio::task::JoinHandle;
 use tokio_util::sync::CancellationToken;
@@ -42,7 +48,10 @@ pub use error::AppError;
 pub use limits::Limits;
 pub use routes::{ROUTES, router};
 
+use crate::store::{MemoryStore, Store};
 use auth::Token;
+use conn::Connections;
+use limits::CreateRate;
 use metrics::Metrics;
 use registry::Registry;
 
@@ -52,6 +61,9 @@ pub const MIN_ADMIN_TOKEN_LEN: usize = 16;
 
 /// Environment variable the binary reads the admin token from (flags would show in `ps`).
 pub const ADMIN_TOKEN_ENV: &str = "RICCATI_PNT_ADMIN_TOKEN";
+
+/// Environment variable of the creation token: when set, `POST /v1/sessions` needs it.
+pub const CREATE_TOKEN_ENV: &str = "RICCATI_PNT_CREATE_TOKEN";
 
 /// How to run the service.
 #[derive(Clone, Debug)]
@@ -63,11 +75,23 @@ pub struct Config {
     /// Token that may list all sessions (`GET /v1/sessions`); `None` disables the listing.
     /// Redacted in `Debug`.
     pub admin_token: Option<Token>,
+    /// Token that creating a session needs (`Authorization: Bearer`); `None`: anyone may,
+    /// within the creation rate limit.
+    pub create_token: Option<Token>,
+    /// Where sessions outlive the process. Default: nothing does ([`MemoryStore::discarding`]);
+    /// `riccati-pnt serve` opens a `SqliteStore` in its data directory unless `--ephemeral`.
+    pub store: Arc<dyn Store>,
 }
 
 impl Default for Config {
     fn default() -> Self {
-        Self { addr: "127.0.0.1:8080".into(), limits: Limits::DEFAULT, admin_token: None }
+        Self {
+            addr: "127.0.0.1:8080".into(),
+            limits: Limits::DEFAULT,
+            admin_token: None,
+            create_token: None,
+            store: Arc::new(MemoryStore::discarding()),
+        }
     }
 }
 
@@ -92,6 +116,9 @@ pub enum ServerError {
     /// The server task failed.
     #[error("server task failed: {0}")]
     Task(String),
+    /// The store could not be opened or read.
+    #[error("{0}")]
+    Store(String),
 }
 
 /// What every handler shares; cloning is one reference count.
@@ -104,23 +131,68 @@ struct Inner {
     limits: Limits,
     metrics: Arc<Metrics>,
     shutdown: CancellationToken,
+    /// Cancelled once the HTTP connections are done: every WebSocket flushes and closes.
+    sockets: CancellationToken,
     tracker: TaskTracker,
     next_connection: AtomicU64,
     admin_token: Option<Token>,
+    create_token: Option<Token>,
+    create_rate: CreateRate,
+    connections: Arc<Connections>,
 }
 
 impl AppState {
-    /// State for a server with these limits; `shutdown` cancels every session's sockets.
+    /// State for a server with these limits and no store; `shutdown` starts the shutdown.
     pub fn new(limits: Limits, admin_token: Option<Token>, shutdown: CancellationToken) -> Self {
+        let config = Config { limits, admin_token, ..Config::default() };
+        Self::from_config(&config, shutdown)
+    }
+
+    fn from_config(config: &Config, shutdown: CancellationToken) -> Self {
+        let limits = config.limits.clone();
         Self(Arc::new(Inner {
-            registry: Registry::default(),
+            registry: Registry::new(Arc::clone(&config.store)),
+            create_rate: CreateRate::new(limits.create_burst, limits.create_per_minute),
+            connections: Connections::new(limits.max_connections),
             limits,
             metrics: Arc::default(),
             shutdown,
+            sockets: CancellationToken::new(),
             tracker: TaskTracker::new(),
             next_connection: AtomicU64::new(1),
-            admin_token,
+            admin_token: config.admin_token.clone(),
+            create_token: config.create_token.clone(),
         }))
+    }
+
+    /// Cancelled when every session's WebSockets must flush and close (after the HTTP
+    /// connections during shutdown); each session's own token is a child.
+    pub fn sockets(&self) -> &CancellationToken {
+        &self.0.sockets
+    }
+
+    /// The connections held.
+    pub fn connections(&self) -> &Arc<Connections> {
+        &self.0.connections
+    }
+
+    /// The creation rate limit.
+    pub fn create_rate(&self) -> &CreateRate {
+        &self.0.create_rate
+    }
+
+    /// Whether `presented` may create a session (always, when no creation token is set).
+    pub fn may_create(&self, presented: Option<&str>) -> bool {
+        match (&self.0.create_token, presented) {
+            (None, _) => true,
+            (Some(token), Some(presented)) => token.matches(presented),
+            (Some(_), None) => false,
+        }
+    }
+
+    /// Whether a creation token is configured.
+    pub fn create_token_required(&self) -> bool {
+        self.0.create_token.is_some()
     }
 
     /// The sessions.
@@ -192,53 +264,106 @@ impl Running {
     }
 }
 
-/// Bind `config.addr` and serve in the background on the current tokio runtime.
+/// Bind `config.addr`, rebuild the sessions the store keeps, and serve in the background on the
+/// current tokio runtime.
 pub async fn spawn(config: Config) -> Result<Running, ServerError> {
     config.limits.validate().map_err(ServerError::Config)?;
-    if let Some(token) = &config.admin_token {
-        if token.reveal().len() < MIN_ADMIN_TOKEN_LEN {
+    for (name, token) in [("admin", &config.admin_token), ("creation", &config.create_token)] {
+        if token.as_ref().is_some_and(|t| t.reveal().len() < MIN_ADMIN_TOKEN_LEN) {
             return Err(ServerError::Config(format!(
-                "the admin token needs at least {MIN_ADMIN_TOKEN_LEN} characters"
+                "the {name} token needs at least {MIN_ADMIN_TOKEN_LEN} characters"
             )));
         }
+    }
+    let open_files = conn::raise_open_file_limit();
+    let mut config = config;
+    let configured = config.limits.max_connections;
+    config.limits.max_connections = conn::effective_max_connections(configured, open_files);
+    if config.limits.max_connections < configured {
+        tracing::warn!(
+            configured,
+            open_files = open_files.unwrap_or(0),
+            max_connections = config.limits.max_connections,
+            "the connection cap is lowered to stay below the open-file limit"
+        );
     }
     let listener = listen(&config.addr, config.limits.tcp_send_buffer_bytes)
         .await
         .map_err(|source| ServerError::Bind { addr: config.addr.clone(), source })?;
     let addr = listener.local_addr()?;
     let shutdown = CancellationToken::new();
-    let state = AppState::new(config.limits.clone(), config.admin_token, shutdown.clone());
-    let app = router(state.clone());
+    let state = AppState::from_config(&config, shutdown.clone());
+    let restoring = state.clone();
+    let restored =
+        tokio::task::spawn_blocking(move || restoring.registry().restore(restoring.limits(), restoring.sockets()))
+            .await
+            .map_err(|e| ServerError::Task(e.to_string()))?
+            .map_err(|e| ServerError::Store(e.to_string()))?;
+    tracing::info!(
+        store = %config.store.describe(),
+        sessions = restored.sessions,
+        epochs_replayed = restored.epochs,
+        failed = restored.failed,
+        diverged = restored.diverged,
+        elapsed_ms = restored.elapsed.as_secs_f64() * 1e3,
+        "sessions restored"
+    );
     let grace = config.limits.shutdown_grace;
+    let connections = TaskTracker::new();
+    let acceptor = conn::Acceptor {
+        listener,
+        app: router(state.clone()),
+        limits: config.limits.clone(),
+        connections: Arc::clone(state.connections()),
+        metrics: Arc::clone(state.metrics()),
+        shutdown: shutdown.clone(),
+        tracker: connections.clone(),
+    };
     let signal = shutdown.clone();
     let task = tokio::spawn(async move {
-        let serve = axum::serve(listener, app).with_graceful_shutdown(signal.clone().cancelled_owned());
-        let mut server = tokio::spawn(async move { serve.await });
-        tokio::select! {
-            ended = &mut server => {
-                signal.cancel();
-                return ended.map_err(|e| ServerError::Task(e.to_string()))?.map_err(ServerError::Io);
-            }
-            () = signal.cancelled() => {}
-        }
+        let accepting = tokio::spawn(acceptor.run());
+        let reaper = tokio::spawn(reap(state.clone()));
+        signal.cancelled().await;
         tracing::info!("shutting down");
-        // Session tokens are children of `signal`: every WebSocket task is closing already.
-        match tokio::time::timeout(grace, &mut server).await {
-            Ok(ended) => ended.map_err(|e| ServerError::Task(e.to_string()))?.map_err(ServerError::Io)?,
-            Err(_) => {
-                tracing::warn!("HTTP connections still open after the grace period; closing them");
-                server.abort();
-            }
+        // Queued batches are applied until the deadline, refused after it; new ones at once.
+        state.registry().drain().start(Instant::now() + grace);
+        let _ = accepting.await;
+        reaper.abort();
+        // Every connection heard the token: each finishes its request in flight and closes.
+        connections.close();
+        if tokio::time::timeout(grace + Duration::from_secs(1), connections.wait()).await.is_err() {
+            tracing::warn!(open = connections.len(), "HTTP connections still open after the grace period");
         }
+        // Every fix is committed now: the WebSockets send what they hold and close.
+        state.sockets().cancel();
         state.tracker().close();
         if tokio::time::timeout(grace, state.tracker().wait()).await.is_err() {
             tracing::warn!(open = state.tracker().len(), "WebSockets still open after the grace period");
         }
+        let store = Arc::clone(state.registry().store());
+        let _ = tokio::task::spawn_blocking(move || store.close()).await;
         tracing::info!("stopped");
         Ok(())
     });
     tracing::info!(%addr, "listening");
     Ok(Running { addr, shutdown, task })
+}
+
+/// Expire idle sessions until the task is aborted.
+async fn reap(state: AppState) {
+    let expiry = state.limits().session_idle_expiry;
+    if expiry.is_zero() {
+        return;
+    }
+    let period = (expiry / 4).clamp(Duration::from_millis(100), Duration::from_secs(60));
+    let mut ticks = tokio::time::interval(period);
+    loop {
+        ticks.tick().await;
+        let removed = state.registry().expire(expiry).await;
+        for _ in &removed {
+            state.metrics().session_expired();
+        }
+    }
 }
 
 /// Bind and listen on the first address `addr` resolves to; accepted connections inherit the

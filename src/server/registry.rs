@@ -1,35 +1,49 @@
-//! The sessions the server holds and the one path by which a batch reaches a session.
+//! The sessions the server holds, the one path by which a batch reaches a session, and what
+//! makes both durable: every accepted batch is committed to the [`Store`] before it is
+//! acknowledged or broadcast, and [`Registry::restore`] rebuilds every session at start by
+//! replaying its log.
 //!
 //! Locking, and why it is shaped so:
 //! - The registry is a std `RwLock<HashMap>` taken only to look up, insert or remove an
 //!   `Arc<SessionEntry>` — never across an `.await` and never while a batch runs.
 //! - Each session's state (observer, history, broadcast sender) sits in a std `Mutex` held only
 //!   for short copy-out / commit sections, so readers (`GET`, new subscribers) never wait for a
-//!   computation.
+//!   computation or a disk.
 //! - Writers of one session queue on a per-session `tokio::sync::Mutex<()>` — the one lock held
 //!   across an `.await`, deliberately: it is the session's FIFO of batches, not a data lock. Its
 //!   guard moves into the blocking task and is released only after the commit, so a request
 //!   cancelled mid-way (client gone) cannot let the next batch overtake it.
-//! - The observer runs on the blocking pool (`spawn_blocking`), so a 10 000-epoch batch stalls
-//!   neither the async workers nor other sessions; different sessions run in parallel on all
-//!   cores. The session is held as an `Arc`: a batch takes a reference under the lock,
-//!   [`Session::apply`] makes the one copy it runs on, and the commit swaps the copy in — one
-//!   copy per batch, none for a refused one.
+//! - The observer and the store's commit run on the blocking pool (`spawn_blocking`), so a
+//!   10 000-epoch batch or an fsync stalls neither the async workers nor other sessions;
+//!   different sessions run in parallel, and their commits share one transaction when they
+//!   meet at the store (group commit). The session is held as an `Arc`: a batch takes a
+//!   reference under the lock, [`Session::apply`] makes the one copy it runs on, the store
+//!   commits, and only then is the copy swapped in and the fixes stored and broadcast — a batch
+//!   the store refused changes nothing.
+//!
+//! Durability, in order, for one batch: the observer runs on the copy; the batch's epochs (as
+//! JSON, which round-trips every float exactly) and its fixes go to the store in one commit;
+//! after it returns, the copy is swapped in, the fixes enter the history and the subscribers'
+//! ring, and the client gets its reply. A crash before the commit returns loses a batch nobody
+//! was told about; after it, the restart replays it.
 
 use std::collections::{HashMap, VecDeque};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError, RwLock};
-use std::time::{Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use axum::body::Bytes;
 use axum::extract::ws::Utf8Bytes;
+use subtle::ConstantTimeEq;
 use tokio::sync::broadcast;
 use tokio_util::sync::CancellationToken;
 
 use super::auth::{self, Token};
 use super::error::AppError;
-use super::limits::Limits;
+use super::limits::{IDEMPOTENCY_KEYS_PER_SESSION, Limits};
 use super::metrics::Metrics;
-use crate::session::Session;
+use crate::session::{ResetState, Session};
+use crate::store::{self, Hash, Idempotency, LogEntry, SessionRecord, Store, StoredFix, StoredSession, Write};
 use crate::wire::service::{CountersBody, SessionInfo, SessionSummary};
 use crate::wire::{self, ErrorCode, SessionConfig};
 
@@ -48,47 +62,183 @@ pub struct StreamedFix {
     pub fix: Bytes,
 }
 
+const HEAD: &str = "{\"type\":\"fix\",\"fix\":";
+
 impl StreamedFix {
     fn new(fix: &wire::Fix, origin: Option<u64>) -> Result<Self, serde_json::Error> {
-        const HEAD: &str = "{\"type\":\"fix\",\"fix\":";
-        let mut text = String::with_capacity(2048);
+        Ok(Self::from_json(fix.t, &serde_json::to_string(fix)?, origin))
+    }
+
+    /// A fix already serialised (the store's copy).
+    fn from_json(t: f64, json: &str, origin: Option<u64>) -> Self {
+        let mut text = String::with_capacity(HEAD.len() + json.len() + 1);
         text.push_str(HEAD);
-        text.push_str(&serde_json::to_string(fix)?);
+        text.push_str(json);
         text.push('}');
         let message = Utf8Bytes::from(text);
         let all = Bytes::from(message.clone());
-        let fix_json = all.slice(HEAD.len()..all.len() - 1);
-        Ok(Self { t: fix.t, origin, message, fix: fix_json })
+        let fix = all.slice(HEAD.len()..all.len() - 1);
+        Self { t, origin, message, fix }
     }
+
+    fn json(&self) -> String {
+        String::from_utf8_lossy(&self.fix).into_owned()
+    }
+}
+
+/// The reply to a batch.
+#[derive(Debug)]
+pub struct Applied {
+    /// The batch's fixes, in order.
+    pub fixes: Vec<StreamedFix>,
+    /// The batch had been applied before under the same idempotency key: these are the fixes
+    /// it gave then (nothing was applied now, nothing broadcast).
+    pub replayed: bool,
+}
+
+/// A batch as it reaches a session.
+#[derive(Debug)]
+pub struct BatchRequest {
+    /// The epochs, in order.
+    pub epochs: Vec<wire::Epoch>,
+    /// Its idempotency key (header or field), already checked for size.
+    pub idempotency_key: Option<String>,
+    /// The WebSocket that sent it (`None`: HTTP).
+    pub origin: Option<u64>,
+}
+
+/// An accepted batch remembered under its idempotency key.
+#[derive(Clone, Debug)]
+struct Remembered {
+    key: String,
+    hash: Hash,
+    /// `t` of the batch's first fix (`None`: an empty batch) and how many it had.
+    first_t: Option<f64>,
+    count: usize,
 }
 
 /// A session's mutable state.
 struct SessionState {
     session: Arc<Session>,
-    /// Batches refused (each left the session unchanged).
+    /// Batches refused (each left the session unchanged). Not kept across restarts.
     rejected_batches: u64,
     /// The last fixes, oldest first, `t` strictly increasing (the session refuses anything else).
     history: VecDeque<StreamedFix>,
+    /// Bytes of fix JSON in `history`.
+    history_bytes: usize,
     /// Created on the first subscription and dropped when a send finds no subscriber left, so an
     /// idle session costs no broadcast ring.
     stream: Option<broadcast::Sender<StreamedFix>>,
+    /// The next log entry's position.
+    next_seq: u64,
+    /// Bytes of epoch JSON logged since the last reset.
+    log_bytes: usize,
+    /// The newest idempotency keys, oldest first.
+    remembered: VecDeque<Remembered>,
+    /// Last activity (Unix seconds).
+    last_active_unix_s: f64,
+}
+
+impl SessionState {
+    /// Push fixes into the history and drop the oldest beyond the limits; returns the `t` of the
+    /// oldest kept when some were dropped.
+    fn push_history(&mut self, fixes: &[StreamedFix], limits: &Limits) -> Option<f64> {
+        let mut dropped = false;
+        for fix in fixes {
+            self.history_bytes += fix.fix.len();
+            self.history.push_back(fix.clone());
+        }
+        while self.history.len() > limits.history_len
+            || (self.history_bytes > limits.history_max_bytes && self.history.len() > 1)
+        {
+            if let Some(old) = self.history.pop_front() {
+                self.history_bytes -= old.fix.len();
+                dropped = true;
+            }
+        }
+        dropped.then(|| self.history.front().map_or(f64::INFINITY, |f| f.t))
+    }
+
+    /// The fixes of a remembered batch, if the history still holds all of them.
+    fn replay(&self, remembered: &Remembered) -> Option<Vec<StreamedFix>> {
+        let Some(first_t) = remembered.first_t else { return Some(Vec::new()) };
+        let start = self.history.partition_point(|f| f.t < first_t);
+        let fixes: Vec<StreamedFix> = self.history.iter().skip(start).take(remembered.count).cloned().collect();
+        (fixes.len() == remembered.count && fixes.first().is_some_and(|f| f.t == first_t)).then_some(fixes)
+    }
+
+    fn remember(&mut self, remembered: Remembered) {
+        if self.remembered.len() == IDEMPOTENCY_KEYS_PER_SESSION {
+            self.remembered.pop_front();
+        }
+        self.remembered.push_back(remembered);
+    }
 }
 
 /// One session as the server holds it.
 pub struct SessionEntry {
     id: String,
-    token: Token,
+    /// SHA-256 of the token: the token itself is never kept, in memory or on disk.
+    token_hash: Hash,
     created_unix_s: f64,
     writer: Arc<tokio::sync::Mutex<()>>,
     state: Mutex<SessionState>,
-    /// Cancelled when the session is deleted or the server shuts down: its sockets close.
+    /// Cancelled when the session is deleted or the server closes its sockets.
     closed: CancellationToken,
+    store: Arc<dyn Store>,
+    /// The server's shutdown state (shared by every entry).
+    drain: Arc<Drain>,
 }
 
 impl std::fmt::Debug for SessionEntry {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SessionEntry").field("id", &self.id).finish_non_exhaustive()
     }
+}
+
+/// Shutdown as the batches see it: once draining, a batch that gets its turn after the
+/// deadline is refused (`503 shutting_down`), so every queued batch is answered in time.
+#[derive(Debug, Default)]
+pub struct Drain {
+    draining: AtomicBool,
+    deadline: Mutex<Option<Instant>>,
+}
+
+impl Drain {
+    /// Start draining: batches not yet queued are refused at once, queued ones until `deadline`.
+    pub fn start(&self, deadline: Instant) {
+        *self.deadline.lock().unwrap_or_else(PoisonError::into_inner) = Some(deadline);
+        self.draining.store(true, Ordering::Release);
+    }
+
+    /// Whether the server is shutting down.
+    pub fn is_draining(&self) -> bool {
+        self.draining.load(Ordering::Acquire)
+    }
+
+    fn past_deadline(&self) -> bool {
+        self.is_draining()
+            && self.deadline.lock().unwrap_or_else(PoisonError::into_inner).is_some_and(|d| Instant::now() >= d)
+    }
+}
+
+/// `503 shutting_down`: the batch was not applied.
+pub fn shutting_down() -> AppError {
+    AppError::of(
+        ErrorCode::ShuttingDown,
+        "the server is shutting down: the batch was not applied; retry it (with the same Idempotency-Key) once it is back",
+    )
+    .with("retry_after_s", 5)
+}
+
+fn unix_now() -> f64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+}
+
+fn storage_error(e: &store::StoreError) -> AppError {
+    tracing::error!(error = %e, "store commit failed");
+    AppError::of(ErrorCode::StorageUnavailable, "the store could not make the batch durable: it was not applied; retry")
+        .with("retry_after_s", 1)
 }
 
 impl SessionEntry {
@@ -123,8 +273,12 @@ impl SessionEntry {
         (receiver, last_t)
     }
 
+    fn subscribers(state: &SessionState) -> usize {
+        state.stream.as_ref().map_or(0, broadcast::Sender::receiver_count)
+    }
+
     /// The summary for `GET /v1/sessions/{id}`.
-    pub fn info(&self) -> SessionInfo {
+    pub fn info(&self, limits: &Limits) -> SessionInfo {
         let state = self.lock();
         let c = state.session.counters();
         SessionInfo {
@@ -135,8 +289,12 @@ impl SessionEntry {
             last_fix: state.session.last_fix().cloned(),
             history_len: state.history.len(),
             history_oldest_t: state.history.front().map(|f| f.t),
-            subscribers: state.stream.as_ref().map_or(0, broadcast::Sender::receiver_count),
+            subscribers: Self::subscribers(&state),
             created_unix_s: self.created_unix_s,
+            last_active_unix_s: state.last_active_unix_s,
+            expires_unix_s: (!limits.session_idle_expiry.is_zero())
+                .then(|| state.last_active_unix_s + limits.session_idle_expiry.as_secs_f64()),
+            log_bytes: state.log_bytes,
         }
     }
 
@@ -148,7 +306,7 @@ impl SessionEntry {
             dimension: state.session.config().dimension,
             epochs: state.session.counters().epochs,
             last_t: state.session.last_t(),
-            subscribers: state.stream.as_ref().map_or(0, broadcast::Sender::receiver_count),
+            subscribers: Self::subscribers(&state),
         }
     }
 
@@ -162,8 +320,7 @@ impl SessionEntry {
         (fixes, more, state.history.front().map(|f| f.t))
     }
 
-    /// Apply a batch: queue behind this session's earlier batches, run the observer on the
-    /// blocking pool, commit, store and broadcast. All or nothing, like [`Session::apply`].
+    /// Apply a batch without an idempotency key (see [`Self::apply_batch`]).
     pub async fn apply(
         self: &Arc<Self>,
         epochs: Vec<wire::Epoch>,
@@ -171,73 +328,264 @@ impl SessionEntry {
         limits: &Limits,
         metrics: &Arc<Metrics>,
     ) -> Result<Vec<StreamedFix>, AppError> {
+        let request = BatchRequest { epochs, idempotency_key: None, origin };
+        Ok(self.apply_batch(request, limits, metrics).await?.fixes)
+    }
+
+    /// Apply a batch: queue behind this session's earlier batches, run the observer on the
+    /// blocking pool, make it durable, then commit, store and broadcast. All or nothing, like
+    /// [`Session::apply`]. A batch whose idempotency key was used before for the same epochs
+    /// returns its original fixes ([`Applied::replayed`]).
+    pub async fn apply_batch(
+        self: &Arc<Self>,
+        request: BatchRequest,
+        limits: &Limits,
+        metrics: &Arc<Metrics>,
+    ) -> Result<Applied, AppError> {
+        if self.drain.is_draining() && self.writer.try_lock().is_err() {
+            // Not queued yet while the server drains: refused now rather than made to wait.
+            return Err(shutting_down());
+        }
         let turn = self.writer.clone().lock_owned().await;
         let entry = Arc::clone(self);
         let metrics = Arc::clone(metrics);
-        let history_len = limits.history_len;
+        let limits = limits.clone();
         let job = move || {
             let _turn = turn;
-            // Only this task writes the session (it holds the turn), so the reference taken here
-            // is still the current session at the commit.
-            let current = Arc::clone(&entry.lock().session);
-            let started = Instant::now();
-            let outcome = current.apply(&epochs);
-            let elapsed = started.elapsed();
-            let (next, fixes) = match outcome {
-                Ok(applied) => applied,
-                Err(e) => {
-                    entry.lock().rejected_batches += 1;
-                    return Err(AppError::from_session(&e));
-                }
-            };
-            // Serialise before taking the lock again: it is the slow part of the commit.
-            let streamed = fixes
-                .iter()
-                .map(|f| StreamedFix::new(f, origin))
-                .collect::<Result<Vec<_>, _>>()
-                .map_err(AppError::internal)?;
-            let mut state = entry.lock();
-            state.session = Arc::new(next);
-            metrics.batch_applied(streamed.len(), elapsed);
-            for fix in &streamed {
-                if state.history.len() == history_len {
-                    state.history.pop_front();
-                }
-                state.history.push_back(fix.clone());
-            }
-            // Broadcast under the state lock, so every subscriber sees fixes in commit order and
-            // a new subscriber's `last_t` is exactly where its stream starts.
-            if let Some(sender) = &state.stream {
-                for fix in &streamed {
-                    if sender.send(fix.clone()).is_err() {
-                        state.stream = None;
-                        break;
+            entry.apply_now(request, &limits, &metrics)
+        };
+        tokio::task::spawn_blocking(job).await.map_err(AppError::internal)?
+    }
+
+    /// The batch, with the session's turn held.
+    fn apply_now(&self, request: BatchRequest, limits: &Limits, metrics: &Metrics) -> Result<Applied, AppError> {
+        if self.drain.past_deadline() {
+            return Err(shutting_down());
+        }
+        let BatchRequest { epochs, idempotency_key, origin } = request;
+        // The log's copy of the batch, and what an idempotency key is checked against.
+        let durable = !self.store.is_ephemeral();
+        let epochs_json = if durable || idempotency_key.is_some() {
+            serde_json::to_string(&epochs).map_err(AppError::internal)?
+        } else {
+            String::new()
+        };
+        let request_hash = store::sha256(epochs_json.as_bytes());
+        // Only this task writes the session (it holds the turn), so what is read here is still
+        // current at the commit.
+        let (current, seq, log_bytes) = {
+            let state = self.lock();
+            if let Some(key) = &idempotency_key {
+                if let Some(seen) = state.remembered.iter().rev().find(|r| &r.key == key) {
+                    if seen.hash != request_hash {
+                        return Err(AppError::of(
+                            ErrorCode::IdempotencyConflict,
+                            "this Idempotency-Key was used for a different batch; use a new key for a new batch",
+                        )
+                        .with("reason", "different_batch"));
                     }
+                    return match state.replay(seen) {
+                        Some(fixes) => Ok(Applied { fixes, replayed: true }),
+                        None => Err(AppError::of(
+                            ErrorCode::IdempotencyConflict,
+                            "this batch was applied under this Idempotency-Key, but its fixes have left the history",
+                        )
+                        .with("reason", "reply_expired")),
+                    };
                 }
             }
-            Ok(streamed)
+            (Arc::clone(&state.session), state.next_seq, state.log_bytes)
+        };
+        if durable && log_bytes + epochs_json.len() > limits.max_session_log_bytes {
+            self.lock().rejected_batches += 1;
+            return Err(AppError::of(
+                ErrorCode::QuotaExceeded,
+                format!(
+                    "the session's log holds {log_bytes} bytes of epochs and this batch would take it past {}: \
+                     POST /v1/sessions/{{id}}/reset starts a new log (the history stays), or create a new session",
+                    limits.max_session_log_bytes
+                ),
+            )
+            .with("limit", limits.max_session_log_bytes)
+            .with("got", log_bytes + epochs_json.len()));
+        }
+        let started = Instant::now();
+        let (next, fixes) = current.apply(&epochs).map_err(|e| {
+            self.lock().rejected_batches += 1;
+            AppError::from_session(&e)
+        })?;
+        let elapsed = started.elapsed();
+        // Serialise before taking the lock again: it is the slow part of the commit.
+        let streamed = fixes
+            .iter()
+            .map(|f| StreamedFix::new(f, origin))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(AppError::internal)?;
+        let now = unix_now();
+        let idempotency = idempotency_key.clone().map(|key| Idempotency { key, request_hash });
+        if durable {
+            // The fixes the history will keep, and the oldest one kept after them.
+            let (kept, before_t) = self.history_after_push(&streamed, limits);
+            let mut writes = vec![
+                Write::Append {
+                    session: self.id.clone(),
+                    entry: LogEntry::Batch { seq, epochs_json: epochs_json.clone(), idempotency },
+                    last_active_unix_s: now,
+                },
+                Write::AddFixes {
+                    session: self.id.clone(),
+                    fixes: streamed[streamed.len() - kept..]
+                        .iter()
+                        .map(|f| StoredFix { t: f.t, json: f.json() })
+                        .collect(),
+                },
+            ];
+            if let Some(before_t) = before_t {
+                writes.push(Write::TrimFixes { session: self.id.clone(), before_t });
+            }
+            let committed = Instant::now();
+            self.store.commit(writes).map_err(|e| storage_error(&e))?;
+            metrics.store_committed(committed.elapsed());
+        }
+        let mut state = self.lock();
+        state.session = Arc::new(next);
+        state.next_seq = seq + 1;
+        state.log_bytes += epochs_json.len();
+        state.last_active_unix_s = now;
+        metrics.batch_applied(streamed.len(), elapsed);
+        state.push_history(&streamed, limits);
+        if let Some(key) = idempotency_key {
+            let first_t = streamed.first().map(|f| f.t);
+            state.remember(Remembered { key, hash: request_hash, first_t, count: streamed.len() });
+        }
+        // Broadcast under the state lock, so every subscriber sees fixes in commit order and
+        // a new subscriber's `last_t` is exactly where its stream starts.
+        if let Some(sender) = &state.stream {
+            for fix in &streamed {
+                if sender.send(fix.clone()).is_err() {
+                    state.stream = None;
+                    break;
+                }
+            }
+        }
+        Ok(Applied { fixes: streamed, replayed: false })
+    }
+
+    /// How many of `fixes` the history will keep after taking them, and the `t` before which
+    /// the stored history must be trimmed (`None`: nothing dropped).
+    fn history_after_push(&self, fixes: &[StreamedFix], limits: &Limits) -> (usize, Option<f64>) {
+        let state = self.lock();
+        let mut len = state.history.len() + fixes.len();
+        let mut bytes = state.history_bytes + fixes.iter().map(|f| f.fix.len()).sum::<usize>();
+        let mut dropped = 0;
+        let total = len;
+        let at = |i: usize| -> &StreamedFix {
+            if i < state.history.len() { &state.history[i] } else { &fixes[i - state.history.len()] }
+        };
+        while len > limits.history_len || (bytes > limits.history_max_bytes && len > 1) {
+            bytes -= at(dropped).fix.len();
+            dropped += 1;
+            len -= 1;
+        }
+        let kept_new = fixes.len().min(total - dropped);
+        let before_t = (dropped > 0).then(|| at(dropped).t);
+        (kept_new, before_t)
+    }
+
+    /// `POST .../reset`: the observer restarted from the session object (history, counters and
+    /// the time floor kept), durable like a batch.
+    pub async fn reset(self: &Arc<Self>, limits: &Limits) -> Result<SessionInfo, AppError> {
+        if self.drain.is_draining() {
+            return Err(shutting_down());
+        }
+        let turn = self.writer.clone().lock_owned().await;
+        let entry = Arc::clone(self);
+        let limits = limits.clone();
+        let job = move || {
+            let _turn = turn;
+            let (current, seq) = {
+                let state = entry.lock();
+                (Arc::clone(&state.session), state.next_seq)
+            };
+            let ResetState { t_floor, counters, last_fix } = current.reset_state();
+            let next = current.reset().map_err(|e| AppError::from_session(&e))?;
+            let now = unix_now();
+            let last_fix_json = last_fix.as_ref().map(serde_json::to_string).transpose().map_err(AppError::internal)?;
+            let entry_log =
+                LogEntry::Reset { seq, t_floor, epochs: counters.epochs, batches: counters.batches, last_fix_json };
+            entry
+                .store
+                .commit(vec![Write::Append { session: entry.id.clone(), entry: entry_log, last_active_unix_s: now }])
+                .map_err(|e| storage_error(&e))?;
+            {
+                let mut state = entry.lock();
+                state.session = Arc::new(next);
+                state.next_seq = seq + 1;
+                state.log_bytes = 0;
+                state.remembered.clear();
+                state.last_active_unix_s = now;
+            }
+            Ok(entry.info(&limits))
         };
         tokio::task::spawn_blocking(job).await.map_err(AppError::internal)?
     }
 }
 
-/// All sessions.
-#[derive(Debug, Default)]
+/// All sessions, and the store behind them.
+#[derive(Debug)]
 pub struct Registry {
     sessions: RwLock<HashMap<String, Arc<SessionEntry>>>,
+    store: Arc<dyn Store>,
+    drain: Arc<Drain>,
+}
+
+impl Default for Registry {
+    fn default() -> Self {
+        Self::new(Arc::new(store::MemoryStore::discarding()))
+    }
 }
 
 /// Compared against when a session is unknown, so an unknown id costs the same time as a
 /// wrong token and the two cannot be told apart.
-const DUMMY_TOKEN: &str = "0000000000000000000000000000000000000000000000000000000000000000";
+const DUMMY_HASH: Hash = [0; 32];
+
+/// What [`Registry::restore`] did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Restored {
+    /// Sessions rebuilt.
+    pub sessions: usize,
+    /// Epochs replayed.
+    pub epochs: u64,
+    /// Sessions whose log stopped replaying (the rest of their log is kept, not applied).
+    pub failed: usize,
+    /// Sessions whose rebuilt last fix differs from the stored one (another estimator version).
+    pub diverged: usize,
+    /// How long it took.
+    pub elapsed: Duration,
+}
 
 impl Registry {
+    /// An empty registry over `store`.
+    pub fn new(store: Arc<dyn Store>) -> Self {
+        Self { sessions: RwLock::default(), store, drain: Arc::default() }
+    }
+
     fn read(&self) -> std::sync::RwLockReadGuard<'_, HashMap<String, Arc<SessionEntry>>> {
         self.sessions.read().unwrap_or_else(PoisonError::into_inner)
     }
 
     fn write(&self) -> std::sync::RwLockWriteGuard<'_, HashMap<String, Arc<SessionEntry>>> {
         self.sessions.write().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// The store.
+    pub fn store(&self) -> &Arc<dyn Store> {
+        &self.store
+    }
+
+    /// The shutdown state the batches see.
+    pub fn drain(&self) -> &Arc<Drain> {
+        &self.drain
     }
 
     /// Sessions held.
@@ -250,44 +598,83 @@ impl Registry {
         self.len() == 0
     }
 
-    /// Validate `config`, build the session and register it; returns the entry and its token.
-    pub fn create(
-        &self,
-        config: SessionConfig,
-        limits: &Limits,
-        shutdown: &CancellationToken,
-    ) -> Result<(Arc<SessionEntry>, Token), AppError> {
-        let session = Session::new(config).map_err(|e| AppError::from_session(&e))?;
-        let token = Token::generate().map_err(AppError::internal)?;
-        let created_unix_s = SystemTime::now().duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64());
-        let mut sessions = self.write();
-        if sessions.len() >= limits.max_sessions {
-            return Err(AppError::of(
-                ErrorCode::TooManySessions,
-                format!("the server holds its maximum of {} sessions; delete one first", limits.max_sessions),
-            )
-            .with("limit", limits.max_sessions));
-        }
-        let id = loop {
-            let id = auth::generate_id().map_err(AppError::internal)?;
-            if !sessions.contains_key(&id) {
-                break id;
-            }
-        };
-        let entry = Arc::new(SessionEntry {
-            id: id.clone(),
-            token: token.clone(),
-            created_unix_s,
+    fn entry(&self, record: &SessionRecord, session: Session, sockets: &CancellationToken) -> SessionEntry {
+        SessionEntry {
+            id: record.id.clone(),
+            token_hash: record.token_hash,
+            created_unix_s: record.created_unix_s,
             writer: Arc::default(),
             state: Mutex::new(SessionState {
                 session: Arc::new(session),
                 rejected_batches: 0,
                 history: VecDeque::new(),
+                history_bytes: 0,
                 stream: None,
+                next_seq: 0,
+                log_bytes: 0,
+                remembered: VecDeque::new(),
+                last_active_unix_s: record.last_active_unix_s,
             }),
-            closed: shutdown.child_token(),
-        });
-        sessions.insert(id, Arc::clone(&entry));
+            closed: sockets.child_token(),
+            store: Arc::clone(&self.store),
+            drain: Arc::clone(&self.drain),
+        }
+    }
+
+    /// Validate `config`, build the session, make it durable and register it; returns the entry
+    /// and its token (the only time the token exists: the server keeps its hash). Blocks on the
+    /// store: call from the blocking pool.
+    pub fn create(
+        &self,
+        config: SessionConfig,
+        limits: &Limits,
+        sockets: &CancellationToken,
+    ) -> Result<(Arc<SessionEntry>, Token), AppError> {
+        let config_json = serde_json::to_string(&config).map_err(AppError::internal)?;
+        let session = Session::new(config).map_err(|e| AppError::from_session(&e))?;
+        let token = Token::generate().map_err(AppError::internal)?;
+        let now = unix_now();
+        let too_many = || {
+            AppError::of(
+                ErrorCode::TooManySessions,
+                format!("the server holds its maximum of {} sessions; delete one first", limits.max_sessions),
+            )
+            .with("limit", limits.max_sessions)
+        };
+        // The id is reserved under the map's lock; the commit happens outside it.
+        let id = {
+            let sessions = self.read();
+            if sessions.len() >= limits.max_sessions {
+                return Err(too_many());
+            }
+            loop {
+                let id = auth::generate_id().map_err(AppError::internal)?;
+                if !sessions.contains_key(&id) {
+                    break id;
+                }
+            }
+        };
+        let record = SessionRecord {
+            id: id.clone(),
+            token_hash: store::sha256(token.reveal().as_bytes()),
+            config_json,
+            created_unix_s: now,
+            last_active_unix_s: now,
+        };
+        let entry = Arc::new(self.entry(&record, session, sockets));
+        {
+            let mut sessions = self.write();
+            if sessions.len() >= limits.max_sessions || sessions.contains_key(&id) {
+                return Err(too_many());
+            }
+            sessions.insert(id.clone(), Arc::clone(&entry));
+        }
+        if let Err(e) = self.store.commit(vec![Write::CreateSession(record)]) {
+            self.write().remove(&id);
+            tracing::error!(error = %e, "store commit failed");
+            return Err(AppError::of(ErrorCode::StorageUnavailable, "the store could not keep the session; retry")
+                .with("retry_after_s", 1));
+        }
         Ok((entry, token))
     }
 
@@ -296,22 +683,33 @@ impl Registry {
     /// token is missing or the token is wrong.
     pub fn authorize(&self, id: &str, presented: Option<&str>) -> Result<Arc<SessionEntry>, AppError> {
         let entry = self.read().get(id).cloned();
-        let presented = presented.unwrap_or("");
+        let presented = store::sha256(presented.unwrap_or("").as_bytes());
         match entry {
-            Some(entry) if entry.token.matches(presented) => Ok(entry),
+            Some(entry) if bool::from(entry.token_hash.ct_eq(&presented)) => Ok(entry),
             Some(_) => Err(AppError::session_not_found()),
             None => {
-                let _ = Token::from_secret(DUMMY_TOKEN.to_string()).matches(presented);
+                let _ = DUMMY_HASH.ct_eq(&presented);
                 Err(AppError::session_not_found())
             }
         }
     }
 
-    /// Remove a session (after [`Self::authorize`]) and close its sockets.
-    pub fn remove(&self, id: &str) -> Option<Arc<SessionEntry>> {
-        let entry = self.write().remove(id)?;
+    /// Remove a session (after [`Self::authorize`]), close its sockets, and — once its batch in
+    /// flight, if any, is done — delete it from the store.
+    pub async fn remove(&self, id: &str) -> Result<Option<Arc<SessionEntry>>, AppError> {
+        let Some(entry) = self.write().remove(id) else { return Ok(None) };
         entry.closed.cancel();
-        Some(entry)
+        let turn = entry.writer.clone().lock_owned().await;
+        let store = Arc::clone(&self.store);
+        let id = id.to_string();
+        let deleted = tokio::task::spawn_blocking(move || {
+            let _turn = turn;
+            store.commit(vec![Write::DeleteSession { id }])
+        })
+        .await
+        .map_err(AppError::internal)?;
+        deleted.map_err(|e| storage_error(&e))?;
+        Ok(Some(entry))
     }
 
     /// Summaries of every session.
@@ -319,5 +717,192 @@ impl Registry {
         // Copy the Arcs out first: summarising takes each session's lock, not under the map's.
         let entries: Vec<Arc<SessionEntry>> = self.read().values().cloned().collect();
         entries.iter().map(|e| e.summary()).collect()
+    }
+
+    /// Every entry (for shutdown and the reaper).
+    pub fn entries(&self) -> Vec<Arc<SessionEntry>> {
+        self.read().values().cloned().collect()
+    }
+
+    /// One pass of the reaper: sessions idle (no batch, no subscriber) for longer than the
+    /// expiry are deleted; sessions with subscribers are recorded as active. Returns the ids
+    /// removed.
+    pub async fn expire(&self, expiry: Duration) -> Vec<String> {
+        if expiry.is_zero() {
+            return Vec::new();
+        }
+        let now = unix_now();
+        let mut touched = Vec::new();
+        let mut expired = Vec::new();
+        for entry in self.entries() {
+            let mut state = entry.lock();
+            if SessionEntry::subscribers(&state) > 0 {
+                state.last_active_unix_s = now;
+                touched.push(Write::Touch { session: entry.id.clone(), last_active_unix_s: now });
+            } else if now - state.last_active_unix_s > expiry.as_secs_f64() && entry.writer.try_lock().is_ok() {
+                expired.push(entry.id.clone());
+            }
+        }
+        if !touched.is_empty() {
+            let store = Arc::clone(&self.store);
+            let _ = tokio::task::spawn_blocking(move || store.commit(touched)).await;
+        }
+        let mut removed = Vec::new();
+        for id in expired {
+            if let Ok(Some(_)) = self.remove(&id).await {
+                tracing::info!(session = %id, "session expired");
+                removed.push(id);
+            }
+        }
+        removed
+    }
+
+    /// Rebuild every session the store keeps: each session's log replayed through
+    /// [`Session::apply`] (deterministic: the result is the session that stopped, bit for bit),
+    /// its history from the stored fixes. Sessions replay in parallel on every core. Blocks.
+    pub fn restore(&self, limits: &Limits, sockets: &CancellationToken) -> Result<Restored, store::StoreError> {
+        let started = Instant::now();
+        let stored = self.store.load()?;
+        let threads = std::thread::available_parallelism().map_or(1, std::num::NonZero::get).min(stored.len().max(1));
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let results: Mutex<Vec<(SessionEntry, u64, bool, bool)>> = Mutex::default();
+        std::thread::scope(|scope| {
+            for _ in 0..threads {
+                scope.spawn(|| {
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(s) = stored.get(i) else { break };
+                        if let Some(rebuilt) = self.rebuild(s, limits, sockets) {
+                            results.lock().unwrap_or_else(PoisonError::into_inner).push(rebuilt);
+                        }
+                    }
+                });
+            }
+        });
+        let mut restored = Restored::default();
+        let mut sessions = self.write();
+        for (entry, epochs, failed, diverged) in results.into_inner().unwrap_or_else(PoisonError::into_inner) {
+            restored.sessions += 1;
+            restored.epochs += epochs;
+            restored.failed += usize::from(failed);
+            restored.diverged += usize::from(diverged);
+            sessions.insert(entry.id.clone(), Arc::new(entry));
+        }
+        restored.elapsed = started.elapsed();
+        Ok(restored)
+    }
+
+    /// One stored session rebuilt: (entry, epochs replayed, whether the replay stopped early,
+    /// whether its last fix differs from the stored one); `None` when its session object no
+    /// longer builds (logged; kept in the store).
+    fn rebuild(
+        &self,
+        stored: &StoredSession,
+        limits: &Limits,
+        sockets: &CancellationToken,
+    ) -> Option<(SessionEntry, u64, bool, bool)> {
+        let id = &stored.record.id;
+        let config = match wire::decode::<SessionConfig>(&stored.record.config_json) {
+            Ok(config) => config,
+            Err(e) => {
+                tracing::error!(session = %id, error = %e, "stored session object no longer decodes; session not loaded");
+                return None;
+            }
+        };
+        let mut session = match Session::new(config.clone()) {
+            Ok(s) => s,
+            Err(e) => {
+                tracing::error!(session = %id, error = %e, "stored session object is refused now; session not loaded");
+                return None;
+            }
+        };
+        let mut remembered = VecDeque::new();
+        let mut log_bytes = 0;
+        let mut epochs_replayed = 0;
+        let mut failed = false;
+        let mut next_seq = 0;
+        for entry in &stored.log {
+            next_seq = entry.seq() + 1;
+            if failed {
+                continue;
+            }
+            match entry {
+                LogEntry::Reset { t_floor, epochs, batches, last_fix_json, .. } => {
+                    let last_fix = last_fix_json.as_deref().and_then(|j| wire::decode::<wire::Fix>(j).ok());
+                    let counters = crate::session::Counters { epochs: *epochs, batches: *batches };
+                    let state = ResetState { t_floor: *t_floor, counters, last_fix };
+                    match Session::after_reset(config.clone(), state) {
+                        Ok(s) => session = s,
+                        Err(e) => {
+                            tracing::error!(session = %id, error = %e, "reset does not replay");
+                            failed = true;
+                        }
+                    }
+                    log_bytes = 0;
+                    remembered.clear();
+                }
+                LogEntry::Batch { epochs_json, idempotency, .. } => {
+                    let applied = wire::decode::<Vec<wire::Epoch>>(epochs_json)
+                        .map_err(|e| e.to_string())
+                        .and_then(|epochs| session.apply(&epochs).map_err(|e| e.to_string()));
+                    match applied {
+                        Ok((next, fixes)) => {
+                            session = next;
+                            epochs_replayed += fixes.len() as u64;
+                            log_bytes += epochs_json.len();
+                            if let Some(Idempotency { key, request_hash }) = idempotency {
+                                if remembered.len() == IDEMPOTENCY_KEYS_PER_SESSION {
+                                    remembered.pop_front();
+                                }
+                                remembered.push_back(Remembered {
+                                    key: key.clone(),
+                                    hash: *request_hash,
+                                    first_t: fixes.first().map(|f| f.t),
+                                    count: fixes.len(),
+                                });
+                            }
+                        }
+                        Err(e) => {
+                            tracing::error!(session = %id, seq = entry.seq(), error = %e,
+                                "a logged batch no longer applies; the session is restored up to the batch before");
+                            failed = true;
+                        }
+                    }
+                }
+            }
+        }
+        let mut state = SessionState {
+            session: Arc::new(session),
+            rejected_batches: 0,
+            history: VecDeque::new(),
+            history_bytes: 0,
+            stream: None,
+            next_seq,
+            log_bytes,
+            remembered,
+            last_active_unix_s: stored.record.last_active_unix_s,
+        };
+        let fixes: Vec<StreamedFix> = stored.fixes.iter().map(|f| StreamedFix::from_json(f.t, &f.json, None)).collect();
+        state.push_history(&fixes, limits);
+        let diverged = match (state.session.last_fix(), stored.fixes.last()) {
+            (Some(fix), Some(kept)) if fix.t == kept.t => {
+                serde_json::to_string(fix).map_or(true, |json| json != kept.json)
+            }
+            _ => false,
+        };
+        if diverged {
+            tracing::warn!(session = %id, "the rebuilt session's last fix differs from the stored one (another estimator version?)");
+        }
+        let entry = SessionEntry {
+            id: id.clone(),
+            token_hash: stored.record.token_hash,
+            created_unix_s: stored.record.created_unix_s,
+            writer: Arc::default(),
+            state: Mutex::new(state),
+            closed: sockets.child_token(),
+            store: Arc::clone(&self.store),
+            drain: Arc::clone(&self.drain),
+        };
+        Some((entry, epochs_replayed, failed, diverged))
     }
 }

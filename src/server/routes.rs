@@ -11,8 +11,8 @@ use std::time::Instant;
 use axum::Router;
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::QueryRejection;
-use axum::extract::{DefaultBodyLimit, Path, Query, Request, State};
-use axum::http::{HeaderValue, StatusCode, header};
+use axum::extract::{DefaultBodyLimit, FromRequestParts, Path, Query, Request, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header, request::Parts};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{MethodRouter, delete, get, post};
@@ -21,12 +21,14 @@ use tracing::Instrument;
 
 use super::AppState;
 use super::auth;
-use super::body::{self, BodyLimit};
+use super::body::{self, BodyLimit, BodyTimeout};
+use super::conn::PeerAddr;
 use super::error::{AppError, RejectionCode};
-use super::limits::Limits;
+use super::limits::{Limits, MAX_IDEMPOTENCY_KEY_BYTES};
+use super::registry::BatchRequest;
 use super::stream;
 use crate::wire::service::{FixesQuery, Health, SessionCreated, SessionList};
-use crate::wire::{CheckQuery, Epoch, SessionConfig};
+use crate::wire::{CheckQuery, Epoch, ErrorCode, SessionConfig};
 
 /// Every route the service serves, as (method, path) in axum's `{param}` syntax — the same
 /// syntax as OpenAPI's.
@@ -36,6 +38,7 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("GET", "/v1/sessions/{id}"),
     ("DELETE", "/v1/sessions/{id}"),
     ("POST", "/v1/sessions/{id}/measurements"),
+    ("POST", "/v1/sessions/{id}/reset"),
     ("GET", "/v1/sessions/{id}/fixes"),
     ("GET", "/v1/sessions/{id}/stream"),
     ("POST", "/v1/uniqueness"),
@@ -51,6 +54,7 @@ fn handler(method: &str, path: &str) -> Option<MethodRouter<AppState>> {
         ("GET", "/v1/sessions/{id}") => get(get_session),
         ("DELETE", "/v1/sessions/{id}") => delete(delete_session),
         ("POST", "/v1/sessions/{id}/measurements") => post(post_measurements),
+        ("POST", "/v1/sessions/{id}/reset") => post(reset_session),
         ("GET", "/v1/sessions/{id}/fixes") => get(get_fixes),
         ("GET", "/v1/sessions/{id}/stream") => get(stream::stream),
         ("POST", "/v1/uniqueness") => post(uniqueness),
@@ -84,10 +88,21 @@ pub fn router(state: AppState) -> Router {
 async fn observe(State(state): State<AppState>, mut request: Request, next: Next) -> Response {
     let span = tracing::info_span!("request", method = %request.method(), path = %request.uri().path());
     request.extensions_mut().insert(BodyLimit(state.limits().max_body_bytes));
+    request.extensions_mut().insert(BodyTimeout(state.limits().body_read_timeout));
     let started = Instant::now();
-    let response = match AssertUnwindSafe(next.run(request)).catch_unwind().instrument(span.clone()).await {
-        Ok(response) => response,
-        Err(_) => AppError::internal("a handler panicked").into_response(),
+    // The accept loop bounds a connection's first request line; this bounds every later one
+    // (hyper itself answers an empty 414 only past 64 KiB).
+    let uri_bytes = request.uri().path_and_query().map_or(0, |p| p.as_str().len());
+    let response = if uri_bytes > state.limits().max_uri_bytes {
+        AppError::of(ErrorCode::UriTooLong, format!("the URI exceeds {} bytes", state.limits().max_uri_bytes))
+            .at("uri")
+            .with("limit", state.limits().max_uri_bytes)
+            .into_response()
+    } else {
+        match AssertUnwindSafe(next.run(request)).catch_unwind().instrument(span.clone()).await {
+            Ok(response) => response,
+            Err(_) => AppError::internal("a handler panicked").into_response(),
+        }
     };
     if let Some(RejectionCode(code)) = response.extensions().get::<RejectionCode>() {
         state.metrics().rejected(*code);
@@ -145,17 +160,95 @@ pub(crate) fn check_batch(epochs: &[Epoch], limits: &Limits) -> Result<(), AppEr
     Ok(())
 }
 
+/// The `{id}` of a session route: a percent-decoding failure (`/v1/sessions/%ff`) is a JSON
+/// `400 invalid_path` at `id`, not axum's plain-text one.
+pub struct SessionId(pub String);
+
+impl<S: Send + Sync> FromRequestParts<S> for SessionId {
+    type Rejection = AppError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, AppError> {
+        match Path::<String>::from_request_parts(parts, state).await {
+            Ok(Path(id)) => Ok(Self(id)),
+            Err(rejection) => Err(AppError::of(ErrorCode::InvalidPath, rejection.body_text()).at("id")),
+        }
+    }
+}
+
+/// The `Idempotency-Key` header, checked: 1 to 255 visible ASCII characters.
+fn idempotency_header(headers: &HeaderMap) -> Result<Option<String>, AppError> {
+    let Some(value) = headers.get("idempotency-key") else { return Ok(None) };
+    let key = value.to_str().ok().map(str::trim).unwrap_or("");
+    check_idempotency_key(key, "Idempotency-Key")?;
+    Ok(Some(key.to_string()))
+}
+
+/// An idempotency key, from the header or a batch's `idempotency_key` field.
+pub(crate) fn check_idempotency_key(key: &str, path: &str) -> Result<(), AppError> {
+    let visible = key.bytes().all(|b| b.is_ascii_graphic());
+    if key.is_empty() || key.len() > MAX_IDEMPOTENCY_KEY_BYTES || !visible {
+        return Err(AppError::of(
+            ErrorCode::InvalidField,
+            format!("an idempotency key is 1 to {MAX_IDEMPOTENCY_KEY_BYTES} visible ASCII characters"),
+        )
+        .at(path));
+    }
+    Ok(())
+}
+
+/// The batch's key: the header, or the body's `idempotency_key` (the two must agree).
+fn batch_key(header: Option<String>, field: Option<String>) -> Result<Option<String>, AppError> {
+    if let Some(field) = &field {
+        check_idempotency_key(field, "idempotency_key")?;
+    }
+    match (header, field) {
+        (Some(h), Some(f)) if h != f => Err(AppError::of(
+            ErrorCode::InvalidField,
+            "the Idempotency-Key header and the body's idempotency_key differ",
+        )
+        .at("idempotency_key")),
+        (h, f) => Ok(h.or(f)),
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Handlers
 
 async fn create_session(State(state): State<AppState>, request: Request) -> Result<Response, AppError> {
+    if state.registry().drain().is_draining() {
+        return Err(AppError::of(ErrorCode::ShuttingDown, "the server is shutting down").with("retry_after_s", 5));
+    }
+    if !state.may_create(auth::bearer(request.headers())) {
+        return Err(AppError::of(
+            ErrorCode::Unauthorized,
+            "creating a session needs the creation token (Authorization: Bearer <token>)",
+        ));
+    }
+    if !state.create_token_required() {
+        if let Some(PeerAddr(peer)) = request.extensions().get::<PeerAddr>().copied() {
+            if let Err(seconds) = state.create_rate().take(peer.ip()) {
+                return Err(AppError::of(
+                    ErrorCode::RateLimited,
+                    "too many sessions created from this address; retry after Retry-After seconds",
+                )
+                .with("retry_after_s", seconds));
+            }
+        }
+    }
     let (_, bytes) = body::read(request, false).await?;
     let config: SessionConfig = body::decode(bytes).await?;
-    let (entry, token) = state.registry().create(config, state.limits(), state.shutdown())?;
+    let creating = state.clone();
+    let (entry, token) =
+        tokio::task::spawn_blocking(move || creating.registry().create(config, creating.limits(), creating.sockets()))
+            .await
+            .map_err(AppError::internal)??;
     state.metrics().session_created();
     tracing::info!(session = entry.id(), "session created");
-    let created =
-        SessionCreated { id: entry.id().to_string(), token: token.reveal().to_string(), config: entry.info().config };
+    let created = SessionCreated {
+        id: entry.id().to_string(),
+        token: token.reveal().to_string(),
+        config: entry.info(state.limits()).config,
+    };
     let mut response = json_value(StatusCode::CREATED, &created)?;
     if let Ok(location) = HeaderValue::from_str(&format!("/v1/sessions/{}", entry.id())) {
         response.headers_mut().insert(header::LOCATION, location);
@@ -172,20 +265,20 @@ async fn list_sessions(State(state): State<AppState>, request: Request) -> Resul
 
 async fn get_session(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    SessionId(id): SessionId,
     request: Request,
 ) -> Result<Response, AppError> {
     let entry = state.registry().authorize(&id, auth::bearer(request.headers()))?;
-    json_value(StatusCode::OK, &entry.info())
+    json_value(StatusCode::OK, &entry.info(state.limits()))
 }
 
 async fn delete_session(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    SessionId(id): SessionId,
     request: Request,
 ) -> Result<Response, AppError> {
     state.registry().authorize(&id, auth::bearer(request.headers()))?;
-    if state.registry().remove(&id).is_some() {
+    if state.registry().remove(&id).await?.is_some() {
         state.metrics().session_deleted();
         tracing::info!(session = %id, "session deleted");
     }
@@ -194,22 +287,43 @@ async fn delete_session(
 
 async fn post_measurements(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    SessionId(id): SessionId,
     request: Request,
 ) -> Result<Response, AppError> {
     let entry = state.registry().authorize(&id, auth::bearer(request.headers()))?;
+    if state.registry().drain().is_draining() {
+        return Err(super::registry::shutting_down());
+    }
     let limits = state.limits();
+    let header_key = idempotency_header(request.headers())?;
     let (format, bytes) = body::read(request, true).await?;
     let mut batch = body::decode_batch(format, bytes, limits.max_epochs_per_batch).await?;
     check_batch(&batch.epochs, limits).map_err(|e| batch.locate(e))?;
+    let idempotency_key = batch_key(header_key, batch.idempotency_key.take())?;
     let epochs = std::mem::take(&mut batch.epochs);
-    let fixes = entry.apply(epochs, None, limits, state.metrics()).await.map_err(|e| batch.locate(e))?;
-    Ok(json(StatusCode::OK, json_list("{\"fixes\":[", fixes.iter().map(|f| &f.fix), "]}")))
+    let request = BatchRequest { epochs, idempotency_key, origin: None };
+    let applied = entry.apply_batch(request, limits, state.metrics()).await.map_err(|e| batch.locate(e))?;
+    let mut response = json(StatusCode::OK, json_list("{\"fixes\":[", applied.fixes.iter().map(|f| &f.fix), "]}"));
+    if applied.replayed {
+        response.headers_mut().insert("idempotent-replayed", HeaderValue::from_static("true"));
+    }
+    Ok(response)
+}
+
+async fn reset_session(
+    State(state): State<AppState>,
+    SessionId(id): SessionId,
+    request: Request,
+) -> Result<Response, AppError> {
+    let entry = state.registry().authorize(&id, auth::bearer(request.headers()))?;
+    let info = entry.reset(state.limits()).await?;
+    tracing::info!(session = %id, "session reset");
+    json_value(StatusCode::OK, &info)
 }
 
 async fn get_fixes(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    SessionId(id): SessionId,
     query: Result<Query<FixesQuery>, QueryRejection>,
     request: Request,
 ) -> Result<Response, AppError> {
@@ -249,8 +363,12 @@ async fn healthz(State(state): State<AppState>) -> Result<Response, AppError> {
     json_value(StatusCode::OK, &Health { status: "ok".into(), sessions: state.registry().len() })
 }
 
-async fn metrics(State(state): State<AppState>) -> Response {
-    let text = state.metrics().render(state.registry().len());
+async fn metrics(State(state): State<AppState>, headers: HeaderMap) -> Response {
+    if state.limits().metrics_admin_only && !state.is_admin(auth::bearer(&headers)) {
+        return AppError::of(ErrorCode::Unauthorized, "the metrics need the admin token on this server")
+            .into_response();
+    }
+    let text = state.metrics().render_with(state.registry().len(), state.connections().len());
     let mut response = text.into_response();
     response
         .headers_mut()

@@ -12,10 +12,11 @@
 
 use std::sync::Arc;
 
+use axum::Extension;
 use axum::extract::ws::{
     CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade, rejection::WebSocketUpgradeRejection,
 };
-use axum::extract::{Path, RawQuery, State};
+use axum::extract::{RawQuery, State};
 use axum::http::HeaderMap;
 use axum::response::Response;
 use tokio::sync::broadcast::{self, error::RecvError, error::TryRecvError};
@@ -23,9 +24,10 @@ use tokio::sync::broadcast::{self, error::RecvError, error::TryRecvError};
 use super::AppState;
 use super::auth;
 use super::body;
+use super::conn::Slot;
 use super::error::AppError;
-use super::registry::{SessionEntry, StreamedFix};
-use super::routes::{check_batch, json_list};
+use super::registry::{BatchRequest, SessionEntry, StreamedFix};
+use super::routes::{SessionId, check_batch, check_idempotency_key, json_list};
 use crate::wire::Batch;
 use crate::wire::service::ServerMessage;
 
@@ -43,9 +45,10 @@ const CLOSE_HANDSHAKE_TIMEOUT: std::time::Duration = std::time::Duration::from_s
 /// subscribe (before the `101`, so nothing committed after the handshake is missed), upgrade.
 pub async fn stream(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    SessionId(id): SessionId,
     RawQuery(query): RawQuery,
     headers: HeaderMap,
+    slot: Option<Extension<Arc<Slot>>>,
     upgrade: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Result<Response, AppError> {
     let token = auth::websocket_token(&headers, query.as_deref());
@@ -64,6 +67,11 @@ pub async fn stream(
         .on_failed_upgrade(|error| tracing::debug!(%error, "websocket upgrade failed"));
     Ok(upgrade.on_upgrade(move |socket| async move {
         let _tracked = tracked;
+        // The connection's place under the cap stays taken while the socket lives.
+        let _slot = slot.map(|Extension(slot)| {
+            slot.upgraded();
+            slot
+        });
         let subscriber = Subscriber { state, entry, connection, last_sent_t: last_t, receiver };
         subscriber.run(socket, last_t).await;
     }))
@@ -113,7 +121,10 @@ impl Subscriber {
         tokio::select! {
             // Closing first: a busy stream must not delay shutdown.
             biased;
-            () = self.entry.closed().cancelled() => Err(Stop::Closing),
+            () = self.entry.closed().cancelled() => {
+                self.flush(socket).await;
+                Err(Stop::Closing)
+            }
             incoming = socket.recv() => match incoming {
                 None => Err(Stop::Gone),
                 Some(Err(error)) => {
@@ -140,6 +151,37 @@ impl Subscriber {
         }
     }
 
+    /// Before a Close: send every fix committed so far that this socket has not had (at most a
+    /// ring's worth; each send bounded by the send timeout). Shutdown closes the sockets only
+    /// once no batch can commit any more, so a subscriber gets every fix any client was told of.
+    async fn flush(&mut self, socket: &mut WebSocket) {
+        let timeout = self.state.limits().ws_send_timeout;
+        for _ in 0..=self.state.limits().stream_capacity {
+            let sent = match self.receiver.try_recv() {
+                Ok(fix) if fix.origin == Some(self.connection) => continue,
+                Ok(fix) => {
+                    let t = fix.t;
+                    let sent = tokio::time::timeout(timeout, socket.send(Message::Text(fix.message))).await;
+                    if matches!(sent, Ok(Ok(()))) {
+                        self.last_sent_t = Some(t);
+                        self.state.metrics().fix_streamed(1);
+                    }
+                    sent
+                }
+                Err(TryRecvError::Lagged(missed)) => {
+                    self.state.metrics().ws_lagged(missed);
+                    let message = ServerMessage::Lagged { missed, resync_from_t: self.last_sent_t };
+                    let Ok(text) = serde_json::to_string(&message) else { return };
+                    tokio::time::timeout(timeout, socket.send(Message::Text(text.into()))).await
+                }
+                Err(TryRecvError::Empty | TryRecvError::Closed) => return,
+            };
+            if !matches!(sent, Ok(Ok(()))) {
+                return;
+            }
+        }
+    }
+
     async fn forward(&mut self, socket: &mut WebSocket, fix: StreamedFix) -> Result<(), Stop> {
         if fix.origin == Some(self.connection) {
             // Already delivered in this socket's `fixes` reply.
@@ -163,13 +205,25 @@ impl Subscriber {
     async fn client_batch(&mut self, socket: &mut WebSocket, text: Utf8Bytes) -> Result<(), Stop> {
         let state = self.state.clone();
         let decoded = body::decode::<Batch>(text.into()).await;
-        let batch = match decoded.and_then(|b| check_batch(&b.epochs, state.limits()).map(|()| b)) {
+        let checked = decoded.and_then(|b| {
+            check_batch(&b.epochs, state.limits())?;
+            if let Some(key) = &b.idempotency_key {
+                check_idempotency_key(key, "idempotency_key")?;
+            }
+            Ok(b)
+        });
+        let batch = match checked {
             Ok(batch) => batch,
             Err(error) => return self.send_error(socket, error).await,
         };
-        let applied = self.entry.apply(batch.epochs, Some(self.connection), state.limits(), state.metrics()).await;
+        let request = BatchRequest {
+            epochs: batch.epochs,
+            idempotency_key: batch.idempotency_key,
+            origin: Some(self.connection),
+        };
+        let applied = self.entry.apply_batch(request, state.limits(), state.metrics()).await;
         let fixes = match applied {
-            Ok(fixes) => fixes,
+            Ok(applied) => applied.fixes,
             Err(error) => return self.send_error(socket, error).await,
         };
         // Keep the stream in commit order: forward what others committed before this batch,

@@ -63,4 +63,8 @@ pub struct Epoch {
 pub struct Batch {
     /// Epochs in time order.
     pub epochs: Vec<Epoch>,
+    /// Makes a retried batch return the original reply instead of applying twice (the
+    /// WebSocket's way; over HTTP the `Idempotency-Key` header, or this field).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub idempotency_key: Option<String>,
 }

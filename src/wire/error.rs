@@ -53,11 +53,29 @@ pub enum ErrorCode {
     Internal,
     /// The server holds its maximum of sessions.
     TooManySessions,
+    /// A path segment that is no valid id (not UTF-8 once percent-decoded).
+    InvalidPath,
+    /// The request line (the URI) is longer than the server reads.
+    UriTooLong,
+    /// The body did not arrive in time.
+    RequestTimeout,
+    /// Too many session creations from one client address; retry after `Retry-After`.
+    RateLimited,
+    /// An `Idempotency-Key` already used for a different batch, or whose reply is no longer held.
+    IdempotencyConflict,
+    /// The session's log is full (`POST .../reset` starts a new one).
+    QuotaExceeded,
+    /// The server is shutting down: the batch was not applied.
+    ShuttingDown,
+    /// The store could not make the batch durable: it was not applied.
+    StorageUnavailable,
+    /// Every connection the server may hold is busy.
+    TooManyConnections,
 }
 
 impl ErrorCode {
     /// Every code, in the order the contract lists them.
-    pub const ALL: [Self; 21] = [
+    pub const ALL: [Self; 30] = [
         Self::InvalidJson,
         Self::InvalidField,
         Self::InvalidQuery,
@@ -79,6 +97,15 @@ impl ErrorCode {
         Self::NumericalFailure,
         Self::Internal,
         Self::TooManySessions,
+        Self::InvalidPath,
+        Self::UriTooLong,
+        Self::RequestTimeout,
+        Self::RateLimited,
+        Self::IdempotencyConflict,
+        Self::QuotaExceeded,
+        Self::ShuttingDown,
+        Self::StorageUnavailable,
+        Self::TooManyConnections,
     ];
 
     /// The code as the contract spells it (`"invalid_json"`, ...), the same as its serde name.
@@ -105,6 +132,15 @@ impl ErrorCode {
             Self::NumericalFailure => "numerical_failure",
             Self::Internal => "internal",
             Self::TooManySessions => "too_many_sessions",
+            Self::InvalidPath => "invalid_path",
+            Self::UriTooLong => "uri_too_long",
+            Self::RequestTimeout => "request_timeout",
+            Self::RateLimited => "rate_limited",
+            Self::IdempotencyConflict => "idempotency_conflict",
+            Self::QuotaExceeded => "quota_exceeded",
+            Self::ShuttingDown => "shutting_down",
+            Self::StorageUnavailable => "storage_unavailable",
+            Self::TooManyConnections => "too_many_connections",
         }
     }
 }

@@ -55,6 +55,12 @@ pub struct SessionInfo {
     pub subscribers: usize,
     /// Creation time (Unix seconds).
     pub created_unix_s: f64,
+    /// Last activity (Unix seconds): the last batch or reset, or a subscriber seen.
+    pub last_active_unix_s: f64,
+    /// When the session will be deleted if it stays idle (Unix seconds); `null`: never.
+    pub expires_unix_s: Option<f64>,
+    /// Bytes of epochs in the session's log (what a restart replays; `--max-session-log-bytes`).
+    pub log_bytes: usize,
 }
 
 /// One line of `GET /v1/sessions`.

@@ -44,8 +44,12 @@ struct Server {
 
 impl Server {
     async fn start(limits: Limits) -> Self {
-        let config =
-            Config { addr: "127.0.0.1:0".into(), limits, admin_token: Some(Token::from_secret(ADMIN.to_string())) };
+        let config = Config {
+            addr: "127.0.0.1:0".into(),
+            limits,
+            admin_token: Some(Token::from_secret(ADMIN.to_string())),
+            ..Config::default()
+        };
         let running = within("spawn", server::spawn(config)).await.expect("server starts");
         let base = format!("http://{}", running.local_addr());
         Self { running, base, http: reqwest::Client::new() }
@@ -97,7 +101,7 @@ impl Server {
 
     /// Post epochs; the fixes on success.
     async fn post_epochs(&self, id: &str, token: &str, epochs: &[Epoch]) -> Vec<Fix> {
-        let body = serde_json::to_string(&wire::Batch { epochs: epochs.to_vec() }).unwrap();
+        let body = serde_json::to_string(&wire::Batch { epochs: epochs.to_vec(), idempotency_key: None }).unwrap();
         let (status, reply) = self.post_json(&format!("/v1/sessions/{id}/measurements"), Some(token), &body).await;
         assert_eq!(status, StatusCode::OK, "{reply}");
         serde_json::from_value::<Vec<Fix>>(reply["fixes"].clone()).unwrap()
@@ -275,7 +279,7 @@ async fn websocket_subscribers_see_every_fix_and_can_post_batches() {
     }
     let mut own_replies = Vec::new();
     for chunk in ws_part.chunks(15) {
-        let message = serde_json::to_string(&wire::Batch { epochs: chunk.to_vec() }).unwrap();
+        let message = serde_json::to_string(&wire::Batch { epochs: chunk.to_vec(), idempotency_key: None }).unwrap();
         within("ws send", by_header.send(Message::text(message))).await.unwrap();
         // First the fixes others committed before, then this batch's reply.
         loop {
@@ -303,7 +307,7 @@ async fn websocket_subscribers_see_every_fix_and_can_post_batches() {
     assert!(error < 0.01, "final error {error} m");
 
     // A refused batch on the socket: an error message, and the session is unchanged.
-    let stale = serde_json::to_string(&wire::Batch { epochs: vec![epochs[0].clone()] }).unwrap();
+    let stale = serde_json::to_string(&wire::Batch { epochs: vec![epochs[0].clone()], idempotency_key: None }).unwrap();
     within("ws send", by_header.send(Message::text(stale))).await.unwrap();
     let reply = next_json(&mut by_header).await;
     assert_eq!(reply["type"], "error");
@@ -430,7 +434,7 @@ async fn every_bad_input_class_gets_its_status_code_and_path_and_changes_nothing
             batch(vec![with(&|e| e["satellites"][2].as_object_mut().unwrap().clear())]),
             400,
             "invalid_field",
-            Some("epochs[0].satellites[2]"),
+            Some("epochs[0].satellites[2].id"),
         ),
         (
             "unknown field",
@@ -624,7 +628,7 @@ async fn tokens_are_required_and_never_reveal_whether_a_session_exists() {
     let unknown = "00000000deadbeef";
 
     let (epochs, _) = gps_static();
-    let body = serde_json::to_string(&wire::Batch { epochs: epochs[..2].to_vec() }).unwrap();
+    let body = serde_json::to_string(&wire::Batch { epochs: epochs[..2].to_vec(), idempotency_key: None }).unwrap();
     let mut replies = Vec::new();
     for (sid, presented) in [
         (id.as_str(), None),
@@ -887,7 +891,8 @@ async fn sessions_run_in_parallel_and_posts_to_one_session_serialise() {
             let (id, token) = server.create(&static_session()).await;
             let mut bodies = Vec::new();
             for chunk in epochs.chunks(10) {
-                let body = serde_json::to_string(&wire::Batch { epochs: chunk.to_vec() }).unwrap();
+                let body =
+                    serde_json::to_string(&wire::Batch { epochs: chunk.to_vec(), idempotency_key: None }).unwrap();
                 let request = server
                     .http
                     .post(server.url(&format!("/v1/sessions/{id}/measurements")))
@@ -917,7 +922,7 @@ async fn sessions_run_in_parallel_and_posts_to_one_session_serialise() {
     for epoch in epochs[..8].iter().cloned() {
         let (server, id, token) = (server.clone(), id.clone(), token.clone());
         tasks.push(tokio::spawn(async move {
-            let body = serde_json::to_string(&wire::Batch { epochs: vec![epoch] }).unwrap();
+            let body = serde_json::to_string(&wire::Batch { epochs: vec![epoch], idempotency_key: None }).unwrap();
             server.post_json(&format!("/v1/sessions/{id}/measurements"), Some(&token), &body).await
         }));
     }
@@ -1240,6 +1245,17 @@ mod spec {
             ("stream-capacity", l.stream_capacity),
             ("max-sessions", l.max_sessions),
             ("max-fixes-per-page", l.max_fixes_per_page),
+            ("max-connections", l.max_connections),
+            ("max-uri-bytes", l.max_uri_bytes),
+            ("history-max-bytes", l.history_max_bytes),
+            ("max-session-log-bytes", l.max_session_log_bytes),
+            ("header-read-timeout-s", l.header_read_timeout.as_secs() as usize),
+            ("body-read-timeout-s", l.body_read_timeout.as_secs() as usize),
+            ("idle-timeout-s", l.idle_timeout.as_secs() as usize),
+            ("write-timeout-s", l.write_timeout.as_secs() as usize),
+            ("session-idle-expiry-s", l.session_idle_expiry.as_secs() as usize),
+            ("create-burst", l.create_burst as usize),
+            ("create-per-minute", l.create_per_minute as usize),
         ] {
             assert!(
                 description.contains(&format!("`--{flag}` [{value}]")),
@@ -1360,7 +1376,8 @@ mod spec {
         let hello = next_json(&mut ws).await;
         v.check("ServerMessage", &hello, true);
 
-        let batch = serde_json::to_string(&wire::Batch { epochs: epochs[..3].to_vec() }).unwrap();
+        let batch =
+            serde_json::to_string(&wire::Batch { epochs: epochs[..3].to_vec(), idempotency_key: None }).unwrap();
         let (status, fixes) = server.post_json(&format!("/v1/sessions/{id}/measurements"), Some(&token), &batch).await;
         assert_eq!(status, StatusCode::OK);
         v.check("FixesReply", &fixes, true);
@@ -1370,7 +1387,7 @@ mod spec {
             assert_eq!(message["type"], "fix");
             v.check("ServerMessage", &message, true);
         }
-        let own = serde_json::to_string(&wire::Batch { epochs: epochs[3..5].to_vec() }).unwrap();
+        let own = serde_json::to_string(&wire::Batch { epochs: epochs[3..5].to_vec(), idempotency_key: None }).unwrap();
         within("send", ws.send(Message::text(own))).await.unwrap();
         let reply = next_json(&mut ws).await;
         assert_eq!(reply["type"], "fixes");
@@ -1426,6 +1443,11 @@ mod spec {
         let (status, fixes) = server.post_json(&format!("/v1/sessions/{pid}/measurements"), Some(&ptoken), &body).await;
         assert_eq!(status, StatusCode::OK, "{fixes}");
         v.check("FixesReply", &fixes, true);
+
+        let (status, info) = server.post_json(&format!("/v1/sessions/{id}/reset"), Some(&token), "").await;
+        assert_eq!(status, StatusCode::OK, "{info}");
+        v.check("SessionInfo", &info, true);
+        note("POST", "/v1/sessions/{id}/reset");
 
         let request = server.http.delete(server.url(&format!("/v1/sessions/{id}"))).bearer_auth(&token);
         assert_eq!(server.send(request).await.0, StatusCode::NO_CONTENT);
