@@ -3,8 +3,10 @@
 //! test, and the command line.
 
 mod cli;
+mod durability;
 mod earth_frame;
 mod golden;
+mod hostile;
 mod observer;
 mod paper_form;
 mod paper_models;

@@ -1,0 +1,556 @@
+//! Sessions that survive: the real binary on 127.0.0.1 with its own temporary data directory,
+//! `kill -9`ed while batches stream in and restarted (every acknowledged batch, token and fix
+//! is back, and the next fixes are bit for bit those of a session that never stopped); SIGTERM
+//! with batches queued (every one answered, every committed fix streamed before the close);
+//! retries under an `Idempotency-Key`; and the same restart in-process on one shared store,
+//! resets included.
+//!
+//! Every wait is bounded; every server is killed at the end whatever happens.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use futures_util::StreamExt;
+use reqwest::StatusCode;
+use riccati_pnt::server::{self, Config, Limits};
+use riccati_pnt::session::Session;
+use riccati_pnt::sim::{ScenarioConfig, generate_3d};
+use riccati_pnt::store::{MemoryStore, Store};
+use riccati_pnt::wire::{self, Epoch, SessionConfig};
+use serde_json::{Value, json};
+use tokio_tungstenite::tungstenite::Message;
+use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
+
+const STEP: Duration = Duration::from_secs(30);
+
+async fn within<F: std::future::Future>(what: &str, future: F) -> F::Output {
+    match tokio::time::timeout(STEP, future).await {
+        Ok(v) => v,
+        Err(_) => panic!("timed out: {what}"),
+    }
+}
+
+/// A fresh directory under the system's temporary one, removed on drop.
+pub struct TempDir(pub PathBuf);
+
+impl TempDir {
+    pub fn new(name: &str) -> Self {
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
+        let dir = std::env::temp_dir().join(format!("riccati-pnt-{name}-{}-{nanos}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        Self(dir)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// `riccati-pnt serve` as a child process.
+struct Process {
+    child: Child,
+    base: String,
+    addr: String,
+}
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn strip_ansi(line: &str) -> String {
+    let mut out = String::with_capacity(line.len());
+    let mut chars = line.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            for d in chars.by_ref() {
+                if d.is_ascii_alphabetic() {
+                    break;
+                }
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+impl Process {
+    /// Start on a free port with `dir` as the data directory; waits for "listening".
+    fn start(dir: &Path, extra: &[&str]) -> Self {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_riccati-pnt"))
+            .args(["serve", "--addr", "127.0.0.1:0", "--create-burst", "0"])
+            .arg("--data-dir")
+            .arg(dir)
+            .args(extra)
+            .env("RUST_LOG", "info")
+            .env("NO_COLOR", "1")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("the binary starts");
+        let stderr = child.stderr.take().unwrap();
+        let (found, wait) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut sent = false;
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                let line = strip_ansi(&line);
+                if !sent && line.contains("listening") {
+                    if let Some(at) = line.split("addr=").nth(1) {
+                        let _ = found.send(at.split_whitespace().next().unwrap_or("").to_string());
+                        sent = true;
+                    }
+                }
+            }
+        });
+        let addr = wait.recv_timeout(STEP).expect("the server says where it listens");
+        Self { child, base: format!("http://{addr}"), addr }
+    }
+
+    fn pid(&self) -> i32 {
+        i32::try_from(self.child.id()).unwrap()
+    }
+
+    /// SIGKILL: no shutdown, no flush.
+    fn kill_9(mut self) {
+        self.child.kill().unwrap();
+        self.child.wait().unwrap();
+    }
+
+    /// Wait (bounded) for the process to exit by itself; its exit code.
+    fn wait_exit(&mut self) -> Option<i32> {
+        let deadline = Instant::now() + STEP;
+        while Instant::now() < deadline {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return status.code();
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        None
+    }
+}
+
+/// A static GPS receiver's epochs, noise-free.
+pub fn gps_epochs(duration_s: f64) -> Vec<Epoch> {
+    let cfg = ScenarioConfig { range_sigma_m: 0.5, duration_s, ..ScenarioConfig::default_for("gps-static").unwrap() };
+    generate_3d("gps-static", &cfg)
+        .unwrap()
+        .iter()
+        .map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None))
+        .collect()
+}
+
+/// A session with the Earth-frame outputs (NMEA and the error to the receiver), so every part
+/// of a fix is covered.
+pub fn gnss_session(epochs: &[Epoch]) -> Value {
+    // Any point near the receiver will do as the reference.
+    let first = &epochs[0].satellites[0].position;
+    let r = (first[0] * first[0] + first[1] * first[1] + first[2] * first[2]).sqrt();
+    let surface: Vec<f64> = first.iter().map(|c| c / r * 6.371e6).collect();
+    json!({"model": "clock_bias", "dimension": 3, "frame": "ecef", "diagnostics": {"uniqueness_every": 3},
+           "output": {"reference_position": surface, "nmea": true}})
+}
+
+/// The raw JSON text of each object of the `fixes` array of a reply (or page), in order.
+pub fn raw_fixes(body: &str) -> Vec<String> {
+    let start = body.find("\"fixes\":[").expect("a fixes array") + "\"fixes\":[".len();
+    let bytes = body.as_bytes();
+    let (mut depth, mut in_string, mut escaped, mut from) = (0usize, false, false, 0usize);
+    let mut out = Vec::new();
+    for (i, &b) in bytes.iter().enumerate().skip(start) {
+        if in_string {
+            match (escaped, b) {
+                (true, _) => escaped = false,
+                (false, b'\\') => escaped = true,
+                (false, b'"') => in_string = false,
+                _ => {}
+            }
+            continue;
+        }
+        match b {
+            b'"' => in_string = true,
+            b'{' => {
+                if depth == 0 {
+                    from = i;
+                }
+                depth += 1;
+            }
+            b'}' => {
+                depth -= 1;
+                if depth == 0 {
+                    out.push(body[from..=i].to_string());
+                }
+            }
+            b']' if depth == 0 => break,
+            _ => {}
+        }
+    }
+    out
+}
+
+/// What the server does with a batch's epochs: parse them from JSON text.
+fn as_parsed(epochs: &[Epoch]) -> Vec<Epoch> {
+    epochs.iter().map(|e| serde_json::from_str(&serde_json::to_string(e).unwrap()).unwrap()).collect()
+}
+
+/// Fix texts of an in-process session fed `batches` in order; the texts of the last batch.
+fn reference_fixes(config: &Value, batches: &[Vec<Epoch>]) -> (Session, Vec<Vec<String>>) {
+    let config: SessionConfig = serde_json::from_value(config.clone()).unwrap();
+    let mut session = Session::new(config).unwrap();
+    let mut all = Vec::new();
+    for batch in batches {
+        let fixes = session.process_batch(&as_parsed(batch)).unwrap();
+        all.push(fixes.iter().map(|f| serde_json::to_string(f).unwrap()).collect());
+    }
+    (session, all)
+}
+
+async fn post(
+    http: &reqwest::Client,
+    base: &str,
+    id: &str,
+    token: &str,
+    epochs: &[Epoch],
+    key: Option<&str>,
+) -> reqwest::Result<(StatusCode, bool, String)> {
+    let body = serde_json::to_string(&wire::Batch { epochs: epochs.to_vec(), idempotency_key: None }).unwrap();
+    let mut request = http
+        .post(format!("{base}/v1/sessions/{id}/measurements"))
+        .bearer_auth(token)
+        .header("content-type", "application/json")
+        .body(body);
+    if let Some(key) = key {
+        request = request.header("idempotency-key", key);
+    }
+    let response = request.send().await?;
+    let status = response.status();
+    let replayed = response.headers().get("idempotent-replayed").is_some();
+    Ok((status, replayed, response.text().await?))
+}
+
+async fn create(http: &reqwest::Client, base: &str, session: &Value) -> (String, String) {
+    let response = within("create", http.post(format!("{base}/v1/sessions")).json(session).send()).await.unwrap();
+    assert_eq!(response.status(), StatusCode::CREATED);
+    let body: Value = within("create body", response.json()).await.unwrap();
+    (body["id"].as_str().unwrap().into(), body["token"].as_str().unwrap().into())
+}
+
+/// Every fix the server holds for a session, as raw texts (paging through the history).
+async fn all_fixes(http: &reqwest::Client, base: &str, id: &str, token: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut after = f64::NEG_INFINITY;
+    for _ in 0..100 {
+        let url = if after.is_finite() {
+            format!("{base}/v1/sessions/{id}/fixes?after={after}")
+        } else {
+            format!("{base}/v1/sessions/{id}/fixes")
+        };
+        let response = within("fixes", http.get(url).bearer_auth(token).send()).await.unwrap();
+        assert_eq!(response.status(), StatusCode::OK);
+        let text = within("fixes body", response.text()).await.unwrap();
+        let page: Value = serde_json::from_str(&text).unwrap();
+        let fixes = raw_fixes(&text);
+        out.extend(fixes);
+        if page["more"] != json!(true) {
+            break;
+        }
+        after = page["fixes"].as_array().unwrap().last().unwrap()["t"].as_f64().unwrap();
+    }
+    out
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn kill_9_while_batches_stream_in_loses_no_acknowledged_batch() {
+    let dir = TempDir::new("kill9");
+    let epochs = gps_epochs(239.0);
+    let batches: Vec<Vec<Epoch>> = epochs.chunks(4).map(<[Epoch]>::to_vec).collect();
+    let config = gnss_session(&epochs);
+    let http = reqwest::Client::new();
+    let server = Process::start(&dir.0, &[]);
+    let base = server.base.clone();
+    let mut sessions = Vec::new();
+    for _ in 0..3 {
+        sessions.push(create(&http, &base, &config).await);
+    }
+    // Each session is fed its batches one after another, each under its own key; what was
+    // acknowledged, and the batch in flight when the server died, are recorded.
+    let acked = Arc::new(std::sync::Mutex::new(vec![Vec::<(usize, String)>::new(); 3]));
+    let mut feeders = Vec::new();
+    for (s, (id, token)) in sessions.iter().cloned().enumerate() {
+        let (http, base, batches, acked) = (http.clone(), base.clone(), batches.clone(), acked.clone());
+        feeders.push(tokio::spawn(async move {
+            for (k, batch) in batches.iter().enumerate() {
+                let key = format!("s{s}-b{k}");
+                match post(&http, &base, &id, &token, batch, Some(&key)).await {
+                    Ok((StatusCode::OK, _, body)) => acked.lock().unwrap()[s].push((k, body)),
+                    Ok((status, _, body)) => panic!("{status}: {body}"),
+                    Err(_) => return k, // the server died with this batch in flight
+                }
+            }
+            batches.len()
+        }));
+    }
+    // Kill once enough batches were acknowledged (bounded wait).
+    let deadline = Instant::now() + STEP;
+    while acked.lock().unwrap().iter().map(Vec::len).sum::<usize>() < 24 && Instant::now() < deadline {
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    server.kill_9();
+    let mut in_flight = Vec::new();
+    for feeder in feeders {
+        in_flight.push(within("feeder", feeder).await.unwrap());
+    }
+    let acked = acked.lock().unwrap().clone();
+    assert!(acked.iter().all(|a| !a.is_empty()), "every session had batches acknowledged");
+
+    let server = Process::start(&dir.0, &[]);
+    let base = server.base.clone();
+    for (s, (id, token)) in sessions.iter().enumerate() {
+        // The token still works; the acknowledged batches are all there, fix for fix.
+        let info: Value = within("info", http.get(format!("{base}/v1/sessions/{id}")).bearer_auth(token).send())
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        let epochs_kept = info["counters"]["epochs"].as_u64().unwrap() as usize;
+        let acked_batches = acked[s].len();
+        assert_eq!(acked[s].last().unwrap().0 + 1, acked_batches, "acknowledged in order");
+        let kept_batches = epochs_kept / 4;
+        assert!(
+            kept_batches == acked_batches || kept_batches == acked_batches + 1,
+            "session {s}: {kept_batches} batches kept, {acked_batches} acknowledged"
+        );
+        let stored = all_fixes(&http, &base, id, token).await;
+        let served: Vec<String> = acked[s].iter().flat_map(|(_, body)| raw_fixes(body)).collect();
+        assert_eq!(&stored[..served.len()], &served[..], "session {s}: every acknowledged fix, byte for byte");
+
+        // The batch in flight, retried under its key: applied once, whichever way it went.
+        let k = in_flight[s];
+        let mut fed: Vec<Vec<Epoch>> = batches[..k].to_vec();
+        if k < batches.len() {
+            let (status, replayed, body) =
+                post(&http, &base, id, token, &batches[k], Some(&format!("s{s}-b{k}"))).await.unwrap();
+            assert_eq!(status, StatusCode::OK, "{body}");
+            assert_eq!(replayed, kept_batches == acked_batches + 1, "replayed exactly when it had been applied");
+            fed.push(batches[k].clone());
+            let (_, reference) = reference_fixes(&config, &fed);
+            assert_eq!(raw_fixes(&body), reference[k], "the retried batch's fixes");
+        }
+        // The next batch: bit for bit what a session that never stopped gives.
+        let next = fed.len();
+        if next < batches.len() {
+            let (status, _, body) = post(&http, &base, id, token, &batches[next], None).await.unwrap();
+            assert_eq!(status, StatusCode::OK, "{body}");
+            fed.push(batches[next].clone());
+            let (_, reference) = reference_fixes(&config, &fed);
+            assert_eq!(raw_fixes(&body), reference[next], "session {s}: the next batch after the restart");
+        }
+        // A wrong token is still refused.
+        let response =
+            within("wrong token", http.get(format!("{base}/v1/sessions/{id}")).bearer_auth("0").send()).await.unwrap();
+        assert_eq!(response.status(), StatusCode::NOT_FOUND);
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn sigterm_answers_every_queued_batch_and_streams_every_committed_fix_before_closing() {
+    let dir = TempDir::new("sigterm");
+    let epochs = gps_epochs(1599.0);
+    let mut config = gnss_session(&epochs);
+    config["diagnostics"]["uniqueness_every"] = json!(1);
+    let http = reqwest::Client::new();
+    let mut server = Process::start(&dir.0, &["--shutdown-grace-s", "10"]);
+    let base = server.base.clone();
+    let (id, token) = create(&http, &base, &config).await;
+    let mut request = format!("ws://{}/v1/sessions/{id}/stream", server.addr).into_client_request().unwrap();
+    request.headers_mut().insert("authorization", format!("Bearer {token}").parse().unwrap());
+    let (mut ws, _) = within("ws", tokio_tungstenite::connect_async(request)).await.unwrap();
+    // The subscriber reads as fixes come, until the close.
+    let subscriber = tokio::spawn(async move {
+        let mut streamed = Vec::new();
+        let close = loop {
+            match within("ws message", ws.next()).await {
+                Some(Ok(Message::Text(text))) => {
+                    let message: Value = serde_json::from_str(&text).unwrap();
+                    assert_ne!(message["type"], "lagged", "the subscriber keeps up");
+                    if message["type"] == "fix" {
+                        let text = text.to_string();
+                        let start = text.find("\"fix\":").unwrap() + 6;
+                        streamed.push(text[start..text.len() - 1].to_string());
+                    }
+                }
+                Some(Ok(Message::Close(frame))) => break frame,
+                Some(Ok(_)) => {}
+                other => panic!("expected messages then a close frame, got {other:?}"),
+            }
+        };
+        (streamed, close)
+    });
+    // 16 batches of 100 epochs queue on the one session; whichever order they arrive in, each
+    // gets an answer (refusals of out-of-order ones included).
+    let mut posts = Vec::new();
+    for (k, chunk) in epochs.chunks(100).enumerate() {
+        let (http, base, id, token, chunk) = (http.clone(), base.clone(), id.clone(), token.clone(), chunk.to_vec());
+        posts.push(tokio::spawn(async move {
+            tokio::time::sleep(Duration::from_millis(3 * k as u64)).await;
+            post(&http, &base, &id, &token, &chunk, None).await
+        }));
+    }
+    tokio::time::sleep(Duration::from_millis(120)).await;
+    // SAFETY: kill(2) on our own child.
+    assert_eq!(unsafe { libc::kill(server.pid(), libc::SIGTERM) }, 0);
+    let mut acknowledged = Vec::new();
+    let mut answered = 0;
+    for task in posts {
+        match within("post", task).await.unwrap() {
+            Ok((StatusCode::OK, _, body)) => {
+                answered += 1;
+                acknowledged.extend(raw_fixes(&body));
+            }
+            Ok((status, _, body)) => {
+                answered += 1;
+                let error: Value = serde_json::from_str(&body).unwrap_or(Value::Null);
+                let code = error["error"]["code"].as_str().unwrap_or("");
+                assert!(
+                    matches!((status.as_u16(), code), (503, "shutting_down") | (422, "non_monotonic_time")),
+                    "{status}: {body}"
+                );
+            }
+            // Sent after the listener closed: never accepted, so nothing to answer.
+            Err(e) => assert!(e.is_connect(), "a connection accepted but dropped without a reply: {e}"),
+        }
+    }
+    assert!(answered > 0);
+    // The subscriber got every acknowledged fix, then the close.
+    let (streamed, close) = within("subscriber", subscriber).await.unwrap();
+    assert_eq!(close.map(|f| f.code), Some(CloseCode::Away));
+    assert!(!acknowledged.is_empty(), "some batches were applied before the signal");
+    for fix in &acknowledged {
+        assert!(streamed.contains(fix), "an acknowledged fix never reached the subscriber");
+    }
+    assert_eq!(server.wait_exit(), Some(0), "a clean exit");
+    // And every acknowledged fix is on disk.
+    let server = Process::start(&dir.0, &[]);
+    let stored = all_fixes(&http, &server.base, &id, &token).await;
+    assert!(acknowledged.iter().all(|f| stored.contains(f)));
+}
+
+async fn in_process(store: Arc<dyn Store>, limits: Limits) -> server::Running {
+    let config = Config { addr: "127.0.0.1:0".into(), limits, store, ..Config::default() };
+    within("spawn", server::spawn(config)).await.unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_restart_on_the_same_store_rebuilds_sessions_bit_for_bit_resets_included() {
+    let store = Arc::new(MemoryStore::new());
+    let limits = Limits { create_burst: 0, ..Limits::DEFAULT };
+    let epochs = gps_epochs(59.0);
+    let config = gnss_session(&epochs);
+    let http = reqwest::Client::new();
+    let running = in_process(store.clone(), limits.clone()).await;
+    let base = format!("http://{}", running.local_addr());
+    let (id, token) = create(&http, &base, &config).await;
+    let (plain_id, plain_token) = create(&http, &base, &config).await;
+    for chunk in epochs[..30].chunks(10) {
+        assert_eq!(post(&http, &base, &id, &token, chunk, Some(&format!("k{}", chunk[0].t))).await.unwrap().0, 200);
+        assert_eq!(post(&http, &base, &plain_id, &plain_token, chunk, None).await.unwrap().0, 200);
+    }
+    let reset =
+        within("reset", http.post(format!("{base}/v1/sessions/{id}/reset")).bearer_auth(&token).send()).await.unwrap();
+    assert_eq!(reset.status(), StatusCode::OK);
+    assert_eq!(post(&http, &base, &id, &token, &epochs[30..40], None).await.unwrap().0, 200);
+    let before = all_fixes(&http, &base, &id, &token).await;
+    running.shutdown();
+    within("join", running.join()).await.unwrap();
+
+    let running = in_process(store.clone(), limits).await;
+    let base = format!("http://{}", running.local_addr());
+    assert_eq!(all_fixes(&http, &base, &id, &token).await, before, "the history, byte for byte");
+    // The reset replays: the next batch is what a session reset at the same point gives.
+    let (_, after) = post(&http, &base, &id, &token, &epochs[40..50], None).await.map(|(s, _, b)| (s, b)).unwrap();
+    let reference = {
+        let parsed: SessionConfig = serde_json::from_value(config.clone()).unwrap();
+        let mut session = Session::new(parsed).unwrap();
+        for chunk in epochs[..30].chunks(10) {
+            session.process_batch(&as_parsed(chunk)).unwrap();
+        }
+        let mut session = session.reset().unwrap();
+        session.process_batch(&as_parsed(&epochs[30..40])).unwrap();
+        let fixes = session.process_batch(&as_parsed(&epochs[40..50])).unwrap();
+        fixes.iter().map(|f| serde_json::to_string(f).unwrap()).collect::<Vec<_>>()
+    };
+    assert_eq!(raw_fixes(&after), reference);
+    // Without a reset: the same as one session fed everything.
+    let (_, next) =
+        post(&http, &base, &plain_id, &plain_token, &epochs[30..40], None).await.map(|(s, _, b)| (s, b)).unwrap();
+    let batches: Vec<Vec<Epoch>> = epochs[..40].chunks(10).map(<[Epoch]>::to_vec).collect();
+    let (_, reference) = reference_fixes(&config, &batches);
+    assert_eq!(raw_fixes(&next), reference[3]);
+    // Keys were forgotten at the reset; the plain session never had any.
+    let old_key = format!("k{}", epochs[0].t);
+    let (status, replayed, _) = post(&http, &base, &id, &token, &epochs[..10], Some(&old_key)).await.unwrap();
+    assert_eq!((status.as_u16(), replayed), (422, false), "a key from before the reset is a new batch: too old");
+    running.shutdown();
+    within("join", running.join()).await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_retried_batch_with_the_same_key_returns_the_original_reply() {
+    let store: Arc<dyn Store> = Arc::new(MemoryStore::new());
+    let running = in_process(store, Limits::DEFAULT).await;
+    let base = format!("http://{}", running.local_addr());
+    let http = reqwest::Client::new();
+    let epochs = gps_epochs(19.0);
+    let (id, token) = create(&http, &base, &gnss_session(&epochs)).await;
+    let (status, replayed, first) = post(&http, &base, &id, &token, &epochs[..5], Some("batch-1")).await.unwrap();
+    assert_eq!((status, replayed), (StatusCode::OK, false));
+    let (status, replayed, again) = post(&http, &base, &id, &token, &epochs[..5], Some("batch-1")).await.unwrap();
+    assert_eq!((status, replayed), (StatusCode::OK, true));
+    assert_eq!(again, first, "the original reply, byte for byte");
+    // Without the key the same batch is a second one: refused as out of order.
+    let (status, _, body) = post(&http, &base, &id, &token, &epochs[..5], None).await.unwrap();
+    assert_eq!(status.as_u16(), 422, "{body}");
+    // The same key for other epochs is a conflict, and changes nothing.
+    let (status, _, body) = post(&http, &base, &id, &token, &epochs[5..10], Some("batch-1")).await.unwrap();
+    assert_eq!(status.as_u16(), 409, "{body}");
+    assert!(body.contains("\"idempotency_conflict\"") && body.contains("different_batch"), "{body}");
+    // Bad keys are refused with their path.
+    for bad in ["", "with space", &"k".repeat(256)] {
+        let (status, _, body) = post(&http, &base, &id, &token, &epochs[5..10], Some(bad)).await.unwrap();
+        assert_eq!(status.as_u16(), 400, "{bad:?}: {body}");
+        assert!(body.contains("\"path\":\"Idempotency-Key\""), "{body}");
+    }
+    // Over the WebSocket, as a field.
+    let mut request = format!("ws://{}/v1/sessions/{id}/stream", running.local_addr()).into_client_request().unwrap();
+    request.headers_mut().insert("authorization", format!("Bearer {token}").parse().unwrap());
+    let (mut ws, _) = within("ws", tokio_tungstenite::connect_async(request)).await.unwrap();
+    let _hello = within("hello", ws.next()).await;
+    let message = json!({"epochs": epochs[5..8], "idempotency_key": "ws-1"}).to_string();
+    use futures_util::SinkExt;
+    let mut replies = Vec::new();
+    for _ in 0..2 {
+        within("send", ws.send(Message::text(message.clone()))).await.unwrap();
+        match within("reply", ws.next()).await {
+            Some(Ok(Message::Text(text))) => replies.push(text.to_string()),
+            other => panic!("{other:?}"),
+        }
+    }
+    assert!(replies[0].starts_with("{\"type\":\"fixes\""), "{}", replies[0]);
+    assert_eq!(replies[0], replies[1], "the retry over the socket gets the same fixes");
+    let info: Value =
+        http.get(format!("{base}/v1/sessions/{id}")).bearer_auth(&token).send().await.unwrap().json().await.unwrap();
+    assert_eq!(info["counters"]["epochs"], 8, "5 + 3 epochs applied, each once");
+    running.shutdown();
+    within("join", running.join()).await.unwrap();
+}
