@@ -337,7 +337,8 @@ pub async fn spawn(config: Config) -> Result<Running, ServerError> {
         // Every fix is committed now: the WebSockets send what they hold and close.
         state.sockets().cancel();
         state.tracker().close();
-        if tokio::time::timeout(grace, state.tracker().wait()).await.is_err() {
+        // Each socket's flush is bounded by the send timeout; give them the grace and a margin.
+        if tokio::time::timeout(grace + Duration::from_secs(2), state.tracker().wait()).await.is_err() {
             tracing::warn!(open = state.tracker().len(), "WebSockets still open after the grace period");
         }
         let store = Arc::clone(state.registry().store());

@@ -366,11 +366,13 @@ async fn kill_9_while_batches_stream_in_loses_no_acknowledged_batch() {
 #[tokio::test(flavor = "multi_thread")]
 async fn sigterm_answers_every_queued_batch_and_streams_every_committed_fix_before_closing() {
     let dir = TempDir::new("sigterm");
-    let epochs = gps_epochs(1599.0);
+    let epochs = gps_epochs(7999.0);
     let mut config = gnss_session(&epochs);
     config["diagnostics"]["uniqueness_every"] = json!(1);
     let http = reqwest::Client::new();
-    let mut server = Process::start(&dir.0, &["--shutdown-grace-s", "10"]);
+    // A short grace, so that some queued batches are applied and the rest refused.
+    let flags = ["--shutdown-grace-s", "0.2", "--stream-capacity", "8192", "--history-len", "8192"];
+    let mut server = Process::start(&dir.0, &flags);
     let base = server.base.clone();
     let (id, token) = create(&http, &base, &config).await;
     let mut request = format!("ws://{}/v1/sessions/{id}/stream", server.addr).into_client_request().unwrap();
@@ -397,23 +399,39 @@ async fn sigterm_answers_every_queued_batch_and_streams_every_committed_fix_befo
         };
         (streamed, close)
     });
-    // 16 batches of 100 epochs queue on the one session; whichever order they arrive in, each
+    // 8 batches of 1000 epochs queue on the one session; whichever order they arrive in, each
     // gets an answer (refusals of out-of-order ones included).
     let mut posts = Vec::new();
-    for (k, chunk) in epochs.chunks(100).enumerate() {
+    for (k, chunk) in epochs.chunks(1000).enumerate() {
         let (http, base, id, token, chunk) = (http.clone(), base.clone(), id.clone(), token.clone(), chunk.to_vec());
         posts.push(tokio::spawn(async move {
             tokio::time::sleep(Duration::from_millis(3 * k as u64)).await;
             post(&http, &base, &id, &token, &chunk, None).await
         }));
     }
-    tokio::time::sleep(Duration::from_millis(120)).await;
+    // The signal lands while the first batch runs and the others wait their turn.
+    let deadline = Instant::now() + STEP;
+    while Instant::now() < deadline {
+        let info: Value = within("info", http.get(format!("{base}/v1/sessions/{id}")).bearer_auth(&token).send())
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        if info["counters"]["epochs"].as_u64().unwrap_or(0) > 0 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
     // SAFETY: kill(2) on our own child.
     assert_eq!(unsafe { libc::kill(server.pid(), libc::SIGTERM) }, 0);
     let mut acknowledged = Vec::new();
     let mut answered = 0;
+    let mut outcomes = Vec::new();
     for task in posts {
-        match within("post", task).await.unwrap() {
+        let outcome = within("post", task).await.unwrap();
+        outcomes.push(outcome.as_ref().map(|(s, _, _)| s.as_u16()).unwrap_or(0));
+        match outcome {
             Ok((StatusCode::OK, _, body)) => {
                 answered += 1;
                 acknowledged.extend(raw_fixes(&body));
@@ -432,6 +450,7 @@ async fn sigterm_answers_every_queued_batch_and_streams_every_committed_fix_befo
         }
     }
     assert!(answered > 0);
+    println!("statuses of the 8 posts (0: connection refused): {outcomes:?}");
     // The subscriber got every acknowledged fix, then the close.
     let (streamed, close) = within("subscriber", subscriber).await.unwrap();
     assert_eq!(close.map(|f| f.code), Some(CloseCode::Away));
