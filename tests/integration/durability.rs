@@ -460,7 +460,7 @@ async fn sigterm_answers_every_queued_batch_and_streams_every_committed_fix_befo
     }
     assert_eq!(server.wait_exit(), Some(0), "a clean exit");
     // And every acknowledged fix is on disk.
-    let server = Process::start(&dir.0, &[]);
+    let server = Process::start(&dir.0, &flags);
     let stored = all_fixes(&http, &server.base, &id, &token).await;
     assert!(acknowledged.iter().all(|f| stored.contains(f)));
 }
