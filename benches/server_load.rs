@@ -8,6 +8,10 @@
 //! * `post_outputs/1000` — `post/1000` with the Earth-frame outputs on (`"output":
 //!   {"reference_position": …, "nmea": true}`): what east/north/up and NMEA cost per fix.
 //! * `post_parallel/2x10` — two sessions posting 10-epoch batches at once (both cores).
+//! * `post_parallel/8x10` — eight sessions posting 10-epoch batches at once.
+//! * `durable_post/10`, `durable_post/1000`, `durable_parallel/8x10` — the same with the SQLite
+//!   store in a temporary directory: every batch committed (fsync'd) before its reply; eight
+//!   sessions at once share commits (group commit).
 //! * `stream/1000` — one WebSocket subscriber: from the start of a 1000-epoch POST until the
 //!   subscriber has received all 1000 `fix` messages. Throughput in fixes/s end to end.
 //!
@@ -20,8 +24,11 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use futures_util::StreamExt;
-use riccati_pnt::server::{self, Config, Running};
+use std::sync::Arc;
+
+use riccati_pnt::server::{self, Config, Limits, Running};
 use riccati_pnt::sim::{ScenarioConfig, generate_3d};
+use riccati_pnt::store::{MemoryStore, SqliteStore, Store};
 use riccati_pnt::wire::{Batch, Epoch};
 use serde_json::{Value, json};
 use tokio::runtime::Runtime;
@@ -51,9 +58,10 @@ struct Feed {
 }
 
 impl Bench {
-    fn new() -> Self {
+    fn new(store: Arc<dyn Store>) -> Self {
         let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime");
-        let config = Config { addr: "127.0.0.1:0".into(), ..Config::default() };
+        let limits = Limits { create_burst: 0, ..Limits::DEFAULT };
+        let config = Config { addr: "127.0.0.1:0".into(), limits, store, ..Config::default() };
         let running = runtime.block_on(server::spawn(config)).expect("server starts");
         let base = format!("http://{}", running.local_addr());
         let cfg =
@@ -127,8 +135,48 @@ impl Bench {
     }
 }
 
+/// `n` sessions posting `epochs`-epoch batches at once, `iters` times.
+fn parallel(bench: &Bench, iters: u64, n: usize, epochs: usize) -> Duration {
+    bench.runtime.block_on(async {
+        let mut feeds = Vec::new();
+        for _ in 0..n {
+            feeds.push(bench.create().await);
+        }
+        let rounds: Vec<Vec<String>> =
+            (0..iters).map(|_| feeds.iter_mut().map(|f| bench.body(f, epochs)).collect()).collect();
+        let started = Instant::now();
+        for bodies in rounds {
+            let posts = feeds.iter().zip(bodies).map(|(feed, body)| bench.post(feed, body));
+            futures_util::future::join_all(posts).await;
+        }
+        started.elapsed()
+    })
+}
+
 fn benches(c: &mut Criterion) {
-    let bench = Bench::new();
+    // Durable: SQLite in a temporary directory, every batch fsync'd before its reply.
+    let dir = std::env::temp_dir().join(format!("riccati-pnt-bench-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let durable = Bench::new(Arc::new(SqliteStore::open(&dir).expect("a store in the temporary directory")));
+    let mut group = c.benchmark_group("durable_post");
+    group.throughput(Throughput::Elements(10));
+    group.bench_function("10", |b| b.iter_custom(|iters| durable.posts(iters, 10, None)));
+    group.throughput(Throughput::Elements(1000));
+    group.sample_size(10);
+    group.bench_function("1000", |b| b.iter_custom(|iters| durable.posts(iters, 1000, None)));
+    group.finish();
+    let mut group = c.benchmark_group("durable_parallel");
+    group.throughput(Throughput::Elements(80));
+    group.bench_function("8x10", |b| b.iter_custom(|iters| parallel(&durable, iters, 8, 10)));
+    group.finish();
+    durable.running.shutdown();
+    let Bench { runtime, running, .. } = durable;
+    runtime.block_on(async { tokio::time::timeout(STEP, running.join()).await }).ok();
+    drop(runtime);
+    let _ = std::fs::remove_dir_all(&dir);
+
+    // In memory (`--ephemeral`).
+    let bench = Bench::new(Arc::new(MemoryStore::discarding()));
 
     let mut group = c.benchmark_group("post");
     group.throughput(Throughput::Elements(10));
@@ -162,6 +210,8 @@ fn benches(c: &mut Criterion) {
             })
         })
     });
+    group.throughput(Throughput::Elements(80));
+    group.bench_function("8x10", |b| b.iter_custom(|iters| parallel(&bench, iters, 8, 10)));
     group.finish();
 
     let mut group = c.benchmark_group("stream");

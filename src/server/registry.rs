@@ -762,23 +762,36 @@ impl Registry {
     /// its history from the stored fixes. Sessions replay in parallel on every core. Blocks.
     pub fn restore(&self, limits: &Limits, sockets: &CancellationToken) -> Result<Restored, store::StoreError> {
         let started = Instant::now();
-        let stored = self.store.load()?;
-        let threads = std::thread::available_parallelism().map_or(1, std::num::NonZero::get).min(stored.len().max(1));
+        let records = self.store.records()?;
+        let threads = std::thread::available_parallelism().map_or(1, std::num::NonZero::get).min(records.len().max(1));
         let next = std::sync::atomic::AtomicUsize::new(0);
         let results: Mutex<Vec<(SessionEntry, u64, bool, bool)>> = Mutex::default();
+        let failure: Mutex<Option<store::StoreError>> = Mutex::default();
+        // One session at a time per thread: only a few sessions' logs are in memory at once.
         std::thread::scope(|scope| {
             for _ in 0..threads {
                 scope.spawn(|| {
                     loop {
                         let i = next.fetch_add(1, Ordering::Relaxed);
-                        let Some(s) = stored.get(i) else { break };
-                        if let Some(rebuilt) = self.rebuild(s, limits, sockets) {
+                        let Some(record) = records.get(i) else { break };
+                        let stored = match self.store.load_session(&record.id) {
+                            Ok(Some(stored)) => stored,
+                            Ok(None) => continue,
+                            Err(e) => {
+                                *failure.lock().unwrap_or_else(PoisonError::into_inner) = Some(e);
+                                break;
+                            }
+                        };
+                        if let Some(rebuilt) = self.rebuild(&stored, limits, sockets) {
                             results.lock().unwrap_or_else(PoisonError::into_inner).push(rebuilt);
                         }
                     }
                 });
             }
         });
+        if let Some(e) = failure.into_inner().unwrap_or_else(PoisonError::into_inner) {
+            return Err(e);
+        }
         let mut restored = Restored::default();
         let mut sessions = self.write();
         for (entry, epochs, failed, diverged) in results.into_inner().unwrap_or_else(PoisonError::into_inner) {

@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::sync::{Mutex, PoisonError};
 
-use super::{LogEntry, Store, StoreError, StoredSession, Write};
+use super::{LogEntry, SessionRecord, Store, StoreError, StoredSession, Write};
 
 /// Sessions in a map; a commit is a few map operations under one lock.
 #[derive(Debug, Default)]
@@ -29,8 +29,15 @@ impl MemoryStore {
 }
 
 impl Store for MemoryStore {
-    fn load(&self) -> Result<Vec<StoredSession>, StoreError> {
-        Ok(self.sessions.lock().unwrap_or_else(PoisonError::into_inner).values().cloned().collect())
+    fn records(&self) -> Result<Vec<SessionRecord>, StoreError> {
+        let sessions = self.sessions.lock().unwrap_or_else(PoisonError::into_inner);
+        let mut records: Vec<SessionRecord> = sessions.values().map(|s| s.record.clone()).collect();
+        records.sort_by(|a, b| a.created_unix_s.total_cmp(&b.created_unix_s).then_with(|| a.id.cmp(&b.id)));
+        Ok(records)
+    }
+
+    fn load_session(&self, id: &str) -> Result<Option<StoredSession>, StoreError> {
+        Ok(self.sessions.lock().unwrap_or_else(PoisonError::into_inner).get(id).cloned())
     }
 
     fn commit(&self, writes: Vec<Write>) -> Result<(), StoreError> {
@@ -98,7 +105,7 @@ fn apply(sessions: &mut BTreeMap<String, StoredSession>, write: Write) {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::store::{Idempotency, SessionRecord, Snapshot, StoredFix};
+    use crate::store::{Idempotency, Snapshot, StoredFix};
 
     /// The same sequence of writes for every backend; returns what `load` must then give.
     pub(crate) fn exercise(store: &dyn Store) -> Vec<StoredSession> {

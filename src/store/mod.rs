@@ -197,8 +197,21 @@ pub enum Write {
 /// A place where sessions outlive the process. Calls block (the server makes them from its
 /// blocking pool); every method may be called from many threads at once.
 pub trait Store: Send + Sync + fmt::Debug {
-    /// Every session kept, for a restart.
-    fn load(&self) -> Result<Vec<StoredSession>, StoreError>;
+    /// The row of every session kept, oldest first.
+    fn records(&self) -> Result<Vec<SessionRecord>, StoreError>;
+
+    /// Everything kept of one session (`None`: no such session). A restart loads sessions one
+    /// at a time, so it never holds more than a few of them at once.
+    fn load_session(&self, id: &str) -> Result<Option<StoredSession>, StoreError>;
+
+    /// Every session kept.
+    fn load(&self) -> Result<Vec<StoredSession>, StoreError> {
+        let mut all = Vec::new();
+        for record in self.records()? {
+            all.extend(self.load_session(&record.id)?);
+        }
+        Ok(all)
+    }
 
     /// Make `writes` durable, atomically and in order; returns once they are. Concurrent calls
     /// may be grouped into one transaction (one fsync for all of them).

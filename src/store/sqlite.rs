@@ -68,7 +68,8 @@ CREATE TABLE IF NOT EXISTS snapshots (
 
 enum Job {
     Commit { writes: Vec<Write>, done: mpsc::SyncSender<Result<(), StoreError>> },
-    Load { done: mpsc::SyncSender<Result<Vec<StoredSession>, StoreError>> },
+    Records { done: mpsc::SyncSender<Result<Vec<SessionRecord>, StoreError>> },
+    Load { id: String, done: mpsc::SyncSender<Result<Option<StoredSession>, StoreError>> },
 }
 
 /// SQLite in a data directory, written by one thread with group commits.
@@ -160,9 +161,15 @@ impl Drop for SqliteStore {
 }
 
 impl Store for SqliteStore {
-    fn load(&self) -> Result<Vec<StoredSession>, StoreError> {
+    fn records(&self) -> Result<Vec<SessionRecord>, StoreError> {
         let (done, answer) = mpsc::sync_channel(1);
-        self.send(Job::Load { done })?;
+        self.send(Job::Records { done })?;
+        answer.recv().map_err(|_| StoreError::Closed)?
+    }
+
+    fn load_session(&self, id: &str) -> Result<Option<StoredSession>, StoreError> {
+        let (done, answer) = mpsc::sync_channel(1);
+        self.send(Job::Load { id: id.to_string(), done })?;
         answer.recv().map_err(|_| StoreError::Closed)?
     }
 
@@ -195,10 +202,14 @@ fn run_writer(mut connection: Connection, jobs: &mpsc::Receiver<Job>) {
         let mut next = Some(first);
         while let Some(job) = next.take() {
             match job {
-                Job::Load { done } => {
-                    // Loads are rare (start-up); commit what came before, then read.
+                // Reads come at start-up; commit what came before them, then read.
+                Job::Records { done } => {
                     commit_group(&mut connection, std::mem::take(&mut group));
-                    let _ = done.send(load(&connection));
+                    let _ = done.send(records(&connection));
+                }
+                Job::Load { id, done } => {
+                    commit_group(&mut connection, std::mem::take(&mut group));
+                    let _ = done.send(load_session(&connection, &id));
                 }
                 Job::Commit { writes, done } => group.push((writes, done)),
             }
@@ -329,13 +340,12 @@ fn hash_of(bytes: Vec<u8>) -> rusqlite::Result<Hash> {
     })
 }
 
-fn load(connection: &Connection) -> Result<Vec<StoredSession>, StoreError> {
-    let read = || -> rusqlite::Result<Vec<StoredSession>> {
-        let mut sessions = Vec::new();
-        let mut rows = connection.prepare(
+fn records(connection: &Connection) -> Result<Vec<SessionRecord>, StoreError> {
+    let read = || -> rusqlite::Result<Vec<SessionRecord>> {
+        let mut rows = connection.prepare_cached(
             "SELECT id, token_hash, config, created_unix_s, last_active_unix_s FROM sessions ORDER BY created_unix_s, id",
         )?;
-        let records = rows.query_map([], |r| {
+        rows.query_map([], |r| {
             Ok(SessionRecord {
                 id: r.get(0)?,
                 token_hash: hash_of(r.get(1)?)?,
@@ -343,57 +353,71 @@ fn load(connection: &Connection) -> Result<Vec<StoredSession>, StoreError> {
                 created_unix_s: r.get(3)?,
                 last_active_unix_s: r.get(4)?,
             })
-        })?;
-        let mut log = connection.prepare(
-            "SELECT seq, kind, epochs, idempotency_key, request_hash, t_floor, epochs_before, batches_before, last_fix \
-             FROM log WHERE session = ?1 ORDER BY seq",
-        )?;
-        let mut fixes = connection.prepare("SELECT t, fix FROM fixes WHERE session = ?1 ORDER BY t")?;
-        let mut snapshot = connection.prepare("SELECT covers_seq, epochs, state FROM snapshots WHERE session = ?1")?;
-        for record in records {
-            let record = record?;
-            let entries = log
-                .query_map([&record.id], |r| {
-                    let seq = u64::try_from(r.get::<_, i64>(0)?).unwrap_or(0);
-                    let kind: String = r.get(1)?;
-                    Ok(if kind == "reset" {
-                        LogEntry::Reset {
-                            seq,
-                            t_floor: r.get(5)?,
-                            epochs: u64::try_from(r.get::<_, Option<i64>>(6)?.unwrap_or(0)).unwrap_or(0),
-                            batches: u64::try_from(r.get::<_, Option<i64>>(7)?.unwrap_or(0)).unwrap_or(0),
-                            last_fix_json: r.get(8)?,
-                        }
-                    } else {
-                        let key: Option<String> = r.get(3)?;
-                        let hash: Option<Vec<u8>> = r.get(4)?;
-                        let idempotency = match (key, hash) {
-                            (Some(key), Some(hash)) => Some(Idempotency { key, request_hash: hash_of(hash)? }),
-                            _ => None,
-                        };
-                        LogEntry::Batch {
-                            seq,
-                            epochs_json: r.get::<_, Option<String>>(2)?.unwrap_or_default(),
-                            idempotency,
-                        }
-                    })
-                })?
-                .collect::<rusqlite::Result<Vec<_>>>()?;
-            let kept = fixes
-                .query_map([&record.id], |r| Ok(StoredFix { t: r.get(0)?, json: r.get(1)? }))?
-                .collect::<rusqlite::Result<Vec<_>>>()?;
-            let snap = snapshot
-                .query_row([&record.id], |r| {
-                    Ok(Snapshot {
-                        covers_seq: u64::try_from(r.get::<_, i64>(0)?).unwrap_or(0),
-                        epochs: u64::try_from(r.get::<_, i64>(1)?).unwrap_or(0),
-                        state: r.get(2)?,
-                    })
+        })?
+        .collect()
+    };
+    read().map_err(backend)
+}
+
+fn load_session(connection: &Connection, id: &str) -> Result<Option<StoredSession>, StoreError> {
+    let read = || -> rusqlite::Result<Option<StoredSession>> {
+        let record = connection
+            .prepare_cached(
+                "SELECT id, token_hash, config, created_unix_s, last_active_unix_s FROM sessions WHERE id = ?1",
+            )?
+            .query_row([id], |r| {
+                Ok(SessionRecord {
+                    id: r.get(0)?,
+                    token_hash: hash_of(r.get(1)?)?,
+                    config_json: r.get(2)?,
+                    created_unix_s: r.get(3)?,
+                    last_active_unix_s: r.get(4)?,
                 })
-                .optional()?;
-            sessions.push(StoredSession { record, log: entries, fixes: kept, snapshot: snap });
-        }
-        Ok(sessions)
+            })
+            .optional()?;
+        let Some(record) = record else { return Ok(None) };
+        let log = connection
+            .prepare_cached(
+                "SELECT seq, kind, epochs, idempotency_key, request_hash, t_floor, epochs_before, batches_before, last_fix \
+                 FROM log WHERE session = ?1 ORDER BY seq",
+            )?
+            .query_map([id], |r| {
+                let seq = u64::try_from(r.get::<_, i64>(0)?).unwrap_or(0);
+                let kind: String = r.get(1)?;
+                Ok(if kind == "reset" {
+                    LogEntry::Reset {
+                        seq,
+                        t_floor: r.get(5)?,
+                        epochs: u64::try_from(r.get::<_, Option<i64>>(6)?.unwrap_or(0)).unwrap_or(0),
+                        batches: u64::try_from(r.get::<_, Option<i64>>(7)?.unwrap_or(0)).unwrap_or(0),
+                        last_fix_json: r.get(8)?,
+                    }
+                } else {
+                    let key: Option<String> = r.get(3)?;
+                    let hash: Option<Vec<u8>> = r.get(4)?;
+                    let idempotency = match (key, hash) {
+                        (Some(key), Some(hash)) => Some(Idempotency { key, request_hash: hash_of(hash)? }),
+                        _ => None,
+                    };
+                    LogEntry::Batch { seq, epochs_json: r.get::<_, Option<String>>(2)?.unwrap_or_default(), idempotency }
+                })
+            })?
+            .collect::<rusqlite::Result<Vec<_>>>()?;
+        let fixes = connection
+            .prepare_cached("SELECT t, fix FROM fixes WHERE session = ?1 ORDER BY t")?
+            .query_map([id], |r| Ok(StoredFix { t: r.get(0)?, json: r.get(1)? }))?
+            .collect::<rusqlite::Result<Vec<_>>>()?;
+        let snapshot = connection
+            .prepare_cached("SELECT covers_seq, epochs, state FROM snapshots WHERE session = ?1")?
+            .query_row([id], |r| {
+                Ok(Snapshot {
+                    covers_seq: u64::try_from(r.get::<_, i64>(0)?).unwrap_or(0),
+                    epochs: u64::try_from(r.get::<_, i64>(1)?).unwrap_or(0),
+                    state: r.get(2)?,
+                })
+            })
+            .optional()?;
+        Ok(Some(StoredSession { record, log, fixes, snapshot }))
     };
     read().map_err(backend)
 }

@@ -54,10 +54,10 @@ impl Drop for TempDir {
 }
 
 /// `riccati-pnt serve` as a child process.
-struct Process {
+pub struct Process {
     child: Child,
-    base: String,
-    addr: String,
+    pub base: String,
+    pub addr: String,
 }
 
 impl Drop for Process {
@@ -86,11 +86,22 @@ fn strip_ansi(line: &str) -> String {
 
 impl Process {
     /// Start on a free port with `dir` as the data directory; waits for "listening".
-    fn start(dir: &Path, extra: &[&str]) -> Self {
+    pub fn start(dir: &Path, extra: &[&str]) -> Self {
+        let mut data_dir = vec!["--data-dir".as_ref(), dir.as_os_str()];
+        data_dir.extend(extra.iter().map(std::ffi::OsStr::new));
+        Self::spawn(&data_dir)
+    }
+
+    /// Start with `--ephemeral` (and `extra`).
+    pub fn start_ephemeral(extra: &[&str]) -> Self {
+        let mut args = vec![std::ffi::OsStr::new("--ephemeral")];
+        args.extend(extra.iter().map(std::ffi::OsStr::new).filter(|a| *a != "--ephemeral"));
+        Self::spawn(&args)
+    }
+
+    fn spawn(extra: &[&std::ffi::OsStr]) -> Self {
         let mut child = Command::new(env!("CARGO_BIN_EXE_riccati-pnt"))
             .args(["serve", "--addr", "127.0.0.1:0", "--create-burst", "0"])
-            .arg("--data-dir")
-            .arg(dir)
             .args(extra)
             .env("RUST_LOG", "info")
             .env("NO_COLOR", "1")
@@ -117,7 +128,7 @@ impl Process {
         Self { child, base: format!("http://{addr}"), addr }
     }
 
-    fn pid(&self) -> i32 {
+    pub fn pid(&self) -> i32 {
         i32::try_from(self.child.id()).unwrap()
     }
 

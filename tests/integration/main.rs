@@ -7,6 +7,7 @@ mod durability;
 mod earth_frame;
 mod golden;
 mod hostile;
+mod measure;
 mod observer;
 mod paper_form;
 mod paper_models;
