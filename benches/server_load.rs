@@ -60,7 +60,8 @@ struct Feed {
 impl Bench {
     fn new(store: Arc<dyn Store>) -> Self {
         let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime");
-        let limits = Limits { create_burst: 0, ..Limits::DEFAULT };
+        // Every sample creates its sessions: neither the rate limit nor the session cap may refuse them.
+        let limits = Limits { create_burst: 0, max_sessions: 1_000_000, ..Limits::DEFAULT };
         let config = Config { addr: "127.0.0.1:0".into(), limits, store, ..Config::default() };
         let running = runtime.block_on(server::spawn(config)).expect("server starts");
         let base = format!("http://{}", running.local_addr());

@@ -140,7 +140,7 @@ impl AppError {
 
     /// 400 `invalid_query` for a bad query parameter.
     pub fn invalid_query(parameter: &str, message: impl Into<String>) -> Self {
-        Self::of(ErrorCode::InvalidQuery, message).with("parameter", parameter)
+        Self::of(ErrorCode::InvalidQuery, message).with("parameter", parameter).at(parameter)
     }
 
     /// 413 for a body over the limit.
@@ -162,6 +162,7 @@ impl AppError {
             ErrorCode::UnsupportedMediaType,
             format!("Content-Type must be {accepted} (curl: -H 'Content-Type: application/json')"),
         )
+        .at("Content-Type")
     }
 
     /// A refused session object or batch: the session's diagnosis, the full path, and the

@@ -257,22 +257,24 @@ impl Subscriber {
         self.send(socket, Message::Text(text.into())).await
     }
 
-    /// Send one message; waits for the socket (that is the back-pressure), up to the timeout,
-    /// and gives up at once when the session closes.
+    /// Send one message; waits for the socket (that is the back-pressure), up to the timeout.
     async fn send(&mut self, socket: &mut WebSocket, message: Message) -> Result<(), Stop> {
+        // Not interrupted when the session closes: the message (often a fix already taken from
+        // the ring) would be lost, and a subscriber must get every committed fix before the
+        // Close. The send timeout bounds it; the next step sees the close.
         let timeout = self.state.limits().ws_send_timeout;
-        tokio::select! {
-            biased;
-            () = self.entry.closed().cancelled() => Err(Stop::Closing),
-            sent = tokio::time::timeout(timeout, socket.send(message)) => match sent {
-                Ok(Ok(())) => Ok(()),
-                Ok(Err(_)) => Err(Stop::Gone),
-                Err(_) => {
-                    self.state.metrics().ws_send_timeout();
-                    tracing::info!(session = self.entry.id(), connection = self.connection, "websocket send timed out; closing");
-                    Err(Stop::Gone)
-                }
-            },
+        match tokio::time::timeout(timeout, socket.send(message)).await {
+            Ok(Ok(())) => Ok(()),
+            Ok(Err(_)) => Err(Stop::Gone),
+            Err(_) => {
+                self.state.metrics().ws_send_timeout();
+                tracing::info!(
+                    session = self.entry.id(),
+                    connection = self.connection,
+                    "websocket send timed out; closing"
+                );
+                Err(Stop::Gone)
+            }
         }
     }
 

@@ -30,6 +30,13 @@ pub const SCHEMA_VERSION: i64 = 1;
 /// for the others (each is at most one batch, ≲ 1000 epochs of JSON).
 pub const MAX_GROUP: usize = 64;
 
+/// The connection's settings. WAL with `synchronous = FULL`: a commit is durable when it
+/// returns. The WAL is checkpointed into the database every 16 384 pages (64 MiB) rather than
+/// SQLite's 1000: a 1000-epoch batch writes ≈ 4.5 MB, so the default would checkpoint (and fsync
+/// the database file) on nearly every commit.
+const PRAGMAS: &str = "PRAGMA locking_mode = EXCLUSIVE; PRAGMA journal_mode = WAL; PRAGMA synchronous = FULL; \
+                       PRAGMA wal_autocheckpoint = 16384; PRAGMA journal_size_limit = 67108864;";
+
 const SCHEMA: &str = "
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS sessions (
@@ -92,9 +99,7 @@ impl SqliteStore {
             .map_err(|e| StoreError::Backend(format!("cannot create the data directory {}: {e}", dir.display())))?;
         let path = dir.join(FILE_NAME);
         let mut connection = Connection::open(&path).map_err(backend)?;
-        connection
-            .execute_batch("PRAGMA locking_mode = EXCLUSIVE; PRAGMA journal_mode = WAL; PRAGMA synchronous = FULL;")
-            .map_err(backend)?;
+        connection.execute_batch(PRAGMAS).map_err(backend)?;
         // The first write takes the exclusive lock (held until the connection closes).
         let tx = connection.transaction().map_err(|e| match e.sqlite_error_code() {
             Some(rusqlite::ErrorCode::DatabaseBusy | rusqlite::ErrorCode::DatabaseLocked) => StoreError::Backend(

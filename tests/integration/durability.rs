@@ -382,7 +382,16 @@ async fn sigterm_answers_every_queued_batch_and_streams_every_committed_fix_befo
     config["diagnostics"]["uniqueness_every"] = json!(1);
     let http = reqwest::Client::new();
     // A short grace, so that some queued batches are applied and the rest refused.
-    let flags = ["--shutdown-grace-s", "0.2", "--stream-capacity", "8192", "--history-len", "8192"];
+    let flags = [
+        "--shutdown-grace-s",
+        "0.2",
+        "--stream-capacity",
+        "8192",
+        "--history-len",
+        "8192",
+        "--history-max-bytes",
+        "67108864",
+    ];
     let mut server = Process::start(&dir.0, &flags);
     let base = server.base.clone();
     let (id, token) = create(&http, &base, &config).await;
