@@ -785,7 +785,7 @@ components:
       properties:
         p_eigen_min: {type: number}
         p_eigen_max: {type: number}
-        p_condition: {type: number}
+        p_condition: {type: number, description: 'p_eigen_max / p_eigen_min; the largest double (1.7976931348623157e308) when P is numerically singular (p_eigen_min ≤ 0: a direction the data do not observe).'}
         rate_bound: {type: number}
         innovation_rms: {type: number}
         scale: {type: number}

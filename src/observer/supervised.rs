@@ -76,7 +76,8 @@ impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
             let Ok(mut redone) = redo.process(&kept) else { return Ok((fix, refined)) };
             self.first = redo;
             // Keep the epoch's satellite order in the first stage's report: excluded ones carry
-            // their residual against the redone estimate.
+            // their residual against the redone estimate, and their innovation from the first
+            // pass (the same prior: both passes start from `before`).
             redone.satellites = epoch
                 .satellites
                 .iter()
@@ -85,7 +86,10 @@ impl<const D: usize, const N: usize> SupervisedClockBias<D, N> {
                     let kept = redone.satellites.iter().find(|k| k.id == s.id);
                     super::clock_bias::SatelliteResidual {
                         id: s.id.clone(),
-                        innovation_m: kept.map_or(f64::NAN, |k| k.innovation_m),
+                        innovation_m: kept.map_or_else(
+                            || fix.satellites.iter().find(|f| f.id == s.id).map_or(0.0, |f| f.innovation_m),
+                            |k| k.innovation_m,
+                        ),
                         residual_m: kept.map_or(s.range_m - predicted, |k| k.residual_m),
                     }
                 })

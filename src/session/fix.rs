@@ -249,7 +249,10 @@ pub(crate) fn conditioning_diagnostics(cond: &Conditioning, innovation_rms: f64,
     wire::Diagnostics {
         p_eigen_min: cond.p_eigen_min,
         p_eigen_max: cond.p_eigen_max,
-        p_condition: cond.p_condition,
+        // A numerically singular `P` (p_eigen_min ≤ 0: a direction the data do not observe, e.g.
+        // coplanar sources) has an infinite condition number, which is no JSON number: reported
+        // as the largest finite one, so the fix is kept and `p_eigen_min` says why.
+        p_condition: if cond.p_condition.is_finite() { cond.p_condition } else { f64::MAX },
         rate_bound: cond.rate_bound,
         innovation_rms,
         scale,
