@@ -121,6 +121,18 @@ pub struct Connections {
     open: Mutex<HashMap<u64, Arc<ConnState>>>,
     next: AtomicU64,
     max: usize,
+    /// Told whenever a place frees up (an evicted connection closed).
+    freed: tokio::sync::Notify,
+}
+
+/// What [`Connections::admit`] decided.
+enum Admission {
+    /// A place, free or made by evicting an idle connection.
+    Admitted(Arc<Slot>),
+    /// Connections evicted earlier are still closing: a place frees up shortly.
+    Wait,
+    /// Every connection is busy.
+    Full,
 }
 
 /// A connection's place under the cap. Shared by the connection task and its requests (a
@@ -135,6 +147,7 @@ pub struct Slot {
 impl Drop for Slot {
     fn drop(&mut self) {
         self.table.open.lock().unwrap_or_else(PoisonError::into_inner).remove(&self.id);
+        self.table.freed.notify_waiters();
     }
 }
 
@@ -164,7 +177,7 @@ impl Drop for Busy {
 impl Connections {
     /// A table for at most `max` connections.
     pub fn new(max: usize) -> Arc<Self> {
-        Arc::new(Self { open: Mutex::default(), next: AtomicU64::new(1), max })
+        Arc::new(Self { open: Mutex::default(), next: AtomicU64::new(1), max, freed: tokio::sync::Notify::new() })
     }
 
     /// Connections open now.
@@ -177,23 +190,27 @@ impl Connections {
         self.len() == 0
     }
 
-    /// A place for a new connection: free, or made by evicting the connection idle the longest;
-    /// `None` when every connection is busy.
-    fn admit(self: &Arc<Self>) -> Option<Arc<Slot>> {
+    /// A place for a new connection: free, or made by evicting the connection idle the longest.
+    fn admit(self: &Arc<Self>) -> Admission {
         let mut open = self.open.lock().unwrap_or_else(PoisonError::into_inner);
         if open.len() >= self.max {
+            let closing = open.values().filter(|c| c.close.is_cancelled()).count();
             // Evictions in progress still hold their descriptors: bound how far past the cap
             // they may take us.
             if open.len() >= self.max + self.max.div_ceil(8).max(1) {
-                return None;
+                return if closing > 0 { Admission::Wait } else { Admission::Full };
             }
             let victim = open
                 .values()
                 .filter(|c| !c.close.is_cancelled())
                 .filter_map(|c| c.idle_for().map(|idle| (idle, c)))
                 .max_by_key(|(idle, _)| *idle)
-                .map(|(_, c)| Arc::clone(c))?;
-            victim.close.cancel();
+                .map(|(_, c)| Arc::clone(c));
+            match victim {
+                Some(victim) => victim.close.cancel(),
+                None if closing > 0 => return Admission::Wait,
+                None => return Admission::Full,
+            }
         }
         let id = self.next.fetch_add(1, Ordering::Relaxed);
         let started = Instant::now();
@@ -205,7 +222,22 @@ impl Connections {
             close: CancellationToken::new(),
         });
         open.insert(id, Arc::clone(&state));
-        Some(Arc::new(Slot { id, state, table: Arc::clone(self) }))
+        Admission::Admitted(Arc::new(Slot { id, state, table: Arc::clone(self) }))
+    }
+
+    /// [`Self::admit`], waiting (bounded) for evicted connections to finish closing.
+    async fn admit_soon(self: &Arc<Self>) -> Option<Arc<Slot>> {
+        for _ in 0..20 {
+            let freed = self.freed.notified();
+            match self.admit() {
+                Admission::Admitted(slot) => return Some(slot),
+                Admission::Full => return None,
+                Admission::Wait => {
+                    let _ = tokio::time::timeout(Duration::from_millis(25), freed).await;
+                }
+            }
+        }
+        None
     }
 }
 
@@ -248,7 +280,7 @@ impl Acceptor {
                 }
             };
             let _ = stream.set_nodelay(true);
-            match connections.admit() {
+            match connections.admit_soon().await {
                 Some(slot) => {
                     let (app, limits, shutdown) = (app.clone(), Arc::clone(&limits), shutdown.clone());
                     tracker.spawn(serve(stream, peer, slot, app, limits, shutdown));
@@ -269,8 +301,12 @@ impl Acceptor {
     }
 }
 
-/// A JSON error written straight to the socket (no request was parsed), then closed.
+/// A JSON error written straight to the socket, then closed. What the client sent first is
+/// read (briefly, boundedly), so that it sees an answer to its request rather than a reply to
+/// nothing.
 async fn refuse(mut stream: TcpStream, status: u16, code: ErrorCode, message: &str, path: Option<&str>) {
+    let mut head = [0u8; 8192];
+    let _ = tokio::time::timeout(Duration::from_millis(200), stream.read(&mut head)).await;
     let mut details = serde_json::Map::new();
     if let Some(path) = path {
         details.insert("path".into(), path.into());
@@ -529,22 +565,29 @@ mod tests {
         assert!(raise_open_file_limit().is_none_or(|n| n > 0));
     }
 
+    fn admitted(admission: Admission) -> Option<Arc<Slot>> {
+        match admission {
+            Admission::Admitted(slot) => Some(slot),
+            Admission::Wait | Admission::Full => None,
+        }
+    }
+
     #[test]
     fn at_the_cap_the_longest_idle_connection_makes_room() {
         let table = Connections::new(2);
-        let a = table.admit().unwrap();
-        let b = table.admit().unwrap();
+        let a = admitted(table.admit()).unwrap();
+        let b = admitted(table.admit()).unwrap();
         let _busy = b.begin();
-        let c = table.admit().expect("a was idle: evicted");
+        let c = admitted(table.admit()).expect("a was idle: evicted");
         assert!(a.state.close.is_cancelled() && !b.state.close.is_cancelled());
+        assert!(matches!(table.admit(), Admission::Wait), "a is still closing");
         let _c_busy = c.begin();
         drop(a);
         // b and c busy, a gone: no room, nothing to evict.
         assert_eq!(table.len(), 2);
-        let d = table.admit();
-        assert!(d.is_none(), "every connection busy");
+        assert!(matches!(table.admit(), Admission::Full), "every connection busy");
         b.upgraded();
         drop(_busy);
-        assert!(table.admit().is_none(), "a WebSocket is never idle");
+        assert!(matches!(table.admit(), Admission::Full), "a WebSocket is never idle");
     }
 }
