@@ -21,13 +21,15 @@ pub const fn status_of(code: ErrorCode) -> u16 {
         ErrorCode::InvalidJson
         | ErrorCode::InvalidField
         | ErrorCode::InvalidQuery
+        | ErrorCode::InvalidRinex
         | ErrorCode::WebsocketRequired
         | ErrorCode::InvalidPath => 400,
         ErrorCode::Unauthorized => 401,
+        ErrorCode::OriginNotAllowed => 403,
         ErrorCode::SessionNotFound | ErrorCode::NotFound => 404,
         ErrorCode::MethodNotAllowed => 405,
         ErrorCode::RequestTimeout => 408,
-        ErrorCode::IdempotencyConflict => 409,
+        ErrorCode::IdempotencyConflict | ErrorCode::WrongInput => 409,
         ErrorCode::UriTooLong => 414,
         ErrorCode::RateLimited => 429,
         ErrorCode::QuotaExceeded => 507,
@@ -168,7 +170,13 @@ impl AppError {
     /// A refused session object or batch: the session's diagnosis, the full path, and the
     /// epoch's index.
     pub fn from_session(error: &SessionError) -> Self {
-        let mut e = Self::of(error.code(), error.field().message.clone()).at(&error.path());
+        if let SessionError::TooManyEpochs { got, limit } = error {
+            return Self::batch_too_large("epochs", *got, *limit);
+        }
+        let mut e = Self::of(error.code(), error.field().message).at(&error.path());
+        if let Some(line) = error.line() {
+            e = e.with("line", line);
+        }
         e.epoch = error.epoch();
         e
     }

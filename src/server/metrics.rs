@@ -61,6 +61,25 @@ pub struct Metrics {
     epoch_seconds: Histogram,
     commit_seconds: Histogram,
     connections_refused: AtomicU64,
+    gnss: GnssCounters,
+}
+
+/// What GNSS sessions' raw observations and navigation data brought, over all sessions.
+#[derive(Debug, Default)]
+struct GnssCounters {
+    rtcm_bytes: AtomicU64,
+    rtcm_frames: AtomicU64,
+    rtcm_crc_errors: AtomicU64,
+    rtcm_bytes_skipped: AtomicU64,
+    rtcm_unknown_messages: AtomicU64,
+    rtcm_rejected_messages: AtomicU64,
+    rtcm_undated_messages: AtomicU64,
+    rtcm_stale_messages: AtomicU64,
+    epochs_reduced: AtomicU64,
+    // Drop reasons are a closed set too.
+    epochs_dropped: Mutex<BTreeMap<&'static str, u64>>,
+    ephemerides_accepted: AtomicU64,
+    ephemerides_rejected: AtomicU64,
 }
 
 impl Metrics {
@@ -106,6 +125,38 @@ impl Metrics {
         *map.entry(code.as_str()).or_default() += 1;
     }
 
+    /// What one request of raw observations or navigation data brought: its RTCM counters,
+    /// epochs reduced into fixes, epochs dropped (by reason), ephemerides taken and refused.
+    pub fn gnss(
+        &self,
+        rtcm: Option<&crate::wire::RtcmCounts>,
+        reduced: usize,
+        dropped: &[crate::wire::DroppedEpoch],
+        ephemerides_accepted: u64,
+        ephemerides_rejected: u64,
+    ) {
+        let g = &self.gnss;
+        if let Some(c) = rtcm {
+            g.rtcm_bytes.fetch_add(c.bytes, Relaxed);
+            g.rtcm_frames.fetch_add(c.frames, Relaxed);
+            g.rtcm_crc_errors.fetch_add(c.crc_errors, Relaxed);
+            g.rtcm_bytes_skipped.fetch_add(c.bytes_skipped, Relaxed);
+            g.rtcm_unknown_messages.fetch_add(c.unknown_messages, Relaxed);
+            g.rtcm_rejected_messages.fetch_add(c.rejected_messages, Relaxed);
+            g.rtcm_undated_messages.fetch_add(c.undated_messages, Relaxed);
+            g.rtcm_stale_messages.fetch_add(c.stale_messages, Relaxed);
+        }
+        g.epochs_reduced.fetch_add(reduced as u64, Relaxed);
+        if !dropped.is_empty() {
+            let mut map = g.epochs_dropped.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            for d in dropped {
+                *map.entry(d.reason.as_str()).or_default() += 1;
+            }
+        }
+        g.ephemerides_accepted.fetch_add(ephemerides_accepted, Relaxed);
+        g.ephemerides_rejected.fetch_add(ephemerides_rejected, Relaxed);
+    }
+
     /// A fix was sent to one subscriber.
     pub fn fix_streamed(&self, n: u64) {
         self.fixes_streamed.fetch_add(n, Relaxed);
@@ -133,89 +184,145 @@ impl Metrics {
         self.ws_send_timeouts.fetch_add(1, Relaxed);
     }
 
-    /// The Prometheus text exposition (format 0.0.4).
-    pub fn render(&self, sessions: usize) -> String {
-        self.render_with(sessions, 0)
+    /// The text exposition: Prometheus 0.0.4, or OpenMetrics 1.0.0 (counter families named
+    /// without `_total`, `# EOF` at the end) for a scraper that asks for it.
+    pub fn render(&self, sessions: usize, format: Exposition) -> String {
+        self.render_with(sessions, 0, format)
     }
 
     /// [`Self::render`] with the connections open now.
-    pub fn render_with(&self, sessions: usize, connections: usize) -> String {
+    pub fn render_with(&self, sessions: usize, connections: usize, format: Exposition) -> String {
+        let om = format == Exposition::OpenMetrics;
         let mut out = String::with_capacity(4096);
-        let mut metric = |name: &str, kind: &str, help: &str, value: u64| {
-            let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}");
+        // A family's `# HELP` / `# TYPE` lines: OpenMetrics names a counter family without
+        // the `_total` its samples carry; the 0.0.4 format names it with.
+        let head = |out: &mut String, name: &str, kind: &str, help: &str| {
+            let family = if kind == "counter" && !om { format!("{name}_total") } else { name.to_string() };
+            let _ = writeln!(out, "# HELP {family} {help}\n# TYPE {family} {kind}");
         };
-        metric("riccati_pnt_sessions", "gauge", "Observer sessions held.", sessions as u64);
-        metric(
-            "riccati_pnt_connections_open",
-            "gauge",
-            "TCP connections held (HTTP and WebSocket).",
-            connections as u64,
+        let counter = |out: &mut String, name: &str, help: &str, value: u64| {
+            head(out, name, "counter", help);
+            let _ = writeln!(out, "{name}_total {value}");
+        };
+        let _ = writeln!(out, "# HELP riccati_pnt_sessions Observer sessions held.\n# TYPE riccati_pnt_sessions gauge");
+        let _ = writeln!(out, "riccati_pnt_sessions {sessions}");
+        // Not `riccati_pnt_sessions_created`: `_created` is a reserved suffix in OpenMetrics
+        // (a counter's creation time), and would read as one of `riccati_pnt_sessions`.
+        let _ = writeln!(
+            out,
+            "# HELP riccati_pnt_connections_open TCP connections held (HTTP and WebSocket).\n\
+             # TYPE riccati_pnt_connections_open gauge"
         );
-        metric(
-            "riccati_pnt_connections_refused_total",
-            "counter",
+        let _ = writeln!(out, "riccati_pnt_connections_open {connections}");
+        counter(
+            &mut out,
+            "riccati_pnt_connections_refused",
             "Connections refused at the cap with none idle to close.",
             self.connections_refused.load(Relaxed),
         );
-        metric(
-            "riccati_pnt_sessions_created_total",
-            "counter",
-            "Sessions created.",
-            self.sessions_created.load(Relaxed),
-        );
-        metric(
-            "riccati_pnt_sessions_deleted_total",
-            "counter",
-            "Sessions deleted.",
-            self.sessions_deleted.load(Relaxed),
-        );
-        metric(
-            "riccati_pnt_sessions_expired_total",
-            "counter",
+        counter(&mut out, "riccati_pnt_session_creations", "Sessions created.", self.sessions_created.load(Relaxed));
+        counter(&mut out, "riccati_pnt_session_deletions", "Sessions deleted.", self.sessions_deleted.load(Relaxed));
+        counter(
+            &mut out,
+            "riccati_pnt_session_expiries",
             "Sessions deleted for idleness.",
             self.sessions_expired.load(Relaxed),
         );
-        metric(
-            "riccati_pnt_batches_processed_total",
-            "counter",
-            "Measurement batches applied.",
-            self.batches.load(Relaxed),
-        );
-        metric("riccati_pnt_epochs_processed_total", "counter", "Epochs applied.", self.epochs.load(Relaxed));
-        metric(
-            "riccati_pnt_fixes_streamed_total",
-            "counter",
+        counter(&mut out, "riccati_pnt_batches_processed", "Measurement batches applied.", self.batches.load(Relaxed));
+        counter(&mut out, "riccati_pnt_epochs_processed", "Epochs applied.", self.epochs.load(Relaxed));
+        counter(
+            &mut out,
+            "riccati_pnt_fixes_streamed",
             "Fixes sent over WebSockets, as fix messages or batch replies (one per fix per socket).",
             self.fixes_streamed.load(Relaxed),
         );
-        metric("riccati_pnt_websockets_open", "gauge", "WebSockets open.", self.ws_open.load(Relaxed));
-        metric("riccati_pnt_websockets_total", "counter", "WebSockets opened.", self.ws_connections.load(Relaxed));
-        metric(
-            "riccati_pnt_websocket_lagged_total",
-            "counter",
+        let _ = writeln!(
+            out,
+            "# HELP riccati_pnt_websockets_open WebSockets open.\n# TYPE riccati_pnt_websockets_open gauge"
+        );
+        let _ = writeln!(out, "riccati_pnt_websockets_open {}", self.ws_open.load(Relaxed));
+        counter(&mut out, "riccati_pnt_websockets", "WebSockets opened.", self.ws_connections.load(Relaxed));
+        counter(
+            &mut out,
+            "riccati_pnt_websocket_lagged",
             "Lag notices sent to slow subscribers.",
             self.ws_lagged.load(Relaxed),
         );
-        metric(
-            "riccati_pnt_websocket_missed_fixes_total",
-            "counter",
+        counter(
+            &mut out,
+            "riccati_pnt_websocket_missed_fixes",
             "Fixes dropped for slow subscribers.",
             self.ws_missed_fixes.load(Relaxed),
         );
-        metric(
-            "riccati_pnt_websocket_send_timeouts_total",
-            "counter",
+        counter(
+            &mut out,
+            "riccati_pnt_websocket_send_timeouts",
             "WebSockets closed because a send timed out.",
             self.ws_send_timeouts.load(Relaxed),
         );
 
-        let _ = writeln!(
-            out,
-            "# HELP riccati_pnt_rejected_requests_total Requests and WebSocket messages refused, by reason."
+        let g = &self.gnss;
+        for (name, help, value) in [
+            ("riccati_pnt_rtcm_bytes", "RTCM 3 bytes received (observations and navigation).", &g.rtcm_bytes),
+            ("riccati_pnt_rtcm_frames", "RTCM 3 frames with a good CRC-24Q.", &g.rtcm_frames),
+            ("riccati_pnt_rtcm_crc_errors", "RTCM 3 frames that failed the CRC (skipped).", &g.rtcm_crc_errors),
+            (
+                "riccati_pnt_rtcm_bytes_skipped",
+                "RTCM 3 bytes outside intact frames (garbage, corrupt frames).",
+                &g.rtcm_bytes_skipped,
+            ),
+            (
+                "riccati_pnt_rtcm_unknown_messages",
+                "Intact RTCM 3 frames of message types not decoded.",
+                &g.rtcm_unknown_messages,
+            ),
+            (
+                "riccati_pnt_rtcm_rejected_messages",
+                "Intact RTCM 3 messages that could not be decoded or used.",
+                &g.rtcm_rejected_messages,
+            ),
+            (
+                "riccati_pnt_rtcm_undated_messages",
+                "RTCM 3 observation messages with no week reference to date them.",
+                &g.rtcm_undated_messages,
+            ),
+            (
+                "riccati_pnt_rtcm_stale_messages",
+                "RTCM 3 observation messages that came after their epoch was complete.",
+                &g.rtcm_stale_messages,
+            ),
+            ("riccati_pnt_gnss_epochs_reduced", "Raw observation epochs reduced into fixes.", &g.epochs_reduced),
+            (
+                "riccati_pnt_ephemerides_accepted",
+                "Broadcast ephemerides taken (RINEX navigation files, RTCM 3).",
+                &g.ephemerides_accepted,
+            ),
+            (
+                "riccati_pnt_ephemerides_rejected",
+                "RTCM 3 ephemeris messages that could not be used.",
+                &g.ephemerides_rejected,
+            ),
+        ] {
+            counter(&mut out, name, help, value.load(Relaxed));
+        }
+        head(
+            &mut out,
+            "riccati_pnt_rejected_requests",
+            "counter",
+            "Requests and WebSocket messages refused, by reason.",
         );
-        let _ = writeln!(out, "# TYPE riccati_pnt_rejected_requests_total counter");
         for (code, n) in self.rejected.lock().unwrap_or_else(std::sync::PoisonError::into_inner).iter() {
             let _ = writeln!(out, "riccati_pnt_rejected_requests_total{{reason=\"{code}\"}} {n}");
+        }
+
+        head(
+            &mut out,
+            "riccati_pnt_gnss_epochs_dropped",
+            "counter",
+            "Raw observation epochs that gave no fix, by reason.",
+        );
+        for (reason, n) in g.epochs_dropped.lock().unwrap_or_else(std::sync::PoisonError::into_inner).iter() {
+            let _ = writeln!(out, "riccati_pnt_gnss_epochs_dropped_total{{reason=\"{reason}\"}} {n}");
         }
 
         for (name, help, h, buckets) in [
@@ -223,17 +330,19 @@ impl Metrics {
                 "riccati_pnt_epoch_processing_seconds",
                 "Time to apply one epoch (batch time / epochs of the batch).",
                 &self.epoch_seconds,
-                &EPOCH_SECONDS_BUCKETS,
+                &EPOCH_SECONDS_BUCKETS[..],
             ),
             (
                 "riccati_pnt_store_commit_seconds",
-                "Time to make one batch durable (the store's commit, fsync included).",
+                "Time to make one change durable (the store's commit, fsync included).",
                 &self.commit_seconds,
-                &COMMIT_SECONDS_BUCKETS,
+                &COMMIT_SECONDS_BUCKETS[..],
             ),
         ] {
-            let _ = writeln!(out, "# HELP {name} {help}");
-            let _ = writeln!(out, "# TYPE {name} histogram");
+            head(&mut out, name, "histogram", help);
+            if om {
+                let _ = writeln!(out, "# UNIT {name} seconds");
+            }
             let mut cumulative = 0;
             for (i, count) in h.counts.iter().enumerate() {
                 cumulative += count.load(Relaxed);
@@ -243,7 +352,37 @@ impl Metrics {
             let _ = writeln!(out, "{name}_sum {}", h.sum_ns.load(Relaxed) as f64 * 1e-9);
             let _ = writeln!(out, "{name}_count {}", h.count.load(Relaxed));
         }
+        if om {
+            out.push_str("# EOF\n");
+        }
         out
+    }
+}
+
+/// Which text format `GET /metrics` writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Exposition {
+    /// Prometheus text format 0.0.4 (the default).
+    Prometheus,
+    /// OpenMetrics 1.0.0, for an `Accept: application/openmetrics-text` request.
+    OpenMetrics,
+}
+
+impl Exposition {
+    /// The format an `Accept` header asks for.
+    pub fn negotiate(accept: Option<&str>) -> Self {
+        match accept {
+            Some(a) if a.to_ascii_lowercase().contains("application/openmetrics-text") => Self::OpenMetrics,
+            _ => Self::Prometheus,
+        }
+    }
+
+    /// Its `Content-Type`.
+    pub fn content_type(self) -> &'static str {
+        match self {
+            Self::Prometheus => "text/plain; version=0.0.4; charset=utf-8",
+            Self::OpenMetrics => "application/openmetrics-text; version=1.0.0; charset=utf-8",
+        }
     }
 }
 
@@ -258,13 +397,26 @@ mod tests {
         m.batch_applied(1, Duration::from_secs(1));
         m.rejected(crate::wire::ErrorCode::InvalidJson);
         m.rejected(crate::wire::ErrorCode::InvalidJson);
-        let text = m.render(3);
+        let text = m.render(3, Exposition::Prometheus);
         assert!(text.contains("riccati_pnt_sessions 3\n"));
+        assert!(text.contains("# TYPE riccati_pnt_epochs_processed_total counter\n"));
         assert!(text.contains("riccati_pnt_epochs_processed_total 5\n"));
         assert!(text.contains("riccati_pnt_epoch_processing_seconds_bucket{le=\"0.00001\"} 0\n"), "{text}");
         assert!(text.contains("riccati_pnt_epoch_processing_seconds_bucket{le=\"0.000025\"} 4\n"), "{text}");
         assert!(text.contains("riccati_pnt_epoch_processing_seconds_bucket{le=\"+Inf\"} 5\n"));
         assert!(text.contains("riccati_pnt_epoch_processing_seconds_count 5\n"));
         assert!(text.contains("riccati_pnt_rejected_requests_total{reason=\"invalid_json\"} 2\n"));
+        assert!(!text.contains("# EOF"));
+        let om = m.render(3, Exposition::OpenMetrics);
+        assert!(
+            om.contains("# TYPE riccati_pnt_epochs_processed counter\nriccati_pnt_epochs_processed_total 5\n"),
+            "{om}"
+        );
+        assert!(om.ends_with("# EOF\n"));
+        assert_eq!(
+            Exposition::negotiate(Some("application/openmetrics-text;version=1.0.0,text/plain;q=0.5")),
+            Exposition::OpenMetrics
+        );
+        assert_eq!(Exposition::negotiate(Some("*/*")), Exposition::Prometheus);
     }
 }

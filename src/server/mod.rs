@@ -12,7 +12,10 @@
 //!
 //! Codemap:
 //! - [`conn`] — the accept loop: connection cap, header-read, idle and write timeouts.
-//! - [`routes`] — the router, [`ROUTES`], the HTTP handlers.
+//! - [`routes`] — the router, [`ROUTES`], the HTTP handlers, the per-request log line.
+//! - [`dashboard`] — the page at `/` (assets in `dashboard/`) and the offline report.
+//! - [`cors`] — which browser origins may call the API; preflights.
+//! - [`gnss`] — raw observations and navigation data of GNSS sessions (HTTP and WebSocket).
 //! - [`stream`] — the WebSocket task of one subscriber.
 //! - [`registry`] — sessions, per-session FIFO of batches on the blocking pool, history, fan-out.
 //! - [`body`] — content types, body limit, decoding with error paths (JSON and NDJSON).
@@ -28,7 +31,10 @@
 pub mod auth;
 pub mod body;
 pub mod conn;
+pub mod cors;
+pub mod dashboard;
 pub mod error;
+pub mod gnss;
 pub mod limits;
 pub mod metrics;
 pub mod registry;
@@ -44,6 +50,7 @@ use tokio::task::JoinHandle;
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 
+pub use cors::Cors;
 pub use error::AppError;
 pub use limits::Limits;
 pub use routes::{ROUTES, router};
@@ -81,6 +88,8 @@ pub struct Config {
     /// Where sessions outlive the process. Default: nothing does ([`MemoryStore::discarding`]);
     /// `riccati-pnt serve` opens a `SqliteStore` in its data directory unless `--ephemeral`.
     pub store: Arc<dyn Store>,
+    /// Browser origins besides the service's own page that may call the API (`--cors-origin`).
+    pub cors: Cors,
 }
 
 impl Default for Config {
@@ -91,6 +100,7 @@ impl Default for Config {
             admin_token: None,
             create_token: None,
             store: Arc::new(MemoryStore::discarding()),
+            cors: Cors::default(),
         }
     }
 }
@@ -139,12 +149,19 @@ struct Inner {
     create_token: Option<Token>,
     create_rate: CreateRate,
     connections: Arc<Connections>,
+    cors: Cors,
 }
 
 impl AppState {
     /// State for a server with these limits and no store; `shutdown` starts the shutdown.
     pub fn new(limits: Limits, admin_token: Option<Token>, shutdown: CancellationToken) -> Self {
         let config = Config { limits, admin_token, ..Config::default() };
+        Self::from_config(&config, shutdown)
+    }
+
+    /// [`Self::new`] with the origins allowed to call the API.
+    pub fn with_cors(limits: Limits, admin_token: Option<Token>, cors: Cors, shutdown: CancellationToken) -> Self {
+        let config = Config { limits, admin_token, cors, ..Config::default() };
         Self::from_config(&config, shutdown)
     }
 
@@ -162,6 +179,7 @@ impl AppState {
             next_connection: AtomicU64::new(1),
             admin_token: config.admin_token.clone(),
             create_token: config.create_token.clone(),
+            cors: config.cors.clone(),
         }))
     }
 
@@ -195,6 +213,10 @@ impl AppState {
         self.0.create_token.is_some()
     }
 
+    /// The origins allowed to call the API.
+    pub fn cors(&self) -> &Cors {
+        &self.0.cors
+    }
     /// The sessions.
     pub fn registry(&self) -> &Registry {
         &self.0.registry

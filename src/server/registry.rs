@@ -40,9 +40,10 @@ use tokio_util::sync::CancellationToken;
 
 use super::auth::{self, Token};
 use super::error::AppError;
+use super::gnss::{self, GnssBody};
 use super::limits::{IDEMPOTENCY_KEYS_PER_SESSION, Limits};
 use super::metrics::Metrics;
-use crate::session::{ResetState, Session};
+use crate::session::{ObservationOutcome, ResetState, Session, SessionError};
 use crate::store::{self, Hash, Idempotency, LogEntry, SessionRecord, Store, StoredFix, StoredSession, Write};
 use crate::wire::service::{CountersBody, SessionInfo, SessionSummary};
 use crate::wire::{self, ErrorCode, SessionConfig};
@@ -86,35 +87,157 @@ impl StreamedFix {
     }
 }
 
-/// The reply to a batch.
+/// The reply to a change.
 #[derive(Debug)]
 pub struct Applied {
-    /// The batch's fixes, in order.
+    /// The change's fixes, in order.
     pub fixes: Vec<StreamedFix>,
-    /// The batch had been applied before under the same idempotency key: these are the fixes
-    /// it gave then (nothing was applied now, nothing broadcast).
+    /// The change had been applied before under the same idempotency key: these are the fixes
+    /// and the reply it gave then (nothing was applied now, nothing broadcast).
     pub replayed: bool,
+    /// The rest of the reply (a GNSS input's dropped epochs, counters, remarks).
+    pub reply: Reply,
 }
 
-/// A batch as it reaches a session.
+/// What a change answers besides its fixes.
+#[derive(Clone, Debug)]
+pub enum Reply {
+    /// A batch of epochs: its fixes are all.
+    Epochs,
+    /// Raw observations: the dropped epochs, RTCM counters and remarks (`reply.fixes` empty:
+    /// the fixes are [`Applied::fixes`]).
+    Observations(Box<ObservationOutcome>),
+    /// Navigation data.
+    Navigation(Box<wire::NavigationReply>),
+}
+
+/// What a request brings to a session: applied by [`Change::apply`], logged as
+/// [`Change::logged`], and rebuilt from the log by [`Change::from_log`] for the replay — the
+/// same code both ways, so a restored session is the one that stopped.
+#[derive(Debug)]
+pub enum Change {
+    /// Epochs (`POST .../measurements`, a WebSocket batch).
+    Epochs(Vec<wire::Epoch>),
+    /// A GNSS session's raw observations or navigation data.
+    Gnss(GnssBody),
+}
+
+/// A change as the log keeps it.
+enum Logged {
+    /// A batch's epochs as JSON.
+    Epochs(String),
+    /// Another input: its kind and bytes.
+    Input { kind: &'static str, body: Vec<u8> },
+}
+
+impl Logged {
+    fn len(&self) -> usize {
+        match self {
+            Self::Epochs(json) => json.len(),
+            Self::Input { body, .. } => body.len(),
+        }
+    }
+
+    /// What an idempotency key is checked against: the input, and for bytes, their kind too.
+    fn hash(&self) -> Hash {
+        match self {
+            Self::Epochs(json) => store::sha256(json.as_bytes()),
+            Self::Input { kind, body } => {
+                let mut all = Vec::with_capacity(kind.len() + 1 + body.len());
+                all.extend_from_slice(kind.as_bytes());
+                all.push(0);
+                all.extend_from_slice(body);
+                store::sha256(&all)
+            }
+        }
+    }
+}
+
+impl Change {
+    /// Run the change on a copy of `session`, within `limits` (`None`: a replay, where what
+    /// was accepted once is accepted again whatever the limits are now). `now_unix_s`: the
+    /// server's clock when the change was taken (logged with it, so the replay dates an RTCM
+    /// stream the same way).
+    pub fn apply(
+        &self,
+        session: &Session,
+        limits: Option<&Limits>,
+        now_unix_s: Option<f64>,
+    ) -> Result<(Session, Vec<wire::Fix>, Reply), SessionError> {
+        match self {
+            Self::Epochs(epochs) => session.apply(epochs).map(|(next, fixes)| (next, fixes, Reply::Epochs)),
+            Self::Gnss(body) => body.apply(session, &gnss::context(limits, now_unix_s)),
+        }
+    }
+
+    fn logged(&self) -> Result<Logged, serde_json::Error> {
+        Ok(match self {
+            Self::Epochs(epochs) => Logged::Epochs(serde_json::to_string(epochs)?),
+            Self::Gnss(body) => Logged::Input { kind: body.kind(), body: body.to_bytes()? },
+        })
+    }
+
+    /// The change a log entry records (`None` for a reset).
+    fn from_log(entry: &LogEntry) -> Option<Result<(Self, Option<f64>), String>> {
+        match entry {
+            LogEntry::Batch { epochs_json, .. } => Some(
+                wire::decode::<Vec<wire::Epoch>>(epochs_json)
+                    .map(|e| (Self::Epochs(e), None))
+                    .map_err(|e| e.to_string()),
+            ),
+            LogEntry::Input { kind, body, now_unix_s, .. } => {
+                Some(GnssBody::from_log(kind, body).map(|b| (Self::Gnss(b), *now_unix_s)))
+            }
+            LogEntry::Reset { .. } => None,
+        }
+    }
+
+    /// Whether the change counts as a batch in `/metrics` (navigation data does not).
+    fn is_batch(&self) -> bool {
+        !matches!(self, Self::Gnss(body) if body.is_navigation())
+    }
+}
+
+impl Reply {
+    /// About how many bytes the reply holds, to bound what idempotency keys keep.
+    fn weight(&self) -> usize {
+        let text = |v: &[String]| v.iter().map(|w| w.len() + 24).sum::<usize>();
+        match self {
+            Self::Epochs => 0,
+            Self::Observations(o) => {
+                let dropped = o.reply.dropped.iter().map(|d| d.message.len() + 96).sum::<usize>();
+                dropped + text(&o.reply.warnings) + 256
+            }
+            Self::Navigation(n) => text(&n.warnings) + 256,
+        }
+    }
+}
+
+/// Most bytes of GNSS replies a session keeps for its idempotency keys (the oldest keys are
+/// forgotten first; a batch of epochs keeps no reply beyond its fixes, which the history holds).
+const REMEMBERED_REPLY_BYTES: usize = 1 << 20;
+
+/// A change as it reaches a session.
 #[derive(Debug)]
 pub struct BatchRequest {
-    /// The epochs, in order.
-    pub epochs: Vec<wire::Epoch>,
+    /// What it brings.
+    pub change: Change,
     /// Its idempotency key (header or field), already checked for size.
     pub idempotency_key: Option<String>,
     /// The WebSocket that sent it (`None`: HTTP).
     pub origin: Option<u64>,
 }
 
-/// An accepted batch remembered under its idempotency key.
+/// An accepted change remembered under its idempotency key.
 #[derive(Clone, Debug)]
 struct Remembered {
     key: String,
     hash: Hash,
-    /// `t` of the batch's first fix (`None`: an empty batch) and how many it had.
+    /// `t` of the change's first fix (`None`: no fix) and how many it had.
     first_t: Option<f64>,
     count: usize,
+    /// The rest of its reply.
+    reply: Reply,
 }
 
 /// A session's mutable state.
@@ -131,10 +254,12 @@ struct SessionState {
     stream: Option<broadcast::Sender<StreamedFix>>,
     /// The next log entry's position.
     next_seq: u64,
-    /// Bytes of epoch JSON logged since the last reset.
+    /// Bytes of input logged since the last reset (epochs as JSON, GNSS inputs as sent).
     log_bytes: usize,
     /// The newest idempotency keys, oldest first.
     remembered: VecDeque<Remembered>,
+    /// About how many bytes their replies hold ([`Reply::weight`]).
+    remembered_bytes: usize,
     /// Last activity (Unix seconds).
     last_active_unix_s: f64,
 }
@@ -168,10 +293,20 @@ impl SessionState {
     }
 
     fn remember(&mut self, remembered: Remembered) {
-        if self.remembered.len() == IDEMPOTENCY_KEYS_PER_SESSION {
-            self.remembered.pop_front();
-        }
+        self.remembered_bytes += remembered.reply.weight();
         self.remembered.push_back(remembered);
+        while self.remembered.len() > IDEMPOTENCY_KEYS_PER_SESSION
+            || (self.remembered_bytes > REMEMBERED_REPLY_BYTES && self.remembered.len() > 1)
+        {
+            if let Some(old) = self.remembered.pop_front() {
+                self.remembered_bytes -= old.reply.weight();
+            }
+        }
+    }
+
+    fn forget_all(&mut self) {
+        self.remembered.clear();
+        self.remembered_bytes = 0;
     }
 }
 
@@ -295,6 +430,7 @@ impl SessionEntry {
             expires_unix_s: (!limits.session_idle_expiry.is_zero())
                 .then(|| state.last_active_unix_s + limits.session_idle_expiry.as_secs_f64()),
             log_bytes: state.log_bytes,
+            gnss: state.session.gnss_info(),
         }
     }
 
@@ -320,6 +456,11 @@ impl SessionEntry {
         (fixes, more, state.history.front().map(|f| f.t))
     }
 
+    /// What the session takes (its config never changes).
+    pub fn input(&self) -> wire::Input {
+        self.lock().session.input()
+    }
+
     /// Apply a batch without an idempotency key (see [`Self::apply_batch`]).
     pub async fn apply(
         self: &Arc<Self>,
@@ -328,14 +469,16 @@ impl SessionEntry {
         limits: &Limits,
         metrics: &Arc<Metrics>,
     ) -> Result<Vec<StreamedFix>, AppError> {
-        let request = BatchRequest { epochs, idempotency_key: None, origin };
+        let request = BatchRequest { change: Change::Epochs(epochs), idempotency_key: None, origin };
         Ok(self.apply_batch(request, limits, metrics).await?.fixes)
     }
 
-    /// Apply a batch: queue behind this session's earlier batches, run the observer on the
-    /// blocking pool, make it durable, then commit, store and broadcast. All or nothing, like
-    /// [`Session::apply`]. A batch whose idempotency key was used before for the same epochs
-    /// returns its original fixes ([`Applied::replayed`]).
+    /// The one path by which a request changes a session (epochs, raw observations, navigation
+    /// data): queue behind this session's earlier requests, run the change on the blocking pool
+    /// against the current session, make it durable (log it), then commit (swap the new session
+    /// in), store and broadcast its fixes. All or nothing, like [`Session::apply`]. A change whose
+    /// idempotency key was used before for the same input returns its original reply
+    /// ([`Applied::replayed`]).
     pub async fn apply_batch(
         self: &Arc<Self>,
         request: BatchRequest,
@@ -357,60 +500,62 @@ impl SessionEntry {
         tokio::task::spawn_blocking(job).await.map_err(AppError::internal)?
     }
 
-    /// The batch, with the session's turn held.
+    /// The change, with the session's turn held.
     fn apply_now(&self, request: BatchRequest, limits: &Limits, metrics: &Metrics) -> Result<Applied, AppError> {
         if self.drain.past_deadline() {
             return Err(shutting_down());
         }
-        let BatchRequest { epochs, idempotency_key, origin } = request;
-        // The log's copy of the batch, and what an idempotency key is checked against.
+        let BatchRequest { change, idempotency_key, origin } = request;
+        let now = unix_now();
+        // The log's copy of the change, and what an idempotency key is checked against.
         let durable = !self.store.is_ephemeral();
-        let epochs_json = if durable || idempotency_key.is_some() {
-            serde_json::to_string(&epochs).map_err(AppError::internal)?
+        let logged = if durable || idempotency_key.is_some() {
+            Some(change.logged().map_err(AppError::internal)?)
         } else {
-            String::new()
+            None
         };
-        let request_hash = store::sha256(epochs_json.as_bytes());
+        let request_hash = logged.as_ref().map_or([0; 32], Logged::hash);
+        let logged_len = logged.as_ref().map_or(0, Logged::len);
         // Only this task writes the session (it holds the turn), so what is read here is still
         // current at the commit.
         let (current, seq, log_bytes) = {
             let state = self.lock();
-            if let Some(key) = &idempotency_key {
-                if let Some(seen) = state.remembered.iter().rev().find(|r| &r.key == key) {
-                    if seen.hash != request_hash {
-                        return Err(AppError::of(
-                            ErrorCode::IdempotencyConflict,
-                            "this Idempotency-Key was used for a different batch; use a new key for a new batch",
-                        )
-                        .with("reason", "different_batch"));
-                    }
-                    return match state.replay(seen) {
-                        Some(fixes) => Ok(Applied { fixes, replayed: true }),
-                        None => Err(AppError::of(
-                            ErrorCode::IdempotencyConflict,
-                            "this batch was applied under this Idempotency-Key, but its fixes have left the history",
-                        )
-                        .with("reason", "reply_expired")),
-                    };
+            if let Some(key) = &idempotency_key
+                && let Some(seen) = state.remembered.iter().rev().find(|r| &r.key == key)
+            {
+                if seen.hash != request_hash {
+                    return Err(AppError::of(
+                        ErrorCode::IdempotencyConflict,
+                        "this Idempotency-Key was used for a different request; use a new key for a new one",
+                    )
+                    .with("reason", "different_batch"));
                 }
+                return match state.replay(seen) {
+                    Some(fixes) => Ok(Applied { fixes, replayed: true, reply: seen.reply.clone() }),
+                    None => Err(AppError::of(
+                        ErrorCode::IdempotencyConflict,
+                        "this request was applied under this Idempotency-Key, but its fixes have left the history",
+                    )
+                    .with("reason", "reply_expired")),
+                };
             }
             (Arc::clone(&state.session), state.next_seq, state.log_bytes)
         };
-        if durable && log_bytes + epochs_json.len() > limits.max_session_log_bytes {
+        if durable && log_bytes + logged_len > limits.max_session_log_bytes {
             self.lock().rejected_batches += 1;
             return Err(AppError::of(
                 ErrorCode::QuotaExceeded,
                 format!(
-                    "the session's log holds {log_bytes} bytes of epochs and this batch would take it past {}: \
+                    "the session's log holds {log_bytes} bytes of input and this request would take it past {}: \
                      POST /v1/sessions/{{id}}/reset starts a new log (the history stays), or create a new session",
                     limits.max_session_log_bytes
                 ),
             )
             .with("limit", limits.max_session_log_bytes)
-            .with("got", log_bytes + epochs_json.len()));
+            .with("got", log_bytes + logged_len));
         }
         let started = Instant::now();
-        let (next, fixes) = current.apply(&epochs).map_err(|e| {
+        let (next, fixes, reply) = change.apply(&current, Some(limits), Some(now)).map_err(|e| {
             self.lock().rejected_batches += 1;
             AppError::from_session(&e)
         })?;
@@ -421,25 +566,26 @@ impl SessionEntry {
             .map(|f| StreamedFix::new(f, origin))
             .collect::<Result<Vec<_>, _>>()
             .map_err(AppError::internal)?;
-        let now = unix_now();
         let idempotency = idempotency_key.clone().map(|key| Idempotency { key, request_hash });
-        if durable {
+        if durable && let Some(logged) = logged {
             // The fixes the history will keep, and the oldest one kept after them.
             let (kept, before_t) = self.history_after_push(&streamed, limits);
-            let mut writes = vec![
-                Write::Append {
-                    session: self.id.clone(),
-                    entry: LogEntry::Batch { seq, epochs_json: epochs_json.clone(), idempotency },
-                    last_active_unix_s: now,
-                },
-                Write::AddFixes {
+            let entry = match logged {
+                Logged::Epochs(epochs_json) => LogEntry::Batch { seq, epochs_json, idempotency },
+                Logged::Input { kind, body } => {
+                    LogEntry::Input { seq, kind: kind.to_string(), body, now_unix_s: Some(now), idempotency }
+                }
+            };
+            let mut writes = vec![Write::Append { session: self.id.clone(), entry, last_active_unix_s: now }];
+            if kept > 0 {
+                writes.push(Write::AddFixes {
                     session: self.id.clone(),
                     fixes: streamed[streamed.len() - kept..]
                         .iter()
                         .map(|f| StoredFix { t: f.t, json: f.json() })
                         .collect(),
-                },
-            ];
+                });
+            }
             if let Some(before_t) = before_t {
                 writes.push(Write::TrimFixes { session: self.id.clone(), before_t });
             }
@@ -450,13 +596,21 @@ impl SessionEntry {
         let mut state = self.lock();
         state.session = Arc::new(next);
         state.next_seq = seq + 1;
-        state.log_bytes += epochs_json.len();
+        state.log_bytes += logged_len;
         state.last_active_unix_s = now;
-        metrics.batch_applied(streamed.len(), elapsed);
+        if change.is_batch() {
+            metrics.batch_applied(streamed.len(), elapsed);
+        }
         state.push_history(&streamed, limits);
         if let Some(key) = idempotency_key {
             let first_t = streamed.first().map(|f| f.t);
-            state.remember(Remembered { key, hash: request_hash, first_t, count: streamed.len() });
+            state.remember(Remembered {
+                key,
+                hash: request_hash,
+                first_t,
+                count: streamed.len(),
+                reply: reply.clone(),
+            });
         }
         // Broadcast under the state lock, so every subscriber sees fixes in commit order and
         // a new subscriber's `last_t` is exactly where its stream starts.
@@ -468,7 +622,7 @@ impl SessionEntry {
                 }
             }
         }
-        Ok(Applied { fixes: streamed, replayed: false })
+        Ok(Applied { fixes: streamed, replayed: false, reply })
     }
 
     /// How many of `fixes` the history will keep after taking them, and the `t` before which
@@ -522,7 +676,7 @@ impl SessionEntry {
                 state.session = Arc::new(next);
                 state.next_seq = seq + 1;
                 state.log_bytes = 0;
-                state.remembered.clear();
+                state.forget_all();
                 state.last_active_unix_s = now;
             }
             Ok(entry.info(&limits))
@@ -613,6 +767,7 @@ impl Registry {
                 next_seq: 0,
                 log_bytes: 0,
                 remembered: VecDeque::new(),
+                remembered_bytes: 0,
                 last_active_unix_s: record.last_active_unix_s,
             }),
             closed: sockets.child_token(),
@@ -822,79 +977,81 @@ impl Registry {
                 return None;
             }
         };
-        let mut session = match Session::new(config.clone()) {
+        let session = match Session::new(config.clone()) {
             Ok(s) => s,
             Err(e) => {
                 tracing::error!(session = %id, error = %e, "stored session object is refused now; session not loaded");
                 return None;
             }
         };
-        let mut remembered = VecDeque::new();
-        let mut log_bytes = 0;
-        let mut epochs_replayed = 0;
-        let mut failed = false;
-        let mut next_seq = 0;
-        for entry in &stored.log {
-            next_seq = entry.seq() + 1;
-            if failed {
-                continue;
-            }
-            match entry {
-                LogEntry::Reset { t_floor, epochs, batches, last_fix_json, .. } => {
-                    let last_fix = last_fix_json.as_deref().and_then(|j| wire::decode::<wire::Fix>(j).ok());
-                    let counters = crate::session::Counters { epochs: *epochs, batches: *batches };
-                    let state = ResetState { t_floor: *t_floor, counters, last_fix };
-                    match Session::after_reset(config.clone(), state) {
-                        Ok(s) => session = s,
-                        Err(e) => {
-                            tracing::error!(session = %id, error = %e, "reset does not replay");
-                            failed = true;
-                        }
-                    }
-                    log_bytes = 0;
-                    remembered.clear();
-                }
-                LogEntry::Batch { epochs_json, idempotency, .. } => {
-                    let applied = wire::decode::<Vec<wire::Epoch>>(epochs_json)
-                        .map_err(|e| e.to_string())
-                        .and_then(|epochs| session.apply(&epochs).map_err(|e| e.to_string()));
-                    match applied {
-                        Ok((next, fixes)) => {
-                            session = next;
-                            epochs_replayed += fixes.len() as u64;
-                            log_bytes += epochs_json.len();
-                            if let Some(Idempotency { key, request_hash }) = idempotency {
-                                if remembered.len() == IDEMPOTENCY_KEYS_PER_SESSION {
-                                    remembered.pop_front();
-                                }
-                                remembered.push_back(Remembered {
-                                    key: key.clone(),
-                                    hash: *request_hash,
-                                    first_t: fixes.first().map(|f| f.t),
-                                    count: fixes.len(),
-                                });
-                            }
-                        }
-                        Err(e) => {
-                            tracing::error!(session = %id, seq = entry.seq(), error = %e,
-                                "a logged batch no longer applies; the session is restored up to the batch before");
-                            failed = true;
-                        }
-                    }
-                }
-            }
-        }
         let mut state = SessionState {
             session: Arc::new(session),
             rejected_batches: 0,
             history: VecDeque::new(),
             history_bytes: 0,
             stream: None,
-            next_seq,
-            log_bytes,
-            remembered,
+            next_seq: 0,
+            log_bytes: 0,
+            remembered: VecDeque::new(),
+            remembered_bytes: 0,
             last_active_unix_s: stored.record.last_active_unix_s,
         };
+        let mut session = (*state.session).clone();
+        let mut epochs_replayed = 0;
+        let mut failed = false;
+        for entry in &stored.log {
+            state.next_seq = entry.seq() + 1;
+            if failed {
+                continue;
+            }
+            let (logged_len, idempotency) = match entry {
+                LogEntry::Reset { t_floor, epochs, batches, last_fix_json, .. } => {
+                    let last_fix = last_fix_json.as_deref().and_then(|j| wire::decode::<wire::Fix>(j).ok());
+                    let counters = crate::session::Counters { epochs: *epochs, batches: *batches };
+                    let reset = ResetState { t_floor: *t_floor, counters, last_fix };
+                    match Session::after_reset(config.clone(), reset) {
+                        Ok(s) => session = s,
+                        Err(e) => {
+                            tracing::error!(session = %id, error = %e, "reset does not replay");
+                            failed = true;
+                        }
+                    }
+                    state.log_bytes = 0;
+                    state.forget_all();
+                    continue;
+                }
+                LogEntry::Batch { epochs_json, idempotency, .. } => (epochs_json.len(), idempotency),
+                LogEntry::Input { body, idempotency, .. } => (body.len(), idempotency),
+            };
+            // The same code as the request took, without the limits of now.
+            let applied = match Change::from_log(entry) {
+                Some(Ok((change, now_unix_s))) => change.apply(&session, None, now_unix_s).map_err(|e| e.to_string()),
+                Some(Err(e)) => Err(e),
+                None => continue,
+            };
+            match applied {
+                Ok((next, fixes, reply)) => {
+                    session = next;
+                    epochs_replayed += fixes.len() as u64;
+                    state.log_bytes += logged_len;
+                    if let Some(Idempotency { key, request_hash }) = idempotency {
+                        state.remember(Remembered {
+                            key: key.clone(),
+                            hash: *request_hash,
+                            first_t: fixes.first().map(|f| f.t),
+                            count: fixes.len(),
+                            reply,
+                        });
+                    }
+                }
+                Err(e) => {
+                    tracing::error!(session = %id, seq = entry.seq(), error = %e,
+                        "a logged change no longer applies; the session is restored up to the one before");
+                    failed = true;
+                }
+            }
+        }
+        state.session = Arc::new(session);
         let fixes: Vec<StreamedFix> = stored.fixes.iter().map(|f| StreamedFix::from_json(f.t, &f.json, None)).collect();
         state.push_history(&fixes, limits);
         let diverged = match (state.session.last_fix(), stored.fixes.last()) {

@@ -11,8 +11,8 @@ use std::time::Instant;
 use axum::Router;
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::QueryRejection;
-use axum::extract::{DefaultBodyLimit, FromRequestParts, Path, Query, Request, State};
-use axum::http::{HeaderMap, HeaderValue, StatusCode, header, request::Parts};
+use axum::extract::{DefaultBodyLimit, FromRequestParts, MatchedPath, Path, Query, Request, State};
+use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header, request::Parts};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{MethodRouter, delete, get, post};
@@ -23,9 +23,11 @@ use super::AppState;
 use super::auth;
 use super::body::{self, BodyLimit, BodyTimeout};
 use super::conn::PeerAddr;
+use super::cors;
+use super::dashboard;
 use super::error::{AppError, RejectionCode};
 use super::limits::{Limits, MAX_IDEMPOTENCY_KEY_BYTES};
-use super::registry::BatchRequest;
+use super::registry::{BatchRequest, Change};
 use super::stream;
 use crate::wire::service::{FixesQuery, Health, SessionCreated, SessionList};
 use crate::wire::{CheckQuery, Epoch, ErrorCode, SessionConfig};
@@ -33,11 +35,15 @@ use crate::wire::{CheckQuery, Epoch, ErrorCode, SessionConfig};
 /// Every route the service serves, as (method, path) in axum's `{param}` syntax — the same
 /// syntax as OpenAPI's.
 pub const ROUTES: &[(&str, &str)] = &[
+    ("GET", "/"),
+    ("GET", "/dashboard"),
     ("POST", "/v1/sessions"),
     ("GET", "/v1/sessions"),
     ("GET", "/v1/sessions/{id}"),
     ("DELETE", "/v1/sessions/{id}"),
     ("POST", "/v1/sessions/{id}/measurements"),
+    ("POST", "/v1/sessions/{id}/observations"),
+    ("POST", "/v1/sessions/{id}/navigation"),
     ("POST", "/v1/sessions/{id}/reset"),
     ("GET", "/v1/sessions/{id}/fixes"),
     ("GET", "/v1/sessions/{id}/stream"),
@@ -49,11 +55,14 @@ pub const ROUTES: &[(&str, &str)] = &[
 /// The handler of a route in [`ROUTES`].
 fn handler(method: &str, path: &str) -> Option<MethodRouter<AppState>> {
     Some(match (method, path) {
+        ("GET", "/" | "/dashboard") => get(|| async { dashboard::page() }),
         ("POST", "/v1/sessions") => post(create_session),
         ("GET", "/v1/sessions") => get(list_sessions),
         ("GET", "/v1/sessions/{id}") => get(get_session),
         ("DELETE", "/v1/sessions/{id}") => delete(delete_session),
         ("POST", "/v1/sessions/{id}/measurements") => post(post_measurements),
+        ("POST", "/v1/sessions/{id}/observations") => post(super::gnss::post_observations),
+        ("POST", "/v1/sessions/{id}/navigation") => post(super::gnss::post_navigation),
         ("POST", "/v1/sessions/{id}/reset") => post(reset_session),
         ("GET", "/v1/sessions/{id}/fixes") => get(get_fixes),
         ("GET", "/v1/sessions/{id}/stream") => get(stream::stream),
@@ -84,37 +93,68 @@ pub fn router(state: AppState) -> Router {
 }
 
 /// Per request: a span (method and path only — never the query, which may carry a token), the
-/// body limit for the 413 message, rejection counting by code, and a panic turned into a 500.
+/// origin check and preflights ([`cors`]), the body limit for the 413 message, rejection
+/// counting by code, a panic turned into a 500, and one log line: method, route, status,
+/// duration and session id (never a token, a query or a header).
 async fn observe(State(state): State<AppState>, mut request: Request, next: Next) -> Response {
-    let span = tracing::info_span!("request", method = %request.method(), path = %request.uri().path());
-    request.extensions_mut().insert(BodyLimit(state.limits().max_body_bytes));
-    request.extensions_mut().insert(BodyTimeout(state.limits().body_read_timeout));
     let started = Instant::now();
+    let method = request.method().clone();
+    let route = request.extensions().get::<MatchedPath>().map(|m| m.as_str().to_string());
+    let mut session = session_of(route.as_deref(), request.uri().path());
+    let span = tracing::info_span!("request", method = %method, path = %request.uri().path());
+    let cross = cors::cross_origin(request.headers());
+    let refused = cross.as_ref().filter(|(origin, host)| !state.cors().allows(origin, host.as_deref()));
     // The accept loop bounds a connection's first request line; this bounds every later one
     // (hyper itself answers an empty 414 only past 64 KiB).
     let uri_bytes = request.uri().path_and_query().map_or(0, |p| p.as_str().len());
-    let response = if uri_bytes > state.limits().max_uri_bytes {
+    let mut response = if let Some((origin, _)) = refused {
+        span.in_scope(|| cors::refused(origin).into_response())
+    } else if uri_bytes > state.limits().max_uri_bytes {
         AppError::of(ErrorCode::UriTooLong, format!("the URI exceeds {} bytes", state.limits().max_uri_bytes))
             .at("uri")
             .with("limit", state.limits().max_uri_bytes)
             .into_response()
+    } else if let (true, Some(route)) = (method == Method::OPTIONS, route.as_deref()) {
+        let methods: Vec<&str> = ROUTES.iter().filter(|(_, p)| *p == route).map(|(m, _)| *m).collect();
+        cors::options(state.cors(), request.headers(), &methods)
     } else {
+        request.extensions_mut().insert(BodyLimit(state.limits().max_body_bytes));
+        request.extensions_mut().insert(BodyTimeout(state.limits().body_read_timeout));
         match AssertUnwindSafe(next.run(request)).catch_unwind().instrument(span.clone()).await {
             Ok(response) => response,
-            Err(_) => AppError::internal("a handler panicked").into_response(),
+            Err(_) => span.in_scope(|| AppError::internal("a handler panicked").into_response()),
         }
     };
+    if let (Some((origin, _)), None) = (&cross, refused) {
+        cors::decorate(state.cors(), origin, &mut response);
+    }
     if let Some(RejectionCode(code)) = response.extensions().get::<RejectionCode>() {
         state.metrics().rejected(*code);
     }
-    span.in_scope(|| {
-        tracing::debug!(
-            status = response.status().as_u16(),
-            elapsed_ms = started.elapsed().as_secs_f64() * 1e3,
-            "done"
-        );
-    });
+    if session.is_none() {
+        // A new session: its id is in `Location`.
+        session = response
+            .headers()
+            .get(header::LOCATION)
+            .and_then(|l| l.to_str().ok())
+            .and_then(|l| l.strip_prefix("/v1/sessions/"))
+            .map(str::to_string);
+    }
+    tracing::info!(
+        method = %method,
+        route = route.as_deref().unwrap_or("-"),
+        status = response.status().as_u16(),
+        duration_ms = (started.elapsed().as_secs_f64() * 1e6).round() / 1e3,
+        session = session.as_deref().unwrap_or("-"),
+        "request"
+    );
     response
+}
+
+/// The session id of a per-session route's path (`/v1/sessions/{id}/...`).
+fn session_of(route: Option<&str>, path: &str) -> Option<String> {
+    route.filter(|r| r.starts_with("/v1/sessions/{id}"))?;
+    path.split('/').nth(3).filter(|s| !s.is_empty()).map(str::to_string)
 }
 
 /// A JSON response from ready bytes.
@@ -176,7 +216,7 @@ impl<S: Send + Sync> FromRequestParts<S> for SessionId {
 }
 
 /// The `Idempotency-Key` header, checked: 1 to 255 visible ASCII characters.
-fn idempotency_header(headers: &HeaderMap) -> Result<Option<String>, AppError> {
+pub(crate) fn idempotency_header(headers: &HeaderMap) -> Result<Option<String>, AppError> {
     let Some(value) = headers.get("idempotency-key") else { return Ok(None) };
     let key = value.to_str().ok().map(str::trim).unwrap_or("");
     check_idempotency_key(key, "Idempotency-Key")?;
@@ -224,16 +264,15 @@ async fn create_session(State(state): State<AppState>, request: Request) -> Resu
             "creating a session needs the creation token (Authorization: Bearer <token>)",
         ));
     }
-    if !state.create_token_required() {
-        if let Some(PeerAddr(peer)) = request.extensions().get::<PeerAddr>().copied() {
-            if let Err(seconds) = state.create_rate().take(peer.ip()) {
-                return Err(AppError::of(
-                    ErrorCode::RateLimited,
-                    "too many sessions created from this address; retry after Retry-After seconds",
-                )
-                .with("retry_after_s", seconds));
-            }
-        }
+    if !state.create_token_required()
+        && let Some(PeerAddr(peer)) = request.extensions().get::<PeerAddr>().copied()
+        && let Err(seconds) = state.create_rate().take(peer.ip())
+    {
+        return Err(AppError::of(
+            ErrorCode::RateLimited,
+            "too many sessions created from this address; retry after Retry-After seconds",
+        )
+        .with("retry_after_s", seconds));
     }
     let (_, bytes) = body::read(request, false).await?;
     let config: SessionConfig = body::decode(bytes).await?;
@@ -243,7 +282,7 @@ async fn create_session(State(state): State<AppState>, request: Request) -> Resu
             .await
             .map_err(AppError::internal)??;
     state.metrics().session_created();
-    tracing::info!(session = entry.id(), "session created");
+    tracing::debug!(session = entry.id(), "session created");
     let created = SessionCreated {
         id: entry.id().to_string(),
         token: token.reveal().to_string(),
@@ -280,7 +319,7 @@ async fn delete_session(
     state.registry().authorize(&id, auth::bearer(request.headers()))?;
     if state.registry().remove(&id).await?.is_some() {
         state.metrics().session_deleted();
-        tracing::info!(session = %id, "session deleted");
+        tracing::debug!(session = %id, "session deleted");
     }
     Ok(StatusCode::NO_CONTENT.into_response())
 }
@@ -301,7 +340,7 @@ async fn post_measurements(
     check_batch(&batch.epochs, limits).map_err(|e| batch.locate(e))?;
     let idempotency_key = batch_key(header_key, batch.idempotency_key.take())?;
     let epochs = std::mem::take(&mut batch.epochs);
-    let request = BatchRequest { epochs, idempotency_key, origin: None };
+    let request = BatchRequest { change: Change::Epochs(epochs), idempotency_key, origin: None };
     let applied = entry.apply_batch(request, limits, state.metrics()).await.map_err(|e| batch.locate(e))?;
     let mut response = json(StatusCode::OK, json_list("{\"fixes\":[", applied.fixes.iter().map(|f| &f.fix), "]}"));
     if applied.replayed {
@@ -368,11 +407,12 @@ async fn metrics(State(state): State<AppState>, headers: HeaderMap) -> Response 
         return AppError::of(ErrorCode::Unauthorized, "the metrics need the admin token on this server")
             .into_response();
     }
-    let text = state.metrics().render_with(state.registry().len(), state.connections().len());
+    let accept = headers.get(header::ACCEPT).and_then(|a| a.to_str().ok());
+    let format = super::metrics::Exposition::negotiate(accept);
+    let text = state.metrics().render_with(state.registry().len(), state.connections().len(), format);
     let mut response = text.into_response();
-    response
-        .headers_mut()
-        .insert(header::CONTENT_TYPE, HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"));
+    response.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static(format.content_type()));
+    response.headers_mut().insert(header::VARY, HeaderValue::from_static("accept"));
     response
 }
 

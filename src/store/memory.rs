@@ -121,6 +121,13 @@ pub(crate) mod tests {
             epochs_json: format!("[{{\"t\":{seq}.0,\"satellites\":[]}}]"),
             idempotency: key.map(|k| Idempotency { key: k.into(), request_hash: [seq as u8; 32] }),
         };
+        let input = |seq: u64| LogEntry::Input {
+            seq,
+            kind: "observations/rtcm".into(),
+            body: vec![0xd3, 0x00, 0xff, seq as u8],
+            now_unix_s: Some(1.35e9 + 0.25),
+            idempotency: Some(Idempotency { key: format!("in{seq}"), request_hash: [9; 32] }),
+        };
         let fix = |t: f64| StoredFix { t, json: format!("{{\"t\":{t}}}") };
         store.commit(vec![Write::CreateSession(record("a")), Write::CreateSession(record("b"))]).unwrap();
         store
@@ -156,6 +163,7 @@ pub(crate) mod tests {
                     last_active_unix_s: 4.0,
                 },
                 Write::Append { session: "b".into(), entry: batch(2, Some("k2")), last_active_unix_s: 5.0 },
+                Write::Append { session: "b".into(), entry: input(3), last_active_unix_s: 5.5 },
                 Write::Touch { session: "b".into(), last_active_unix_s: 6.0 },
             ])
             .unwrap();
@@ -178,6 +186,7 @@ pub(crate) mod tests {
                     last_fix_json: Some("{\"t\":0.0}".into()),
                 },
                 batch(2, Some("k2")),
+                input(3),
             ],
             fixes: vec![],
             snapshot: None,

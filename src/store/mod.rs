@@ -5,9 +5,10 @@
 //!
 //! What is kept per session: its id, the SHA-256 of its token (never the token), its session
 //! object as JSON, its creation and last-activity times, its **log** — every accepted batch as
-//! the epochs' JSON (with its idempotency key and the batch's hash), and the resets — and its fix
+//! the epochs' JSON (with its idempotency key and the batch's hash), every other input as its
+//! bytes with its kind (a GNSS session's RTCM, RINEX and raw JSON), and the resets — and its fix
 //! history as the exact JSON that was served. A restart rebuilds each session by replaying its
-//! log through `Session::apply`, which is deterministic: the rebuilt session is bit for bit the
+//! log through the same session code that took it live, which is deterministic: the rebuilt session is bit for bit the
 //! one that stopped (`server::registry`). The trait also holds an opaque observer
 //! [`Snapshot`] per session with the number of log entries it covers, so that replay can later
 //! start from a snapshot instead of the session's creation without changing any store.
@@ -72,6 +73,24 @@ pub enum LogEntry {
         /// The batch's idempotency key, if it had one.
         idempotency: Option<Idempotency>,
     },
+    /// Any other input a session took, as the bytes it came as (a GNSS session's RTCM 3 chunk,
+    /// RINEX observation or navigation file, raw JSON observations): replayed through the same
+    /// code, in order, so decoders that keep state across inputs (a partial RTCM frame) come back
+    /// exactly as they were.
+    Input {
+        /// Position in the session's log.
+        seq: u64,
+        /// What the bytes are, in the server's words (`observations/rtcm`, `navigation/rinex`, …);
+        /// the store does not interpret it.
+        kind: String,
+        /// The input's bytes.
+        body: Vec<u8>,
+        /// The server's clock when it took the input (Unix seconds): a GNSS session dates an RTCM
+        /// stream by it when nothing else can, so the replay must see the same time.
+        now_unix_s: Option<f64>,
+        /// The input's idempotency key, if it had one.
+        idempotency: Option<Idempotency>,
+    },
     /// `POST .../reset`: the observer restarted from the session object, keeping what follows.
     /// Everything logged before a reset is no longer needed and is deleted with it.
     Reset {
@@ -92,7 +111,7 @@ impl LogEntry {
     /// The entry's position in its session's log.
     pub fn seq(&self) -> u64 {
         match self {
-            Self::Batch { seq, .. } | Self::Reset { seq, .. } => *seq,
+            Self::Batch { seq, .. } | Self::Input { seq, .. } | Self::Reset { seq, .. } => *seq,
         }
     }
 }

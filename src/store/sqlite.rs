@@ -10,7 +10,7 @@
 //!   transaction — one fsync for all of them — and answers each. If the group's transaction
 //!   fails, each job is retried alone, so one bad job cannot fail the others.
 //! - **Schema** (version [`SCHEMA_VERSION`] in `meta`): `sessions` (one row per session),
-//!   `log` (batches and resets by `(session, seq)`), `fixes` (the history by `(session, t)`),
+//!   `log` (batches, other inputs and resets by `(session, seq)`), `fixes` (the history by `(session, t)`),
 //!   `snapshots` (one per session). Plain SQL types, so a Postgres store is the same tables.
 
 use std::path::{Path, PathBuf};
@@ -49,8 +49,11 @@ CREATE TABLE IF NOT EXISTS sessions (
 CREATE TABLE IF NOT EXISTS log (
     session TEXT NOT NULL,
     seq INTEGER NOT NULL,
-    kind TEXT NOT NULL CHECK (kind IN ('batch', 'reset')),
+    kind TEXT NOT NULL CHECK (kind IN ('batch', 'input', 'reset')),
     epochs TEXT,
+    input_kind TEXT,
+    body BLOB,
+    now_unix_s REAL,
     idempotency_key TEXT,
     request_hash BLOB,
     t_floor REAL,
@@ -288,6 +291,21 @@ fn apply(tx: &rusqlite::Transaction<'_>, write: &Write) -> rusqlite::Result<()> 
                         idempotency.as_ref().map(|i| &i.request_hash[..]),
                     ])?;
                 }
+                LogEntry::Input { seq, kind, body, now_unix_s, idempotency } => {
+                    tx.prepare_cached(
+                        "INSERT INTO log (session, seq, kind, input_kind, body, now_unix_s, idempotency_key, request_hash) \
+                         VALUES (?1, ?2, 'input', ?3, ?4, ?5, ?6, ?7)",
+                    )?
+                    .execute(params![
+                        session,
+                        i64::try_from(*seq).unwrap_or(i64::MAX),
+                        kind,
+                        body,
+                        now_unix_s,
+                        idempotency.as_ref().map(|i| i.key.as_str()),
+                        idempotency.as_ref().map(|i| &i.request_hash[..]),
+                    ])?;
+                }
                 LogEntry::Reset { seq, t_floor, epochs, batches, last_fix_json } => {
                     let seq = i64::try_from(*seq).unwrap_or(i64::MAX);
                     tx.prepare_cached("DELETE FROM log WHERE session = ?1 AND seq < ?2")?
@@ -383,8 +401,8 @@ fn load_session(connection: &Connection, id: &str) -> Result<Option<StoredSessio
         let Some(record) = record else { return Ok(None) };
         let log = connection
             .prepare_cached(
-                "SELECT seq, kind, epochs, idempotency_key, request_hash, t_floor, epochs_before, batches_before, last_fix \
-                 FROM log WHERE session = ?1 ORDER BY seq",
+                "SELECT seq, kind, epochs, idempotency_key, request_hash, t_floor, epochs_before, batches_before, last_fix, \
+                 input_kind, body, now_unix_s FROM log WHERE session = ?1 ORDER BY seq",
             )?
             .query_map([id], |r| {
                 let seq = u64::try_from(r.get::<_, i64>(0)?).unwrap_or(0);
@@ -404,7 +422,18 @@ fn load_session(connection: &Connection, id: &str) -> Result<Option<StoredSessio
                         (Some(key), Some(hash)) => Some(Idempotency { key, request_hash: hash_of(hash)? }),
                         _ => None,
                     };
-                    LogEntry::Batch { seq, epochs_json: r.get::<_, Option<String>>(2)?.unwrap_or_default(), idempotency }
+                    if kind == "input" {
+                        LogEntry::Input {
+                            seq,
+                            kind: r.get::<_, Option<String>>(9)?.unwrap_or_default(),
+                            body: r.get::<_, Option<Vec<u8>>>(10)?.unwrap_or_default(),
+                            now_unix_s: r.get(11)?,
+                            idempotency,
+                        }
+                    } else {
+                        let epochs_json = r.get::<_, Option<String>>(2)?.unwrap_or_default();
+                        LogEntry::Batch { seq, epochs_json, idempotency }
+                    }
                 })
             })?
             .collect::<rusqlite::Result<Vec<_>>>()?;

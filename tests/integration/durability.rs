@@ -116,11 +116,12 @@ impl Process {
             let mut sent = false;
             for line in BufReader::new(stderr).lines().map_while(Result::ok) {
                 let line = strip_ansi(&line);
-                if !sent && line.contains("listening") {
-                    if let Some(at) = line.split("addr=").nth(1) {
-                        let _ = found.send(at.split_whitespace().next().unwrap_or("").to_string());
-                        sent = true;
-                    }
+                if !sent
+                    && line.contains("listening")
+                    && let Some(at) = line.split("addr=").nth(1)
+                {
+                    let _ = found.send(at.split_whitespace().next().unwrap_or("").to_string());
+                    sent = true;
                 }
             }
         });
@@ -590,6 +591,275 @@ async fn a_retried_batch_with_the_same_key_returns_the_original_reply() {
     let info: Value =
         http.get(format!("{base}/v1/sessions/{id}")).bearer_auth(&token).send().await.unwrap().json().await.unwrap();
     assert_eq!(info["counters"]["epochs"], 8, "5 + 3 epochs applied, each once");
+    running.shutdown();
+    within("join", running.join()).await.unwrap();
+}
+
+/// The GMSD7 recording (fixtures/rtcm/README.md): 256 KiB of RTCM 3, 257 epochs.
+fn gmsd7() -> (Vec<u8>, Vec<u8>) {
+    let read = |path: &str| std::fs::read(crate::support::fixture(path)).unwrap();
+    (read("rtcm/GMSD7_20121014.rtcm3"), read("rtcm/GMSD7_20121014.nav"))
+}
+
+/// `fixtures/sessions/gnss-rtcm-gmsd7.json` with the second stage's motion model and one clock
+/// per system spelled out, so the stored session object carries them through the restart.
+fn gmsd7_session() -> Value {
+    let text = std::fs::read_to_string(crate::support::fixture("sessions/gnss-rtcm-gmsd7.json")).unwrap();
+    let mut session: Value = serde_json::from_str(&text).unwrap();
+    session["dynamics"] = json!("vehicle");
+    session["clock_groups"] = json!("by_system");
+    session
+}
+
+/// POST raw bytes to a GNSS route; (status, replayed, body).
+async fn post_gnss(
+    http: &reqwest::Client,
+    base: &str,
+    (id, token): (&str, &str),
+    route: &str,
+    content_type: &str,
+    body: Vec<u8>,
+    key: Option<&str>,
+) -> reqwest::Result<(StatusCode, bool, String)> {
+    let mut request = http
+        .post(format!("{base}/v1/sessions/{id}/{route}"))
+        .bearer_auth(token)
+        .header("content-type", content_type)
+        .body(body);
+    if let Some(key) = key {
+        request = request.header("idempotency-key", key);
+    }
+    let response = request.send().await?;
+    let status = response.status();
+    let replayed = response.headers().get("idempotent-replayed").is_some();
+    Ok((status, replayed, response.text().await?))
+}
+
+/// Fix texts of an in-process GNSS session fed the navigation file, then each RTCM chunk.
+fn gnss_reference(config: &Value, nav: &[u8], chunks: &[&[u8]]) -> Vec<Vec<String>> {
+    use riccati_pnt::session::{InputContext, NavigationInput, ObservationInput};
+    let config: SessionConfig = serde_json::from_value(config.clone()).unwrap();
+    let mut session = Session::new(config).unwrap();
+    let context = InputContext::default();
+    session.process_navigation(NavigationInput::Rinex(nav), &context).unwrap();
+    chunks
+        .iter()
+        .map(|chunk| {
+            let outcome = session.process_observations(ObservationInput::Rtcm(chunk), &context).unwrap();
+            outcome.reply.fixes.iter().map(|f| serde_json::to_string(f).unwrap()).collect()
+        })
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn kill_9_while_rtcm_streams_in_keeps_a_gnss_session_bit_for_bit() {
+    let dir = TempDir::new("kill9-gnss");
+    let (rtcm, nav) = gmsd7();
+    // 997 bytes: not a divisor of any frame length, so nearly every post ends mid-frame and the
+    // decoder's partial frame must survive the restart.
+    let chunks: Vec<&[u8]> = rtcm.chunks(997).collect();
+    let config = gmsd7_session();
+    let reference = gnss_reference(&config, &nav, &chunks);
+    assert!(reference.iter().map(Vec::len).sum::<usize>() > 200, "the recording gives fixes");
+    let http = reqwest::Client::new();
+    let server = Process::start(&dir.0, &[]);
+    let base = server.base.clone();
+    let (id, token) = create(&http, &base, &config).await;
+    let session = (id.as_str(), token.as_str());
+    let (status, _, nav_reply) =
+        post_gnss(&http, &base, session, "navigation", "text/x-rinex", nav.clone(), Some("nav")).await.unwrap();
+    assert_eq!(status, StatusCode::OK, "{nav_reply}");
+    let info_before: Value =
+        http.get(format!("{base}/v1/sessions/{id}")).bearer_auth(&token).send().await.unwrap().json().await.unwrap();
+
+    // Feed the chunks one after another, each under its key, until the server dies.
+    let acked = Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
+    let feeder = {
+        let (http, base, id, token, acked) = (http.clone(), base.clone(), id.clone(), token.clone(), acked.clone());
+        let chunks: Vec<Vec<u8>> = chunks.iter().map(|c| c.to_vec()).collect();
+        tokio::spawn(async move {
+            for (k, chunk) in chunks.into_iter().enumerate() {
+                let key = format!("rtcm-{k}");
+                let sent =
+                    post_gnss(&http, &base, (&id, &token), "observations", "application/rtcm3", chunk, Some(&key))
+                        .await;
+                match sent {
+                    Ok((StatusCode::OK, _, body)) => acked.lock().unwrap().push(body),
+                    Ok((status, _, body)) => panic!("{status}: {body}"),
+                    Err(_) => return k,
+                }
+            }
+            usize::MAX
+        })
+    };
+    let deadline = Instant::now() + STEP;
+    while acked.lock().unwrap().len() < 90 && Instant::now() < deadline {
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+    server.kill_9();
+    let in_flight = within("feeder", feeder).await.unwrap();
+    assert!(in_flight < chunks.len(), "the server died while chunks were still coming");
+    let acked = acked.lock().unwrap().clone();
+    assert_eq!(acked.len(), in_flight, "acknowledged in order up to the one in flight");
+    for (k, body) in acked.iter().enumerate() {
+        assert_eq!(raw_fixes(body), reference[k], "chunk {k} as acknowledged: the reference's fixes");
+    }
+
+    let server = Process::start(&dir.0, &[]);
+    let base = server.base.clone();
+    let info: Value =
+        http.get(format!("{base}/v1/sessions/{id}")).bearer_auth(&token).send().await.unwrap().json().await.unwrap();
+    assert_eq!(info["config"], info_before["config"], "the session object, dynamics and clock groups included");
+    assert_eq!(info["config"]["dynamics"], "vehicle");
+    assert_eq!(info["config"]["clock_groups"], "by_system");
+    assert_eq!(info["config"]["input"], "gnss");
+    assert_eq!(info["gnss"]["ephemerides"], info_before["gnss"]["ephemerides"], "the navigation data are back");
+    let served: Vec<String> = acked.iter().flat_map(|body| raw_fixes(body)).collect();
+    let stored = all_fixes(&http, &base, &id, &token).await;
+    assert_eq!(&stored[..served.len()], &served[..], "every acknowledged fix, byte for byte");
+
+    // The navigation upload retried under its key: the original reply, not applied again.
+    let (status, replayed, again) =
+        post_gnss(&http, &base, session, "navigation", "text/x-rinex", nav.clone(), Some("nav")).await.unwrap();
+    assert_eq!((status, replayed), (StatusCode::OK, true), "{again}");
+    assert_eq!(again, nav_reply);
+    // The chunk in flight, retried under its key: applied once, whichever way it went; then the
+    // rest of the stream. Every fix from here on is the reference's: the decoder's partial frame
+    // and the estimator came back exactly as they were.
+    let applied_before_kill = stored.len() > served.len();
+    for (k, chunk) in chunks.iter().enumerate().skip(in_flight) {
+        let key = format!("rtcm-{k}");
+        let (status, replayed, body) =
+            post_gnss(&http, &base, session, "observations", "application/rtcm3", chunk.to_vec(), Some(&key))
+                .await
+                .unwrap();
+        assert_eq!(status, StatusCode::OK, "{body}");
+        if k == in_flight {
+            assert!(!applied_before_kill || replayed, "a chunk applied before the kill is replayed, not re-fed");
+            assert!(applied_before_kill || !replayed);
+        } else {
+            assert!(!replayed);
+        }
+        assert_eq!(raw_fixes(&body), reference[k], "chunk {k} after the restart");
+    }
+    let all: Vec<String> = reference.concat();
+    assert_eq!(all_fixes(&http, &base, &id, &token).await, all, "the whole history is the reference's");
+    // The same key with another body is a conflict (the last key: a session remembers its newest
+    // 256).
+    let last = format!("rtcm-{}", chunks.len() - 1);
+    let (status, _, body) =
+        post_gnss(&http, &base, session, "observations", "application/rtcm3", vec![0xd3], Some(&last)).await.unwrap();
+    assert_eq!(status.as_u16(), 409, "{body}");
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn gnss_inputs_of_every_kind_replay_in_process_and_websocket_chunks_too() {
+    let store = Arc::new(MemoryStore::new());
+    let limits = Limits { create_burst: 0, ..Limits::DEFAULT };
+    let (rtcm, nav) = gmsd7();
+    let config = gmsd7_session();
+    let http = reqwest::Client::new();
+    let running = in_process(store.clone(), limits.clone()).await;
+    let base = format!("http://{}", running.local_addr());
+    let (id, token) = create(&http, &base, &config).await;
+    let session = (id.as_str(), token.as_str());
+    // Navigation as RTCM is refused by nothing (GMSD7 carries 1019s in its stream too); the
+    // RINEX file first, then the first half of the stream by WebSocket binary messages in
+    // 613-byte pieces, then the rest by HTTP.
+    let (status, _, body) =
+        post_gnss(&http, &base, session, "navigation", "text/x-rinex", nav.clone(), None).await.unwrap();
+    assert_eq!(status, StatusCode::OK, "{body}");
+    let half = rtcm.len() / 2;
+    let mut request = format!("ws://{}/v1/sessions/{id}/stream", running.local_addr()).into_client_request().unwrap();
+    request.headers_mut().insert("authorization", format!("Bearer {token}").parse().unwrap());
+    let (mut ws, _) = within("ws", tokio_tungstenite::connect_async(request)).await.unwrap();
+    let _hello = within("hello", ws.next()).await;
+    use futures_util::SinkExt;
+    let pieces: Vec<&[u8]> = rtcm[..half].chunks(613).collect();
+    for piece in &pieces {
+        within("send", ws.send(Message::binary(piece.to_vec()))).await.unwrap();
+        loop {
+            match within("reply", ws.next()).await {
+                Some(Ok(Message::Text(text))) if text.starts_with("{\"type\":\"observations\"") => break,
+                Some(Ok(Message::Text(text))) if text.starts_with("{\"type\":\"error\"") => panic!("{text}"),
+                Some(Ok(_)) => {}
+                other => panic!("{other:?}"),
+            }
+        }
+    }
+    drop(ws);
+    let (status, _, body) =
+        post_gnss(&http, &base, session, "observations", "application/rtcm3", rtcm[half..half + 5000].to_vec(), None)
+            .await
+            .unwrap();
+    assert_eq!(status, StatusCode::OK, "{body}");
+    let before = all_fixes(&http, &base, &id, &token).await;
+    let info_before: Value =
+        http.get(format!("{base}/v1/sessions/{id}")).bearer_auth(&token).send().await.unwrap().json().await.unwrap();
+    running.shutdown();
+    within("join", running.join()).await.unwrap();
+
+    let running = in_process(store.clone(), limits).await;
+    let base = format!("http://{}", running.local_addr());
+    assert_eq!(all_fixes(&http, &base, &id, &token).await, before, "the history, byte for byte");
+    let info: Value =
+        http.get(format!("{base}/v1/sessions/{id}")).bearer_auth(&token).send().await.unwrap().json().await.unwrap();
+    assert_eq!(info["gnss"], info_before["gnss"], "the decoder's counters and navigation data, as they were");
+    assert_eq!(info["log_bytes"], info_before["log_bytes"]);
+    let (status, _, after) =
+        post_gnss(&http, &base, session, "observations", "application/rtcm3", rtcm[half + 5000..].to_vec(), None)
+            .await
+            .unwrap();
+    assert_eq!(status, StatusCode::OK, "{after}");
+    let mut chunks: Vec<&[u8]> = pieces.clone();
+    chunks.push(&rtcm[half..half + 5000]);
+    chunks.push(&rtcm[half + 5000..]);
+    let reference = gnss_reference(&config, &nav, &chunks);
+    assert_eq!(raw_fixes(&after), *reference.last().unwrap(), "the next post: bit for bit a server that never stopped");
+    running.shutdown();
+    within("join", running.join()).await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn raw_json_and_rinex_observations_replay_after_a_restart() {
+    let store = Arc::new(MemoryStore::new());
+    let limits = Limits { create_burst: 0, ..Limits::DEFAULT };
+    let http = reqwest::Client::new();
+    let running = in_process(store.clone(), limits.clone()).await;
+    let base = format!("http://{}", running.local_addr());
+    // Raw JSON: four GPS satellites of one epoch from the docs' example, and a RINEX file.
+    let config = json!({"model": "clock_bias", "dimension": 3, "input": "gnss"});
+    let (id, token) = create(&http, &base, &config).await;
+    let session = (id.as_str(), token.as_str());
+    let nav = std::fs::read(crate::support::fixture("rtcm/GMSD7_20121014.nav")).unwrap();
+    let (status, _, body) =
+        post_gnss(&http, &base, session, "navigation", "text/x-rinex", nav, Some("n")).await.unwrap();
+    assert_eq!(status, StatusCode::OK, "{body}");
+    let raw = json!({"epochs": [{"time": {"week": 1710, "tow_s": 3600.0},
+        "observations": {"G05": {"pseudorange_m": 2.3e7}, "G02": {"pseudorange_m": 2.1e7}}}]});
+    let (status, _, first) =
+        post_gnss(&http, &base, session, "observations", "application/json", raw.to_string().into_bytes(), Some("j"))
+            .await
+            .unwrap();
+    assert_eq!(status, StatusCode::OK, "{first}");
+    let info_before: Value =
+        http.get(format!("{base}/v1/sessions/{id}")).bearer_auth(&token).send().await.unwrap().json().await.unwrap();
+    running.shutdown();
+    within("join", running.join()).await.unwrap();
+
+    let running = in_process(store.clone(), limits).await;
+    let base = format!("http://{}", running.local_addr());
+    let info: Value =
+        http.get(format!("{base}/v1/sessions/{id}")).bearer_auth(&token).send().await.unwrap().json().await.unwrap();
+    assert_eq!(info["gnss"], info_before["gnss"]);
+    assert_eq!(info["counters"], info_before["counters"]);
+    // The JSON post retried after the restart: its original reply (dropped epochs and all).
+    let (status, replayed, again) =
+        post_gnss(&http, &base, session, "observations", "application/json", raw.to_string().into_bytes(), Some("j"))
+            .await
+            .unwrap();
+    assert_eq!((status, replayed), (StatusCode::OK, true), "{again}");
+    assert_eq!(again, first, "the original reply, byte for byte");
     running.shutdown();
     within("join", running.join()).await.unwrap();
 }

@@ -617,7 +617,7 @@ fn mutated_batches_through_decode_and_a_session_never_panic_nor_give_a_non_finit
         let (base_config, pool) = &configs[round % configs.len()];
         // One run in four also mutates the session object.
         let mut config = base_config.clone();
-        if rng.next_u64() % 4 == 0 {
+        if rng.next_u64().is_multiple_of(4) {
             mutate_number(&mut config, &mut rng);
         }
         let Ok(config) = wire::decode::<SessionConfig>(&config.to_string()) else {

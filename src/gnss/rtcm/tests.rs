@@ -85,7 +85,7 @@ fn random_msm(rng: &mut Rng, message_type: u16, nsat: usize, sigs: &[u8]) -> Raw
             if (s.id as usize + k) % 4 == 3 {
                 continue; // not every satellite has every signal
             }
-            let invalid = (s.id as usize * 3 + k) % 6 == 0;
+            let invalid = (s.id as usize * 3 + k).is_multiple_of(6);
             let (pr, cp, lock, cnr) = if extended { (20, 24, 10, 10) } else { (15, 22, 4, 6) };
             cells.push(RawCell {
                 sat: s.id,
@@ -746,7 +746,8 @@ fn no_input_panics() {
     }
     // Random bytes, and every real frame truncated and bit-flipped (re-framed so the CRC
     // passes), through the whole decoder.
-    let garbage: Vec<u8> = (0..20_000).map(|_| if rng.next() % 9 == 0 { 0xD3 } else { rng.next() as u8 }).collect();
+    let garbage: Vec<u8> =
+        (0..20_000).map(|_| if rng.next().is_multiple_of(9) { 0xD3 } else { rng.next() as u8 }).collect();
     let options =
         DecoderOptions { reference_time: Some(GpsTime::from_calendar(2012, 10, 14, 0, 0, 0.0)), ..Default::default() };
     let _ = decode_all(&garbage, options, 997);
@@ -961,6 +962,15 @@ fn gmsd7_observations_equal_rtklib_convbin_rinex() {
         assert_eq!(ids(r), ids(&o.obs));
         for (a, b) in r.pseudoranges.iter().zip(&o.obs.pseudoranges) {
             assert!((a.range_m - b.range_m).abs() <= 5.01e-4);
+            // The Doppler and C/N0 of the same signal, as the RINEX reader reads D1C / S1C.
+            let close = |x: Option<f64>, y: Option<f64>, tolerance: f64| match (x, y) {
+                (Some(x), Some(y)) => (x - y).abs() <= tolerance,
+                (None, None) => true,
+                _ => false,
+            };
+            assert!(close(a.doppler_hz, b.doppler_hz, 2e-3), "{}: {:?} {:?}", a.sat, a.doppler_hz, b.doppler_hz);
+            assert!(close(a.cn0_dbhz, b.cn0_dbhz, 5.01e-4), "{}: {:?} {:?}", a.sat, a.cn0_dbhz, b.cn0_dbhz);
+            assert!(b.doppler_hz.is_some() && b.cn0_dbhz.is_some(), "{}", b.sat);
         }
     }
 }
