@@ -10,6 +10,7 @@ mod gnss_input;
 mod golden;
 mod hostile;
 mod measure;
+mod motion;
 mod observer;
 mod operations;
 mod paper_form;
