@@ -30,10 +30,13 @@ RUN touch src/main.rs src/lib.rs \
     && test -x target/release/riccati-pnt
 
 FROM debian:bookworm-slim
-RUN useradd --system --uid 10001 --no-create-home riccati
+RUN useradd --system --uid 10001 --no-create-home riccati \
+    && mkdir -p /var/lib/riccati-pnt && chown riccati /var/lib/riccati-pnt
 COPY --from=build /src/target/release/riccati-pnt /usr/local/bin/riccati-pnt
 USER riccati
-ENV RICCATI_PNT_ADDR=0.0.0.0:8080 RICCATI_PNT_LOG_FORMAT=json
+# Sessions are kept in the data directory (SQLite): a volume, so they outlive the container.
+ENV RICCATI_PNT_ADDR=0.0.0.0:8080 RICCATI_PNT_LOG_FORMAT=json RICCATI_PNT_DATA_DIR=/var/lib/riccati-pnt
+VOLUME /var/lib/riccati-pnt
 EXPOSE 8080
 HEALTHCHECK --interval=30s --timeout=5s --start-period=5s --retries=3 CMD ["riccati-pnt", "health"]
 ENTRYPOINT ["riccati-pnt"]

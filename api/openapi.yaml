@@ -31,6 +31,34 @@ info:
     NDJSON body. Codes and statuses are listed under `components.schemas.ErrorCode`. A refused
     batch changes nothing in the session.
 
+    **Durability.** Sessions outlive the process (`--data-dir`, SQLite; `--ephemeral`: memory
+    only). A change is answered `200` only once it is committed to disk: a batch of epochs,
+    a GNSS session's raw observations (RTCM 3 bytes in any chunks, RINEX, raw JSON) and
+    navigation data (RINEX, RTCM 3), a reset. The log keeps each as it came (epochs as JSON,
+    GNSS inputs as their bytes with their kind and the server's clock at the time), and a
+    restart replays it through the same code — an RTCM frame split across two posts is
+    reassembled as it was. After a crash and restart every acknowledged change, fix and
+    token is there, and the next request's fixes are bit for bit those of a server that never
+    stopped. A retry that carries the same `Idempotency-Key` (header on `.../measurements`,
+    `.../observations` and `.../navigation`, or `idempotency_key` in a JSON or WebSocket
+    batch of epochs) gets the original reply (`Idempotent-Replayed: true`) instead of being
+    applied twice or refused as non-monotonic; a key is remembered per session for its 256
+    newest changes, since the last reset (the WebSocket's binary RTCM messages and raw JSON
+    messages carry no key). On SIGTERM every queued change is applied and answered (or
+    refused with `503 shutting_down` past `--shutdown-grace-s`), every committed fix is
+    streamed to the subscribers, and only then are their sockets closed.
+
+    **Numbers.** Every number in and out is finite: a fix with a non-finite number anywhere
+    (position, velocity and its sigma, inter-system biases, innovations, diagnostics) is
+    never committed (the batch is refused, `422 numerical_failure` at the epoch, the session
+    unchanged; a GNSS stream drops that epoch as `refused` and its estimator stays as it was
+    before it; `POST .../reset` restarts an observer that keeps failing). Inputs: `t` within
+    ±1e10 s; coordinates within ±4e9 m; ranges in [0, 4e9] m (negative pseudoranges are
+    refused, for every model); `sigma` positive, at most 4e9 m; `range_rate` and
+    `range_rate_sigma` within 1e5 m/s; `system` one letter; speeds (the body's and the
+    satellites') at most 1e5 m/s; ids at most 64 bytes. Session objects: each number within
+    the range its schema states (`minimum`/`maximum`), else `422` at its path.
+
     **Browsers (CORS).** The dashboard at `/` is same-origin and needs nothing. Pages of other
     origins may call the API only when allowed with `--cors-origin <origin>` (repeatable, or
     `RICCATI_PNT_CORS_ORIGIN` comma-separated; `*` allows any): their preflights (`OPTIONS`)
@@ -38,12 +66,18 @@ info:
     content-type`; a request from an origin not allowed (preflight, plain or WebSocket
     upgrade) gets `403 origin_not_allowed`. Requests without `Origin` (curl, servers) are not
     affected.
-
     **Limits** (flags of `riccati-pnt serve`, defaults in brackets): `--max-body-bytes`
     [16777216], `--max-epochs-per-batch` [1000], `--max-satellites-per-epoch` [256],
     `--history-len` [2048], `--stream-capacity` [1024], `--max-sessions` [1000],
     `--max-fixes-per-page` [1000], `--ws-send-timeout-s` [10], `--shutdown-grace-s` [5],
-    `--tcp-send-buffer-bytes` [kernel default].
+    `--tcp-send-buffer-bytes` [kernel default], `--header-read-timeout-s` [10],
+    `--body-read-timeout-s` [60], `--idle-timeout-s` [60], `--write-timeout-s` [30],
+    `--max-connections` [4096] (lowered to stay below the open-file limit),
+    `--max-uri-bytes` [8192], `--history-max-bytes` [8388608], `--max-session-log-bytes`
+    [268435456], `--session-idle-expiry-s` [86400], `--create-burst` [10],
+    `--create-per-minute` [10], `--metrics-admin-only` [off]. Creating a session needs the
+    creation token when `RICCATI_PNT_CREATE_TOKEN` is set, and is rate-limited per client
+    address otherwise.
   license:
     name: MIT OR Apache-2.0
 servers:
@@ -118,8 +152,10 @@ paths:
         '400': {$ref: '#/components/responses/BadRequest'}
         '413': {$ref: '#/components/responses/TooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '422': {$ref: '#/components/responses/Unprocessable'}
-        '503': {$ref: '#/components/responses/TooManySessions'}
+        '429': {$ref: '#/components/responses/RateLimited'}
+        '503': {$ref: '#/components/responses/Unavailable'}
     get:
       tags: [sessions]
       operationId: listSessions
@@ -151,7 +187,9 @@ paths:
               schema: {$ref: '#/components/schemas/SessionInfo'}
               examples:
                 info: {$ref: '#/components/examples/SessionInfo'}
+        '400': {$ref: '#/components/responses/BadRequest'}
         '404': {$ref: '#/components/responses/SessionNotFound'}
+        '414': {$ref: '#/components/responses/UriTooLong'}
     delete:
       tags: [sessions]
       operationId: deleteSession
@@ -177,6 +215,17 @@ paths:
         `epochs[i]` in an error is then the i-th epoch line and `details.line` its line number.
         No `Content-Type` is read as JSON.
       security: [{session: []}]
+      parameters:
+        - name: Idempotency-Key
+          in: header
+          required: false
+          description: >-
+            1 to 255 visible ASCII characters, unique per batch. A batch posted again with the same
+            key and the same epochs (a retry after a lost reply) gets the original reply, with the
+            header `Idempotent-Replayed: true`, and is not applied again; the same key with other
+            epochs is `409 idempotency_conflict`. The body's `idempotency_key` does the same (both
+            given: they must agree).
+          schema: {type: string, minLength: 1, maxLength: 255}
       requestBody:
         required: true
         content:
@@ -190,7 +239,11 @@ paths:
               description: One `Epoch` object per line.
       responses:
         '200':
-          description: The fixes.
+          description: The fixes, committed to the store before this reply.
+          headers:
+            Idempotent-Replayed:
+              description: '`true` when this is the original reply of a batch applied before under the same key.'
+              schema: {type: string}
           content:
             application/json:
               schema: {$ref: '#/components/schemas/FixesReply'}
@@ -198,9 +251,39 @@ paths:
                 fixes: {$ref: '#/components/examples/FixesReply'}
         '400': {$ref: '#/components/responses/BadRequest'}
         '404': {$ref: '#/components/responses/SessionNotFound'}
+        '408': {$ref: '#/components/responses/RequestTimeout'}
+        '409': {$ref: '#/components/responses/Conflict'}
         '413': {$ref: '#/components/responses/TooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
         '422': {$ref: '#/components/responses/Unprocessable'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+        '507': {$ref: '#/components/responses/QuotaExceeded'}
+
+  /v1/sessions/{id}/reset:
+    parameters:
+      - $ref: '#/components/parameters/SessionId'
+    post:
+      tags: [sessions]
+      operationId: resetSession
+      summary: Restart the session's observer from its session object
+      description: |
+        Recovery for a session whose batches keep failing (`numerical_failure`) or whose log is
+        full (`quota_exceeded`): the observer is rebuilt from the session object as at creation;
+        the fix history, the counters and the token stay, and the next epoch must still come
+        after the last one applied. A GNSS session starts over entirely: its navigation data
+        and RTCM decoders are dropped too (post the navigation data again). The session's log starts anew (a restart replays from here)
+        and the idempotency keys seen before are forgotten. Durable like a batch. No body.
+      security: [{session: []}]
+      responses:
+        '200':
+          description: The session after the reset.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/SessionInfo'}
+              examples:
+                info: {$ref: '#/components/examples/SessionInfo'}
+        '404': {$ref: '#/components/responses/SessionNotFound'}
+        '503': {$ref: '#/components/responses/Unavailable'}
 
   /v1/sessions/{id}/observations:
     parameters:
@@ -230,8 +313,19 @@ paths:
 
         Epochs the navigation data do not cover yet are `dropped` (`no_ephemeris`); fixes start
         with the first epoch they cover. Every fix is also pushed to the session's subscribers.
-        At most `max_epochs_per_batch` epochs per request (`413 batch_too_large`).
+        At most `max_epochs_per_batch` epochs per request (`413 batch_too_large`). Durable:
+        the body is logged as sent before the reply, and a restart replays it.
       security: [{session: []}]
+      parameters:
+        - name: Idempotency-Key
+          in: header
+          required: false
+          description: >-
+            As for `.../measurements`: the same key with the same body (and `Content-Type`) gets
+            the original reply, `Idempotent-Replayed: true`, and is not applied again — an RTCM
+            chunk retried after a lost reply is not fed to the decoder twice; the same key with
+            another body is `409 idempotency_conflict`.
+          schema: {type: string, minLength: 1, maxLength: 255}
       requestBody:
         required: true
         content:
@@ -246,6 +340,10 @@ paths:
       responses:
         '200':
           description: The fixes, the epochs that gave none, what the RTCM decoder saw.
+          headers:
+            Idempotent-Replayed:
+              description: '`true` when this is the original reply of a request applied before under the same key.'
+              schema: {type: string}
           content:
             application/json:
               schema: {$ref: '#/components/schemas/ObservationsReply'}
@@ -253,10 +351,13 @@ paths:
                 reply: {$ref: '#/components/examples/ObservationsReply'}
         '400': {$ref: '#/components/responses/BadRequest'}
         '404': {$ref: '#/components/responses/SessionNotFound'}
-        '409': {$ref: '#/components/responses/WrongInput'}
+        '408': {$ref: '#/components/responses/RequestTimeout'}
+        '409': {$ref: '#/components/responses/Conflict'}
         '413': {$ref: '#/components/responses/TooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
         '422': {$ref: '#/components/responses/Unprocessable'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+        '507': {$ref: '#/components/responses/QuotaExceeded'}
 
   /v1/sessions/{id}/navigation:
     parameters:
@@ -272,8 +373,19 @@ paths:
         stream (1019, 1042, 1044, 1045, 1046; partial frames kept for the next request;
         observation messages there are ignored). New ephemerides may come at any time; an
         ephemeris of the same satellite, t_oe and issue of data as one held replaces it, and each
-        epoch is reduced with the ephemeris of t_oe nearest its transmit time.
+        epoch is reduced with the ephemeris of t_oe nearest its transmit time. Durable like the
+        observations (logged as sent, replayed at a restart).
       security: [{session: []}]
+      parameters:
+        - name: Idempotency-Key
+          in: header
+          required: false
+          description: >-
+            As for `.../measurements`: the same key with the same body (and `Content-Type`) gets
+            the original reply, `Idempotent-Replayed: true`, and is not applied again — an RTCM
+            chunk retried after a lost reply is not fed to the decoder twice; the same key with
+            another body is `409 idempotency_conflict`.
+          schema: {type: string, minLength: 1, maxLength: 255}
       requestBody:
         required: true
         content:
@@ -284,6 +396,10 @@ paths:
       responses:
         '200':
           description: What was taken, and what the session now holds.
+          headers:
+            Idempotent-Replayed:
+              description: '`true` when this is the original reply of a request applied before under the same key.'
+              schema: {type: string}
           content:
             application/json:
               schema: {$ref: '#/components/schemas/NavigationReply'}
@@ -291,9 +407,12 @@ paths:
                 reply: {$ref: '#/components/examples/NavigationReply'}
         '400': {$ref: '#/components/responses/BadRequest'}
         '404': {$ref: '#/components/responses/SessionNotFound'}
-        '409': {$ref: '#/components/responses/WrongInput'}
+        '408': {$ref: '#/components/responses/RequestTimeout'}
+        '409': {$ref: '#/components/responses/Conflict'}
         '413': {$ref: '#/components/responses/TooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+        '507': {$ref: '#/components/responses/QuotaExceeded'}
 
   /v1/sessions/{id}/fixes:
     parameters:
@@ -408,14 +527,18 @@ paths:
       operationId: metrics
       summary: Prometheus metrics (text format 0.0.4, or OpenMetrics 1.0.0 on request)
       description: |
-        `riccati_pnt_sessions` (gauge), `riccati_pnt_session_creations_total`,
-        `riccati_pnt_session_deletions_total`, `riccati_pnt_batches_processed_total`,
+        Open, or behind the admin token with `--metrics-admin-only` (else `401`).
+        `riccati_pnt_sessions` (gauge), `riccati_pnt_connections_open` (gauge),
+        `riccati_pnt_connections_refused_total`, `riccati_pnt_session_creations_total`,
+        `riccati_pnt_session_deletions_total`, `riccati_pnt_session_expiries_total`,
+        `riccati_pnt_batches_processed_total`,
         `riccati_pnt_epochs_processed_total`, `riccati_pnt_fixes_streamed_total`,
         `riccati_pnt_websockets_open` (gauge), `riccati_pnt_websockets_total`,
         `riccati_pnt_websocket_lagged_total`, `riccati_pnt_websocket_missed_fixes_total`,
         `riccati_pnt_websocket_send_timeouts_total`,
-        `riccati_pnt_rejected_requests_total{reason="<error code>"}`, the histogram
-        `riccati_pnt_epoch_processing_seconds`, and for GNSS sessions
+        `riccati_pnt_rejected_requests_total{reason="<error code>"}`, the histograms
+        `riccati_pnt_epoch_processing_seconds` and `riccati_pnt_store_commit_seconds`, and for
+        GNSS sessions
         `riccati_pnt_rtcm_bytes_total`, `riccati_pnt_rtcm_frames_total`,
         `riccati_pnt_rtcm_crc_errors_total`, `riccati_pnt_rtcm_bytes_skipped_total`,
         `riccati_pnt_rtcm_unknown_messages_total`, `riccati_pnt_rtcm_rejected_messages_total`,
@@ -432,6 +555,7 @@ paths:
               schema: {type: string}
             application/openmetrics-text:
               schema: {type: string}
+        '401': {$ref: '#/components/responses/Unauthorized'}
 
 components:
   securitySchemes:
@@ -459,7 +583,7 @@ components:
 
   responses:
     BadRequest:
-      description: '`invalid_json`, `invalid_field`, `invalid_query`, `invalid_rinex`, `websocket_required`.'
+      description: '`invalid_json`, `invalid_field`, `invalid_query`, `invalid_rinex`, `websocket_required`, `invalid_path` (a session id that is not UTF-8, at `details.path` `id`).'
       content:
         application/json:
           schema: {$ref: '#/components/schemas/ErrorBody'}
@@ -467,7 +591,7 @@ components:
             invalid_field: {$ref: '#/components/examples/ErrorInvalidField'}
             invalid_json: {$ref: '#/components/examples/ErrorInvalidJson'}
     Unauthorized:
-      description: '`unauthorized` (listing sessions needs the admin token).'
+      description: '`unauthorized`: listing sessions (and, with `--metrics-admin-only`, the metrics) needs the admin token; creating a session needs the creation token when one is set.'
       content:
         application/json:
           schema: {$ref: '#/components/schemas/ErrorBody'}
@@ -485,13 +609,6 @@ components:
           schema: {$ref: '#/components/schemas/ErrorBody'}
           examples:
             batch: {$ref: '#/components/examples/ErrorBatchTooLarge'}
-    WrongInput:
-      description: '`wrong_input`: raw observations or navigation data to a session of epochs, or epochs to a GNSS session (`details.path`: `input`).'
-      content:
-        application/json:
-          schema: {$ref: '#/components/schemas/ErrorBody'}
-          examples:
-            wrong_input: {$ref: '#/components/examples/ErrorWrongInput'}
     UnsupportedMediaType:
       description: '`unsupported_media_type`.'
       content:
@@ -507,8 +624,44 @@ components:
           examples:
             invalid_value: {$ref: '#/components/examples/ErrorInvalidValue'}
             non_monotonic_time: {$ref: '#/components/examples/ErrorNonMonotonic'}
-    TooManySessions:
-      description: '`too_many_sessions` (`details.limit`).'
+    Unavailable:
+      description: >-
+        `too_many_sessions` (`details.limit`), `shutting_down` (the batch was not applied: retry it
+        with the same `Idempotency-Key` once the server is back), `storage_unavailable` (the store
+        could not commit: not applied), `too_many_connections` (every connection busy; written
+        before any request is read). `Retry-After` says when to retry.
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+    RateLimited:
+      description: '`rate_limited`: too many sessions created from this address; `Retry-After` (and `details.retry_after_s`) says when one is available.'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+    RequestTimeout:
+      description: '`request_timeout`: the body did not arrive within `--body-read-timeout-s` (the connection is closed).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+    IdempotencyConflict:
+      description: '`idempotency_conflict`: the key was used for another request (`details.reason` `different_batch`), or its request was applied but its fixes have left the history (`reply_expired`).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+    Conflict:
+      description: '`idempotency_conflict`: the key was used for another request (`details.reason` `different_batch`), or its request was applied but its fixes have left the history (`reply_expired`); `wrong_input`: raw observations or navigation data to a session of epochs, or epochs to a GNSS session (`details.path`: `input`).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+          examples:
+            wrong_input: {$ref: '#/components/examples/ErrorWrongInput'}
+    QuotaExceeded:
+      description: '`quota_exceeded`: the session''s log would exceed `--max-session-log-bytes` (`details.limit`, `details.got`); `POST .../reset` starts a new log.'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/ErrorBody'}
+    UriTooLong:
+      description: '`uri_too_long` at `details.path` `uri`: the request line exceeds `--max-uri-bytes`.'
       content:
         application/json:
           schema: {$ref: '#/components/schemas/ErrorBody'}
@@ -543,11 +696,22 @@ components:
         numerical_failure: 422
         internal: 500
         too_many_sessions: 503
+        invalid_path: 400
+        uri_too_long: 414
+        request_timeout: 408
+        rate_limited: 429
+        idempotency_conflict: 409
+        quota_exceeded: 507
+        shutting_down: 503
+        storage_unavailable: 503
+        too_many_connections: 503
       enum: [invalid_json, invalid_field, invalid_query, invalid_rinex, websocket_required, unauthorized,
              origin_not_allowed, session_not_found, not_found, method_not_allowed, wrong_input, body_too_large, batch_too_large,
              unsupported_media_type, invalid_value, wrong_dimension, unknown_model, invalid_tuning,
              duplicate_satellite, non_monotonic_time, too_few_satellites, numerical_failure,
-             internal, too_many_sessions]
+             internal, too_many_sessions, invalid_path, uri_too_long, request_timeout,
+             rate_limited, idempotency_conflict, quota_exceeded, shutting_down,
+             storage_unavailable, too_many_connections]
     ErrorBody:
       type: object
       required: [error]
@@ -561,7 +725,7 @@ components:
         message: {type: string}
         details:
           type: object
-          description: '`path` (JSON path of the problem), `line` (NDJSON line, RINEX line), `column`, `line_in_object`, `limit`, `got`, `parameter`.'
+          description: '`path` (JSON path of the problem; `id` for the session id, `uri` for the request line), `line` (NDJSON line, RINEX line), `column`, `line_in_object`, `limit`, `got`, `parameter`, `reason`, `retry_after_s`, `limit_s`.'
           additionalProperties: true
 
     # ------------------------------------------------------------------ epochs
@@ -574,10 +738,10 @@ components:
       additionalProperties: false
       required: [id, position]
       properties:
-        id: {type: string, description: 'Stable id, unique within an epoch (e.g. `G05`).'}
-        position: {$ref: '#/components/schemas/Vector'}
-        velocity: {$ref: '#/components/schemas/Vector'}
-        range: {type: number, description: 'Range (m): biased for `clock_bias`, geometric for the `range` models; required by them.'}
+        id: {type: string, maxLength: 64, description: 'Stable id, unique within an epoch (e.g. `G05`); at most 64 bytes.'}
+        position: {$ref: '#/components/schemas/Vector', description: 'Each coordinate within ±4e9 m.'}
+        velocity: {$ref: '#/components/schemas/Vector', description: 'At most 1e5 m/s.'}
+        range: {type: number, minimum: 0, maximum: 4.0e9, description: 'Range (m), ≥ 0: biased for `clock_bias` (a negative pseudorange is refused: offset every range by a constant, the clock bias absorbs it), geometric for the `range` models; required by them.'}
         direction: {$ref: '#/components/schemas/Vector', description: 'Unit vector from the source to the body; required by the direction models.'}
         sigma: {type: number, exclusiveMinimum: 0, description: '1-σ of `range` (m); absent: the session''s `range_sigma_m`. Both stages weigh the range with it; residuals are standardised with it.'}
         range_rate: {type: number, description: 'Pseudorange rate (m/s) as receivers report it (Doppler), `d/dt` of `range`, the receiver clock drift included. Used with the source''s `velocity`.'}
@@ -599,8 +763,8 @@ components:
       additionalProperties: false
       required: [t, satellites]
       properties:
-        t: {type: number, description: 'Time (s); strictly increasing within a session.'}
-        velocity: {$ref: '#/components/schemas/Vector', description: 'Mean body velocity over the interval ending here (m/s); absent = static.'}
+        t: {type: number, minimum: -1.0e10, maximum: 1.0e10, description: 'Time (s), within ±1e10 s; strictly increasing within a session.'}
+        velocity: {$ref: '#/components/schemas/Vector', description: 'Mean body velocity over the interval ending here (m/s), at most 1e5 m/s; absent = static.'}
         satellites:
           type: array
           minItems: 1
@@ -614,6 +778,7 @@ components:
         epochs:
           type: array
           items: {$ref: '#/components/schemas/Epoch'}
+        idempotency_key: {type: string, minLength: 1, maxLength: 255, description: 'As the `Idempotency-Key` header (the WebSocket''s way to give one).'}
 
     # ------------------------------------------------------------------ sessions
     MatrixValue:
@@ -631,22 +796,23 @@ components:
       additionalProperties: false
       required: [p0, q, v]
       properties:
-        k: {type: number, minimum: 0.5, default: 1}
-        p0: {$ref: '#/components/schemas/MatrixValue'}
-        q: {$ref: '#/components/schemas/MatrixValue'}
-        v: {$ref: '#/components/schemas/MatrixValue'}
+        k: {type: number, minimum: 0.5, maximum: 1000, default: 1}
+        p0: {$ref: '#/components/schemas/MatrixValue', description: 'Symmetric positive definite; every entry within ±1e12.'}
+        q: {$ref: '#/components/schemas/MatrixValue', description: 'Symmetric positive definite; every entry within ±1e12.'}
+        v: {$ref: '#/components/schemas/MatrixValue', description: 'Symmetric positive semi-definite; every entry within ±1e12.'}
         alpha:
           type: [array, 'null']
-          items: {type: number}
+          items: {type: number, minimum: 0, maximum: 1}
     PhysicalTuning:
+      description: 'Every number within its range, else `422 invalid_tuning` at its path. `paper` and these fields never mix.'
       type: object
       additionalProperties: false
       properties:
-        range_sigma_m: {type: number}
-        position_random_walk_m2_per_s: {type: number}
-        clock_random_walk_m2_per_s: {type: number}
-        initial_position_sigma_m: {type: number}
-        initial_clock_sigma_m: {type: number}
+        range_sigma_m: {type: number, minimum: 1.0e-6, maximum: 1.0e6}
+        position_random_walk_m2_per_s: {type: number, minimum: 0, maximum: 1.0e10}
+        clock_random_walk_m2_per_s: {type: number, minimum: 0, maximum: 1.0e14}
+        initial_position_sigma_m: {type: number, minimum: 1.0e-6, maximum: 1.0e8}
+        initial_clock_sigma_m: {type: number, minimum: 1.0e-6, maximum: 1.0e9}
         form: {type: string, enum: [hold, continuous_discrete]}
         bias_compensation: {type: boolean, default: false, description: 'Errors-in-variables bias compensation of the first stage.'}
     Tuning:
@@ -661,27 +827,27 @@ components:
       type: object
       additionalProperties: false
       properties:
-        position: {$ref: '#/components/schemas/Vector'}
-        clock_bias: {type: number}
-        velocity_bias: {$ref: '#/components/schemas/Vector', description: 'Initial velocity-bias estimate (m/s) for the *_velocity_bias models; default 0.'}
+        position: {$ref: '#/components/schemas/Vector', description: 'Each coordinate within ±4e9 m.'}
+        clock_bias: {type: number, minimum: -4.0e9, maximum: 4.0e9}
+        velocity_bias: {$ref: '#/components/schemas/Vector', description: 'Initial velocity-bias estimate (m/s) for the *_velocity_bias models, each component within ±1e5; default 0.'}
     DiagnosticsConfig:
       type: object
       additionalProperties: false
       properties:
         uniqueness_every: {type: integer, minimum: 0, description: 'Every this many epochs (default 1; 0 = never).'}
         uniqueness_tolerance: {type: number}
-        excitation_window_s: {type: number, description: 'Window of the persistent-excitation diagnostics (s; default 10).'}
+        excitation_window_s: {type: number, minimum: 1.0e-6, maximum: 864000, description: 'Window of the persistent-excitation diagnostics (s; default 10).'}
     Refinement:
       description: The second stage (default on with physical tuning, off with the paper's).
       type: object
       additionalProperties: false
       properties:
         enabled: {type: boolean}
-        clock_random_walk_m2_per_s: {type: number}
-        drift_random_walk_m2_per_s3: {type: number}
-        initial_drift_sigma_m_per_s: {type: number}
-        gate_sigmas: {type: number}
-        disagreement_floor_m: {type: number}
+        clock_random_walk_m2_per_s: {type: number, minimum: 0, maximum: 1.0e14}
+        drift_random_walk_m2_per_s3: {type: number, minimum: 0, maximum: 1.0e10}
+        initial_drift_sigma_m_per_s: {type: number, minimum: 1.0e-6, maximum: 1.0e6}
+        gate_sigmas: {type: number, minimum: 1, maximum: 1000}
+        disagreement_floor_m: {type: number, minimum: 1.0e-6, maximum: 1.0e8}
     Output:
       description: >-
         What fixes carry besides the estimate. Both settings need an Earth-fixed frame (model
@@ -775,7 +941,7 @@ components:
         rejected_batches: {type: integer}
     SessionInfo:
       type: object
-      required: [id, config, counters, last_t, last_fix, history_len, history_oldest_t, subscribers, created_unix_s]
+      required: [id, config, counters, last_t, last_fix, history_len, history_oldest_t, subscribers, created_unix_s, last_active_unix_s, expires_unix_s, log_bytes]
       properties:
         id: {type: string}
         config: {$ref: '#/components/schemas/SessionConfig'}
@@ -789,6 +955,9 @@ components:
         history_oldest_t: {type: [number, 'null']}
         subscribers: {type: integer}
         created_unix_s: {type: number}
+        last_active_unix_s: {type: number, description: 'Last change, reset, or subscriber seen (Unix s).'}
+        expires_unix_s: {type: [number, 'null'], description: 'When the session is deleted if it stays idle (no change, no subscriber) until then; `null`: never (`--session-idle-expiry-s 0`).'}
+        log_bytes: {type: integer, description: 'Bytes of input in the session''s log since its last reset (epochs as JSON, GNSS inputs as sent; `--max-session-log-bytes`).'}
         gnss: {$ref: '#/components/schemas/GnssInputInfo'}
     GnssInputInfo:
       description: A GNSS session's navigation data and RTCM stream (`input` `gnss` only).
@@ -995,7 +1164,7 @@ components:
       properties:
         p_eigen_min: {type: number}
         p_eigen_max: {type: number}
-        p_condition: {type: number}
+        p_condition: {type: number, description: 'p_eigen_max / p_eigen_min; the largest double (1.7976931348623157e308) when P is numerically singular (p_eigen_min ≤ 0: a direction the data do not observe).'}
         rate_bound: {type: number}
         innovation_rms: {type: number}
         scale: {type: number}
@@ -1084,17 +1253,17 @@ components:
       additionalProperties: false
       required: [position]
       properties:
-        position: {$ref: '#/components/schemas/Vector'}
-        id: {type: string}
+        position: {$ref: '#/components/schemas/Vector', description: 'Each coordinate within ±4e9 m.'}
+        id: {type: string, maxLength: 64}
     CheckQuery:
       type: object
       additionalProperties: false
       required: [position, satellites]
       properties:
-        position: {$ref: '#/components/schemas/Vector'}
+        position: {$ref: '#/components/schemas/Vector', description: 'Each coordinate within ±4e9 m.'}
         satellites: {type: array, items: {$ref: '#/components/schemas/CheckSatellite'}}
         tolerance: {type: number}
-        clock_bias: {type: number}
+        clock_bias: {type: number, minimum: -4.0e9, maximum: 4.0e9}
     Health:
       type: object
       required: [status, sessions]
@@ -1176,7 +1345,7 @@ components:
       value: {"sessions": [{"id": "8a2e87b3e9d8e6f6", "model": "clock_bias", "dimension": 2, "epochs": 2, "last_t": 0.1, "subscribers": 1}]}
     SessionInfo:
       x-type: SessionInfo
-      value: {"id": "8a2e87b3e9d8e6f6", "config": {"model": "clock_bias", "dimension": 2, "frame": "local", "initial": {}, "diagnostics": {}}, "counters": {"epochs": 0, "batches": 0, "rejected_batches": 0}, "last_t": null, "last_fix": null, "history_len": 0, "history_oldest_t": null, "subscribers": 0, "created_unix_s": 1765620000.5}
+      value: {"id": "8a2e87b3e9d8e6f6", "config": {"model": "clock_bias", "dimension": 2, "frame": "local", "initial": {}, "diagnostics": {}}, "counters": {"epochs": 0, "batches": 0, "rejected_batches": 0}, "last_t": null, "last_fix": null, "history_len": 0, "history_oldest_t": null, "subscribers": 0, "created_unix_s": 1765620000.5, "last_active_unix_s": 1765620000.5, "expires_unix_s": 1765706400.5, "log_bytes": 0}
     Batch:
       summary: One epoch of a 2-D room (a `truth` object may follow the satellites)
       x-type: Batch

@@ -425,6 +425,11 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             if sat.range_m.abs() > MAX_RANGE_M {
                 return bad("range", "absurd (beyond 4e9 m)");
             }
+            // A pseudorange is a distance plus a clock offset: one below zero is a sign error or a
+            // clock the receiver has not offset (add a constant to every range; b absorbs it).
+            if sat.range_m < 0.0 {
+                return bad("range", "negative");
+            }
             if let Some(v) = &sat.velocity {
                 if !v.iter().all(|c| c.is_finite()) {
                     return bad("velocity", "not finite");

@@ -22,12 +22,17 @@ pub const fn status_of(code: ErrorCode) -> u16 {
         | ErrorCode::InvalidField
         | ErrorCode::InvalidQuery
         | ErrorCode::InvalidRinex
-        | ErrorCode::WebsocketRequired => 400,
+        | ErrorCode::WebsocketRequired
+        | ErrorCode::InvalidPath => 400,
         ErrorCode::Unauthorized => 401,
         ErrorCode::OriginNotAllowed => 403,
         ErrorCode::SessionNotFound | ErrorCode::NotFound => 404,
         ErrorCode::MethodNotAllowed => 405,
-        ErrorCode::WrongInput => 409,
+        ErrorCode::RequestTimeout => 408,
+        ErrorCode::IdempotencyConflict | ErrorCode::WrongInput => 409,
+        ErrorCode::UriTooLong => 414,
+        ErrorCode::RateLimited => 429,
+        ErrorCode::QuotaExceeded => 507,
         ErrorCode::BodyTooLarge | ErrorCode::BatchTooLarge => 413,
         ErrorCode::UnsupportedMediaType => 415,
         ErrorCode::InvalidValue
@@ -39,7 +44,10 @@ pub const fn status_of(code: ErrorCode) -> u16 {
         | ErrorCode::TooFewSatellites
         | ErrorCode::NumericalFailure => 422,
         ErrorCode::Internal => 500,
-        ErrorCode::TooManySessions => 503,
+        ErrorCode::TooManySessions
+        | ErrorCode::ShuttingDown
+        | ErrorCode::StorageUnavailable
+        | ErrorCode::TooManyConnections => 503,
     }
 }
 
@@ -134,7 +142,7 @@ impl AppError {
 
     /// 400 `invalid_query` for a bad query parameter.
     pub fn invalid_query(parameter: &str, message: impl Into<String>) -> Self {
-        Self::of(ErrorCode::InvalidQuery, message).with("parameter", parameter)
+        Self::of(ErrorCode::InvalidQuery, message).with("parameter", parameter).at(parameter)
     }
 
     /// 413 for a body over the limit.
@@ -156,6 +164,7 @@ impl AppError {
             ErrorCode::UnsupportedMediaType,
             format!("Content-Type must be {accepted} (curl: -H 'Content-Type: application/json')"),
         )
+        .at("Content-Type")
     }
 
     /// A refused session object or batch: the session's diagnosis, the full path, and the
@@ -212,6 +221,13 @@ impl IntoResponse for AppError {
         let mut response = (self.status, axum::Json(body)).into_response();
         if self.status == StatusCode::UNAUTHORIZED {
             response.headers_mut().insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+        }
+        if let Some(seconds) = self.details.get("retry_after_s").and_then(Value::as_u64) {
+            response.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(seconds));
+        }
+        if self.code == ErrorCode::RequestTimeout {
+            // The body was not read to its end: the connection cannot carry another request.
+            response.headers_mut().insert(header::CONNECTION, HeaderValue::from_static("close"));
         }
         response.extensions_mut().insert(RejectionCode(self.code));
         response

@@ -3,14 +3,15 @@
 //! for sessions created with `"input": "gnss"`, and the same raw observations on the session's
 //! WebSocket ([`super::stream`]). The decoding, the reduction and the navigation data are the
 //! session's (`session::gnss_input`); this file picks the body's format, runs the change on the
-//! session's queue ([`super::registry::SessionEntry::apply_with`]), counts it in `/metrics` and
-//! writes the reply around the fixes serialised once.
+//! session's queue ([`super::registry::SessionEntry::apply_batch`], which logs it to the store
+//! as its kind and bytes — [`GnssBody`] — before the reply, and replays it at a restart through
+//! [`GnssBody::apply`], the same code), counts it in `/metrics` and writes the reply around the
+//! fixes serialised once. `Idempotency-Key` works here as for measurements.
 
 use std::sync::Arc;
-use std::time::{SystemTime, UNIX_EPOCH};
 
 use axum::body::Bytes;
-use axum::extract::{Path, Request, State};
+use axum::extract::{Request, State};
 use axum::http::StatusCode;
 use axum::response::Response;
 
@@ -18,10 +19,11 @@ use super::AppState;
 use super::auth;
 use super::body;
 use super::error::AppError;
-use super::registry::{SessionEntry, StreamedFix};
-use super::routes::json_list;
+use super::limits::Limits;
+use super::registry::{Applied, BatchRequest, Change, Reply, SessionEntry, StreamedFix};
+use super::routes::{SessionId, idempotency_header, json_list};
 use crate::gnss::GpsTime;
-use crate::session::{InputContext, NavigationInput, ObservationInput, ObservationOutcome};
+use crate::session::{InputContext, NavigationInput, ObservationInput, ObservationOutcome, Session, SessionError};
 use crate::wire::{self, ErrorCode, RawBatch};
 
 /// A RINEX body may inflate (gunzip) to this many times the body limit, and no more.
@@ -62,15 +64,15 @@ fn kind_of(request: &Request, json: bool) -> Result<Kind, AppError> {
     }
 }
 
-/// The limits and the clock a GNSS request runs with.
-fn context(state: &AppState) -> InputContext {
-    let limits = state.limits();
-    let now = SystemTime::now().duration_since(UNIX_EPOCH).ok().map(|d| GpsTime::from_unix_utc(d.as_secs_f64()));
-    InputContext {
-        max_epochs: limits.max_epochs_per_batch,
-        max_text_bytes: limits.max_body_bytes.saturating_mul(RINEX_TEXT_PER_BODY_BYTE),
-        now,
+/// The limits and the clock a GNSS input runs with: `limits` `None` for a replay (what was
+/// accepted once is accepted again); `now_unix_s`, the server's clock when the input was taken.
+pub(crate) fn context(limits: Option<&Limits>, now_unix_s: Option<f64>) -> InputContext {
+    let mut context = InputContext { now: now_unix_s.map(GpsTime::from_unix_utc), ..InputContext::default() };
+    if let Some(limits) = limits {
+        context.max_epochs = limits.max_epochs_per_batch;
+        context.max_text_bytes = limits.max_body_bytes.saturating_mul(RINEX_TEXT_PER_BODY_BYTE);
     }
+    context
 }
 
 /// Refuse raw observations and navigation data to a session of epochs, before reading them.
@@ -88,42 +90,140 @@ fn gnss_session(entry: &SessionEntry, what: &str) -> Result<(), AppError> {
     }
 }
 
-/// What raw observations are, once read.
-pub(crate) enum Observations {
-    Rtcm(Bytes),
-    Rinex(Bytes),
-    Json(RawBatch),
+/// A GNSS session's input, once read: what [`super::registry::Change::Gnss`] carries, logs
+/// (as [`Self::kind`] and [`Self::to_bytes`]) and rebuilds from the log ([`Self::from_log`]).
+#[derive(Clone, Debug)]
+pub enum GnssBody {
+    /// The next bytes of the RTCM 3 observation stream.
+    RtcmObservations(Bytes),
+    /// A RINEX observation file (gzipped or not).
+    RinexObservations(Bytes),
+    /// Raw JSON observations.
+    JsonObservations(RawBatch),
+    /// The next bytes of the RTCM 3 navigation stream.
+    RtcmNavigation(Bytes),
+    /// A RINEX navigation file (gzipped or not).
+    RinexNavigation(Bytes),
 }
 
-/// Run raw observations through the session: its fixes (stored and broadcast) and the rest of
-/// the reply; every count goes to `/metrics`.
+impl GnssBody {
+    /// The kinds, as the log names them.
+    const KINDS: [&'static str; 5] =
+        ["observations/rtcm", "observations/rinex", "observations/json", "navigation/rtcm", "navigation/rinex"];
+
+    /// What the input is, as the log names it.
+    pub fn kind(&self) -> &'static str {
+        let i = match self {
+            Self::RtcmObservations(_) => 0,
+            Self::RinexObservations(_) => 1,
+            Self::JsonObservations(_) => 2,
+            Self::RtcmNavigation(_) => 3,
+            Self::RinexNavigation(_) => 4,
+        };
+        Self::KINDS[i]
+    }
+
+    /// The bytes the log keeps: as received, and raw JSON as its JSON text (floats round-trip).
+    pub fn to_bytes(&self) -> Result<Vec<u8>, serde_json::Error> {
+        match self {
+            Self::JsonObservations(batch) => serde_json::to_vec(batch),
+            Self::RtcmObservations(b)
+            | Self::RinexObservations(b)
+            | Self::RtcmNavigation(b)
+            | Self::RinexNavigation(b) => Ok(b.to_vec()),
+        }
+    }
+
+    /// The input a log entry of `kind` recorded.
+    pub fn from_log(kind: &str, body: &[u8]) -> Result<Self, String> {
+        let bytes = || Bytes::copy_from_slice(body);
+        match kind {
+            "observations/rtcm" => Ok(Self::RtcmObservations(bytes())),
+            "observations/rinex" => Ok(Self::RinexObservations(bytes())),
+            "observations/json" => std::str::from_utf8(body)
+                .map_err(|e| e.to_string())
+                .and_then(|text| wire::decode::<RawBatch>(text).map_err(|e| e.to_string()))
+                .map(Self::JsonObservations),
+            "navigation/rtcm" => Ok(Self::RtcmNavigation(bytes())),
+            "navigation/rinex" => Ok(Self::RinexNavigation(bytes())),
+            other => Err(format!("a log entry of unknown kind {other:?}")),
+        }
+    }
+
+    /// Navigation data (not counted as a batch).
+    pub fn is_navigation(&self) -> bool {
+        matches!(self, Self::RtcmNavigation(_) | Self::RinexNavigation(_))
+    }
+
+    /// Run the input on a copy of `session`: the copy, the fixes, the rest of the reply.
+    pub fn apply(
+        &self,
+        session: &Session,
+        context: &InputContext,
+    ) -> Result<(Session, Vec<wire::Fix>, Reply), SessionError> {
+        let observations = |input| {
+            let (next, mut outcome) = session.apply_observations(input, context)?;
+            let fixes = std::mem::take(&mut outcome.reply.fixes);
+            Ok((next, fixes, Reply::Observations(Box::new(outcome))))
+        };
+        let navigation = |input| {
+            let (next, reply) = session.apply_navigation(input, context)?;
+            Ok((next, Vec::new(), Reply::Navigation(Box::new(reply))))
+        };
+        match self {
+            Self::RtcmObservations(b) => observations(ObservationInput::Rtcm(b)),
+            Self::RinexObservations(b) => observations(ObservationInput::Rinex(b)),
+            Self::JsonObservations(batch) => observations(ObservationInput::Json(batch)),
+            Self::RtcmNavigation(b) => navigation(NavigationInput::Rtcm(b)),
+            Self::RinexNavigation(b) => navigation(NavigationInput::Rinex(b)),
+        }
+    }
+}
+
+/// Run a GNSS input through the session's queue (durable, idempotent with `key`): its fixes
+/// (stored and broadcast) and the rest of the reply; every count goes to `/metrics` (not for a
+/// replayed reply, which changed nothing).
+pub(crate) async fn apply(
+    state: &AppState,
+    entry: &Arc<SessionEntry>,
+    body: GnssBody,
+    idempotency_key: Option<String>,
+    origin: Option<u64>,
+) -> Result<Applied, AppError> {
+    let request = BatchRequest { change: Change::Gnss(body), idempotency_key, origin };
+    let applied = entry.apply_batch(request, state.limits(), state.metrics()).await?;
+    if !applied.replayed {
+        match &applied.reply {
+            Reply::Observations(outcome) => state.metrics().gnss(
+                outcome.reply.rtcm.as_ref(),
+                applied.fixes.len(),
+                &outcome.reply.dropped,
+                outcome.ephemerides_accepted,
+                outcome.ephemerides_rejected,
+            ),
+            Reply::Navigation(reply) => {
+                state.metrics().gnss(reply.rtcm.as_ref(), 0, &[], reply.accepted + reply.replaced, reply.rejected);
+            }
+            Reply::Epochs => {}
+        }
+    }
+    Ok(applied)
+}
+
+/// Raw observations through the session: its fixes and the outcome (dropped epochs, RTCM
+/// counters, remarks).
 pub(crate) async fn apply_observations(
     state: &AppState,
     entry: &Arc<SessionEntry>,
-    observations: Observations,
+    body: GnssBody,
+    idempotency_key: Option<String>,
     origin: Option<u64>,
-) -> Result<(Vec<StreamedFix>, ObservationOutcome), AppError> {
-    let context = context(state);
-    let change = move |session: &crate::session::Session| {
-        let input = match &observations {
-            Observations::Rtcm(bytes) => ObservationInput::Rtcm(bytes),
-            Observations::Rinex(bytes) => ObservationInput::Rinex(bytes),
-            Observations::Json(batch) => ObservationInput::Json(batch),
-        };
-        let (next, mut outcome) =
-            session.apply_observations(input, &context).map_err(|e| AppError::from_session(&e))?;
-        let fixes = std::mem::take(&mut outcome.reply.fixes);
-        Ok((next, fixes, outcome))
-    };
-    let (fixes, outcome) = entry.apply_with(origin, state.limits(), state.metrics(), true, change).await?;
-    state.metrics().gnss(
-        outcome.reply.rtcm.as_ref(),
-        fixes.len(),
-        &outcome.reply.dropped,
-        outcome.ephemerides_accepted,
-        outcome.ephemerides_rejected,
-    );
-    Ok((fixes, outcome))
+) -> Result<(Vec<StreamedFix>, ObservationOutcome, bool), AppError> {
+    let applied = apply(state, entry, body, idempotency_key, origin).await?;
+    match applied.reply {
+        Reply::Observations(outcome) => Ok((applied.fixes, *outcome, applied.replayed)),
+        _ => Err(AppError::internal("raw observations answered as something else")),
+    }
 }
 
 /// A reply object with the fixes in it: `reply` (whose own `fixes` is empty) serialised, the
@@ -145,28 +245,41 @@ fn json(body: Vec<u8>) -> Response {
     response
 }
 
+/// A JSON reply, marked `Idempotent-Replayed` when it is the original reply to a retry.
+fn json_reply(body: Vec<u8>, replayed: bool) -> Response {
+    let mut response = json(body);
+    if replayed {
+        response.headers_mut().insert("idempotent-replayed", axum::http::HeaderValue::from_static("true"));
+    }
+    response
+}
+
 /// `POST /v1/sessions/{id}/observations`.
 pub async fn post_observations(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    SessionId(id): SessionId,
     request: Request,
 ) -> Result<Response, AppError> {
     let entry = state.registry().authorize(&id, auth::bearer(request.headers()))?;
+    if state.registry().drain().is_draining() {
+        return Err(super::registry::shutting_down());
+    }
     gnss_session(&entry, "raw observations")?;
+    let key = idempotency_header(request.headers())?;
     let kind = kind_of(&request, true)?;
     let code = if kind == Kind::Json { ErrorCode::InvalidJson } else { ErrorCode::InvalidRinex };
     let bytes = body::bytes(request, code).await?;
-    let observations = match kind {
-        Kind::Rtcm => Observations::Rtcm(bytes),
-        Kind::Rinex => Observations::Rinex(bytes),
+    let body = match kind {
+        Kind::Rtcm => GnssBody::RtcmObservations(bytes),
+        Kind::Rinex => GnssBody::RinexObservations(bytes),
         Kind::Json => {
             let batch: RawBatch = body::decode(bytes).await?;
             check_raw(&batch, &state)?;
-            Observations::Json(batch)
+            GnssBody::JsonObservations(batch)
         }
     };
-    let (fixes, outcome) = apply_observations(&state, &entry, observations, None).await?;
-    Ok(json(reply_json(&fixes, &outcome.reply)?))
+    let (fixes, outcome, replayed) = apply_observations(&state, &entry, body, key, None).await?;
+    Ok(json_reply(reply_json(&fixes, &outcome.reply)?, replayed))
 }
 
 /// The limits on a raw JSON batch's shape (its epoch count is the session's to check).
@@ -187,23 +300,24 @@ pub(crate) fn check_raw(batch: &RawBatch, state: &AppState) -> Result<(), AppErr
 /// `POST /v1/sessions/{id}/navigation`.
 pub async fn post_navigation(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    SessionId(id): SessionId,
     request: Request,
 ) -> Result<Response, AppError> {
     let entry = state.registry().authorize(&id, auth::bearer(request.headers()))?;
+    if state.registry().drain().is_draining() {
+        return Err(super::registry::shutting_down());
+    }
     gnss_session(&entry, "navigation data")?;
+    let key = idempotency_header(request.headers())?;
     let kind = kind_of(&request, false)?;
     let bytes = body::bytes(request, ErrorCode::InvalidRinex).await?;
-    let context = context(&state);
-    let change = move |session: &crate::session::Session| {
-        let input = match kind {
-            Kind::Rtcm => NavigationInput::Rtcm(&bytes),
-            _ => NavigationInput::Rinex(&bytes),
-        };
-        let (next, reply) = session.apply_navigation(input, &context).map_err(|e| AppError::from_session(&e))?;
-        Ok((next, Vec::new(), reply))
+    let body = match kind {
+        Kind::Rtcm => GnssBody::RtcmNavigation(bytes),
+        _ => GnssBody::RinexNavigation(bytes),
     };
-    let (_, reply) = entry.apply_with(None, state.limits(), state.metrics(), false, change).await?;
-    state.metrics().gnss(reply.rtcm.as_ref(), 0, &[], reply.accepted + reply.replaced, reply.rejected);
-    Ok(json(serde_json::to_vec(&reply).map_err(AppError::internal)?))
+    let applied = apply(&state, &entry, body, key, None).await?;
+    let Reply::Navigation(reply) = &applied.reply else {
+        return Err(AppError::internal("navigation data answered as something else"));
+    };
+    Ok(json_reply(serde_json::to_vec(reply).map_err(AppError::internal)?, applied.replayed))
 }

@@ -13,7 +13,11 @@ use std::time::Duration;
 const EPOCH_SECONDS_BUCKETS: [f64; 12] =
     [1e-5, 2.5e-5, 5e-5, 1e-4, 2.5e-4, 5e-4, 1e-3, 2.5e-3, 5e-3, 1e-2, 2.5e-2, 5e-2];
 
-/// A fixed-bucket histogram.
+/// Upper bounds (s) of the store-commit histogram: from a page-cache write to a slow disk's
+/// fsync.
+const COMMIT_SECONDS_BUCKETS: [f64; 12] = [1e-4, 2.5e-4, 5e-4, 1e-3, 2.5e-3, 5e-3, 1e-2, 2.5e-2, 5e-2, 0.1, 0.25, 1.0];
+
+/// A fixed-bucket histogram (both kinds here have 12 bounds).
 #[derive(Debug, Default)]
 struct Histogram {
     /// Non-cumulative counts; the last one is `+Inf`.
@@ -25,8 +29,12 @@ struct Histogram {
 impl Histogram {
     /// Record `n` observations of `each`.
     fn observe_n(&self, each: Duration, n: u64) {
+        self.observe_in(&EPOCH_SECONDS_BUCKETS, each, n);
+    }
+
+    fn observe_in(&self, buckets: &[f64; 12], each: Duration, n: u64) {
         let seconds = each.as_secs_f64();
-        let bucket = EPOCH_SECONDS_BUCKETS.iter().position(|b| seconds <= *b).unwrap_or(EPOCH_SECONDS_BUCKETS.len());
+        let bucket = buckets.iter().position(|b| seconds <= *b).unwrap_or(buckets.len());
         self.counts[bucket].fetch_add(n, Relaxed);
         self.sum_ns.fetch_add(u64::try_from(each.as_nanos()).unwrap_or(u64::MAX).saturating_mul(n), Relaxed);
         self.count.fetch_add(n, Relaxed);
@@ -39,6 +47,7 @@ impl Histogram {
 pub struct Metrics {
     sessions_created: AtomicU64,
     sessions_deleted: AtomicU64,
+    sessions_expired: AtomicU64,
     batches: AtomicU64,
     epochs: AtomicU64,
     fixes_streamed: AtomicU64,
@@ -50,6 +59,8 @@ pub struct Metrics {
     // Codes are a closed set, so the map stays a few entries long.
     rejected: Mutex<BTreeMap<&'static str, u64>>,
     epoch_seconds: Histogram,
+    commit_seconds: Histogram,
+    connections_refused: AtomicU64,
     gnss: GnssCounters,
 }
 
@@ -77,6 +88,11 @@ impl Metrics {
         self.sessions_created.fetch_add(1, Relaxed);
     }
 
+    /// A session expired (idle past `--session-idle-expiry-s`).
+    pub fn session_expired(&self) {
+        self.sessions_expired.fetch_add(1, Relaxed);
+    }
+
     /// A session was deleted.
     pub fn session_deleted(&self) {
         self.sessions_deleted.fetch_add(1, Relaxed);
@@ -91,6 +107,16 @@ impl Metrics {
         if n > 0 {
             self.epoch_seconds.observe_n(elapsed / u32::try_from(n).unwrap_or(u32::MAX), n);
         }
+    }
+
+    /// A batch was made durable in `elapsed` (the store's commit, group commit included).
+    pub fn store_committed(&self, elapsed: Duration) {
+        self.commit_seconds.observe_in(&COMMIT_SECONDS_BUCKETS, elapsed, 1);
+    }
+
+    /// A connection was refused at the cap with every connection busy.
+    pub fn connection_refused(&self) {
+        self.connections_refused.fetch_add(1, Relaxed);
     }
 
     /// A request or WebSocket message was refused with `code`.
@@ -161,6 +187,11 @@ impl Metrics {
     /// The text exposition: Prometheus 0.0.4, or OpenMetrics 1.0.0 (counter families named
     /// without `_total`, `# EOF` at the end) for a scraper that asks for it.
     pub fn render(&self, sessions: usize, format: Exposition) -> String {
+        self.render_with(sessions, 0, format)
+    }
+
+    /// [`Self::render`] with the connections open now.
+    pub fn render_with(&self, sessions: usize, connections: usize, format: Exposition) -> String {
         let om = format == Exposition::OpenMetrics;
         let mut out = String::with_capacity(4096);
         // A family's `# HELP` / `# TYPE` lines: OpenMetrics names a counter family without
@@ -177,8 +208,26 @@ impl Metrics {
         let _ = writeln!(out, "riccati_pnt_sessions {sessions}");
         // Not `riccati_pnt_sessions_created`: `_created` is a reserved suffix in OpenMetrics
         // (a counter's creation time), and would read as one of `riccati_pnt_sessions`.
+        let _ = writeln!(
+            out,
+            "# HELP riccati_pnt_connections_open TCP connections held (HTTP and WebSocket).\n\
+             # TYPE riccati_pnt_connections_open gauge"
+        );
+        let _ = writeln!(out, "riccati_pnt_connections_open {connections}");
+        counter(
+            &mut out,
+            "riccati_pnt_connections_refused",
+            "Connections refused at the cap with none idle to close.",
+            self.connections_refused.load(Relaxed),
+        );
         counter(&mut out, "riccati_pnt_session_creations", "Sessions created.", self.sessions_created.load(Relaxed));
         counter(&mut out, "riccati_pnt_session_deletions", "Sessions deleted.", self.sessions_deleted.load(Relaxed));
+        counter(
+            &mut out,
+            "riccati_pnt_session_expiries",
+            "Sessions deleted for idleness.",
+            self.sessions_expired.load(Relaxed),
+        );
         counter(&mut out, "riccati_pnt_batches_processed", "Measurement batches applied.", self.batches.load(Relaxed));
         counter(&mut out, "riccati_pnt_epochs_processed", "Epochs applied.", self.epochs.load(Relaxed));
         counter(
@@ -276,20 +325,33 @@ impl Metrics {
             let _ = writeln!(out, "riccati_pnt_gnss_epochs_dropped_total{{reason=\"{reason}\"}} {n}");
         }
 
-        let name = "riccati_pnt_epoch_processing_seconds";
-        let h = &self.epoch_seconds;
-        head(&mut out, name, "histogram", "Time to apply one epoch (batch time / epochs of the batch).");
-        if om {
-            let _ = writeln!(out, "# UNIT {name} seconds");
+        for (name, help, h, buckets) in [
+            (
+                "riccati_pnt_epoch_processing_seconds",
+                "Time to apply one epoch (batch time / epochs of the batch).",
+                &self.epoch_seconds,
+                &EPOCH_SECONDS_BUCKETS[..],
+            ),
+            (
+                "riccati_pnt_store_commit_seconds",
+                "Time to make one change durable (the store's commit, fsync included).",
+                &self.commit_seconds,
+                &COMMIT_SECONDS_BUCKETS[..],
+            ),
+        ] {
+            head(&mut out, name, "histogram", help);
+            if om {
+                let _ = writeln!(out, "# UNIT {name} seconds");
+            }
+            let mut cumulative = 0;
+            for (i, count) in h.counts.iter().enumerate() {
+                cumulative += count.load(Relaxed);
+                let le = buckets.get(i).map_or("+Inf".to_string(), |b| format!("{b}"));
+                let _ = writeln!(out, "{name}_bucket{{le=\"{le}\"}} {cumulative}");
+            }
+            let _ = writeln!(out, "{name}_sum {}", h.sum_ns.load(Relaxed) as f64 * 1e-9);
+            let _ = writeln!(out, "{name}_count {}", h.count.load(Relaxed));
         }
-        let mut cumulative = 0;
-        for (i, count) in h.counts.iter().enumerate() {
-            cumulative += count.load(Relaxed);
-            let le = EPOCH_SECONDS_BUCKETS.get(i).map_or("+Inf".to_string(), |b| format!("{b}"));
-            let _ = writeln!(out, "{name}_bucket{{le=\"{le}\"}} {cumulative}");
-        }
-        let _ = writeln!(out, "{name}_sum {}", h.sum_ns.load(Relaxed) as f64 * 1e-9);
-        let _ = writeln!(out, "{name}_count {}", h.count.load(Relaxed));
         if om {
             out.push_str("# EOF\n");
         }

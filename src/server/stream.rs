@@ -14,10 +14,11 @@
 
 use std::sync::Arc;
 
+use axum::Extension;
 use axum::extract::ws::{
     CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade, rejection::WebSocketUpgradeRejection,
 };
-use axum::extract::{Path, RawQuery, State};
+use axum::extract::{RawQuery, State};
 use axum::http::HeaderMap;
 use axum::response::Response;
 use tokio::sync::broadcast::{self, error::RecvError, error::TryRecvError};
@@ -25,10 +26,11 @@ use tokio::sync::broadcast::{self, error::RecvError, error::TryRecvError};
 use super::AppState;
 use super::auth;
 use super::body;
+use super::conn::Slot;
 use super::error::AppError;
 use super::gnss;
-use super::registry::{SessionEntry, StreamedFix};
-use super::routes::{check_batch, json_list};
+use super::registry::{BatchRequest, Change, SessionEntry, StreamedFix};
+use super::routes::{SessionId, check_batch, check_idempotency_key, json_list};
 use crate::wire::service::ServerMessage;
 use crate::wire::{Batch, Input, RawBatch};
 
@@ -46,9 +48,10 @@ const CLOSE_HANDSHAKE_TIMEOUT: std::time::Duration = std::time::Duration::from_s
 /// subscribe (before the `101`, so nothing committed after the handshake is missed), upgrade.
 pub async fn stream(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    SessionId(id): SessionId,
     RawQuery(query): RawQuery,
     headers: HeaderMap,
+    slot: Option<Extension<Arc<Slot>>>,
     upgrade: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Result<Response, AppError> {
     let token = auth::websocket_token(&headers, query.as_deref());
@@ -67,6 +70,11 @@ pub async fn stream(
         .on_failed_upgrade(|error| tracing::debug!(%error, "websocket upgrade failed"));
     Ok(upgrade.on_upgrade(move |socket| async move {
         let _tracked = tracked;
+        // The connection's place under the cap stays taken while the socket lives.
+        let _slot = slot.map(|Extension(slot)| {
+            slot.upgraded();
+            slot
+        });
         let input = entry.input();
         let subscriber = Subscriber { state, entry, input, connection, last_sent_t: last_t, receiver };
         subscriber.run(socket, last_t).await;
@@ -120,7 +128,10 @@ impl Subscriber {
         tokio::select! {
             // Closing first: a busy stream must not delay shutdown.
             biased;
-            () = self.entry.closed().cancelled() => Err(Stop::Closing),
+            () = self.entry.closed().cancelled() => {
+                self.flush(socket).await;
+                Err(Stop::Closing)
+            }
             incoming = socket.recv() => match incoming {
                 None => Err(Stop::Gone),
                 Some(Err(error)) => {
@@ -134,7 +145,7 @@ impl Subscriber {
                     Input::Gnss => self.client_raw(socket, text).await,
                 },
                 Some(Ok(Message::Binary(bytes))) => match self.input {
-                    Input::Gnss => self.client_observations(socket, gnss::Observations::Rtcm(bytes)).await,
+                    Input::Gnss => self.client_observations(socket, gnss::GnssBody::RtcmObservations(bytes)).await,
                     Input::Epochs => {
                         let error = AppError::of(
                             crate::wire::ErrorCode::InvalidJson,
@@ -153,6 +164,37 @@ impl Subscriber {
                 // The sender lives as long as a receiver does; it cannot close under us.
                 Err(RecvError::Closed) => Err(Stop::Gone),
             },
+        }
+    }
+
+    /// Before a Close: send every fix committed so far that this socket has not had (at most a
+    /// ring's worth; each send bounded by the send timeout). Shutdown closes the sockets only
+    /// once no batch can commit any more, so a subscriber gets every fix any client was told of.
+    async fn flush(&mut self, socket: &mut WebSocket) {
+        let timeout = self.state.limits().ws_send_timeout;
+        for _ in 0..=self.state.limits().stream_capacity {
+            let sent = match self.receiver.try_recv() {
+                Ok(fix) if fix.origin == Some(self.connection) => continue,
+                Ok(fix) => {
+                    let t = fix.t;
+                    let sent = tokio::time::timeout(timeout, socket.send(Message::Text(fix.message))).await;
+                    if matches!(sent, Ok(Ok(()))) {
+                        self.last_sent_t = Some(t);
+                        self.state.metrics().fix_streamed(1);
+                    }
+                    sent
+                }
+                Err(TryRecvError::Lagged(missed)) => {
+                    self.state.metrics().ws_lagged(missed);
+                    let message = ServerMessage::Lagged { missed, resync_from_t: self.last_sent_t };
+                    let Ok(text) = serde_json::to_string(&message) else { return };
+                    tokio::time::timeout(timeout, socket.send(Message::Text(text.into()))).await
+                }
+                Err(TryRecvError::Empty | TryRecvError::Closed) => return,
+            };
+            if !matches!(sent, Ok(Ok(()))) {
+                return;
+            }
         }
     }
 
@@ -179,13 +221,25 @@ impl Subscriber {
     async fn client_batch(&mut self, socket: &mut WebSocket, text: Utf8Bytes) -> Result<(), Stop> {
         let state = self.state.clone();
         let decoded = body::decode::<Batch>(text.into()).await;
-        let batch = match decoded.and_then(|b| check_batch(&b.epochs, state.limits()).map(|()| b)) {
+        let checked = decoded.and_then(|b| {
+            check_batch(&b.epochs, state.limits())?;
+            if let Some(key) = &b.idempotency_key {
+                check_idempotency_key(key, "idempotency_key")?;
+            }
+            Ok(b)
+        });
+        let batch = match checked {
             Ok(batch) => batch,
             Err(error) => return self.send_error(socket, error).await,
         };
-        let applied = self.entry.apply(batch.epochs, Some(self.connection), state.limits(), state.metrics()).await;
+        let request = BatchRequest {
+            change: Change::Epochs(batch.epochs),
+            idempotency_key: batch.idempotency_key,
+            origin: Some(self.connection),
+        };
+        let applied = self.entry.apply_batch(request, state.limits(), state.metrics()).await;
         let fixes = match applied {
-            Ok(fixes) => fixes,
+            Ok(applied) => applied.fixes,
             Err(error) => return self.send_error(socket, error).await,
         };
         let reply = json_list("{\"type\":\"fixes\",\"fixes\":[", fixes.iter().map(|f| &f.fix), "]}");
@@ -197,17 +251,17 @@ impl Subscriber {
         let state = self.state.clone();
         let decoded = body::decode::<RawBatch>(text.into()).await;
         match decoded.and_then(|b| gnss::check_raw(&b, &state).map(|()| b)) {
-            Ok(batch) => self.client_observations(socket, gnss::Observations::Json(batch)).await,
+            Ok(batch) => self.client_observations(socket, gnss::GnssBody::JsonObservations(batch)).await,
             Err(error) => self.send_error(socket, error).await,
         }
     }
 
     /// Raw observations (RTCM 3 bytes, raw JSON) on a GNSS session's socket; the reply is one
     /// `observations` message.
-    async fn client_observations(&mut self, socket: &mut WebSocket, input: gnss::Observations) -> Result<(), Stop> {
+    async fn client_observations(&mut self, socket: &mut WebSocket, input: gnss::GnssBody) -> Result<(), Stop> {
         let state = self.state.clone();
-        let applied = gnss::apply_observations(&state, &self.entry, input, Some(self.connection)).await;
-        let reply = applied.and_then(|(fixes, outcome)| {
+        let applied = gnss::apply_observations(&state, &self.entry, input, None, Some(self.connection)).await;
+        let reply = applied.and_then(|(fixes, outcome, _)| {
             let r = outcome.reply;
             let message = ServerMessage::Observations {
                 fixes: Vec::new(),
@@ -255,22 +309,24 @@ impl Subscriber {
         self.send(socket, Message::Text(text.into())).await
     }
 
-    /// Send one message; waits for the socket (that is the back-pressure), up to the timeout,
-    /// and gives up at once when the session closes.
+    /// Send one message; waits for the socket (that is the back-pressure), up to the timeout.
     async fn send(&mut self, socket: &mut WebSocket, message: Message) -> Result<(), Stop> {
+        // Not interrupted when the session closes: the message (often a fix already taken from
+        // the ring) would be lost, and a subscriber must get every committed fix before the
+        // Close. The send timeout bounds it; the next step sees the close.
         let timeout = self.state.limits().ws_send_timeout;
-        tokio::select! {
-            biased;
-            () = self.entry.closed().cancelled() => Err(Stop::Closing),
-            sent = tokio::time::timeout(timeout, socket.send(message)) => match sent {
-                Ok(Ok(())) => Ok(()),
-                Ok(Err(_)) => Err(Stop::Gone),
-                Err(_) => {
-                    self.state.metrics().ws_send_timeout();
-                    tracing::info!(session = self.entry.id(), connection = self.connection, "websocket send timed out; closing");
-                    Err(Stop::Gone)
-                }
-            },
+        match tokio::time::timeout(timeout, socket.send(message)).await {
+            Ok(Ok(())) => Ok(()),
+            Ok(Err(_)) => Err(Stop::Gone),
+            Err(_) => {
+                self.state.metrics().ws_send_timeout();
+                tracing::info!(
+                    session = self.entry.id(),
+                    connection = self.connection,
+                    "websocket send timed out; closing"
+                );
+                Err(Stop::Gone)
+            }
         }
     }
 

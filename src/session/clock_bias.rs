@@ -51,6 +51,11 @@ impl ClockMap {
                 let mut chars = text.chars();
                 match (chars.next(), chars.next()) {
                     (Some(c), None) if SYSTEMS.contains(c) => Ok(Some(c)),
+                    // Echo a short value only: the message must not carry a megabyte back.
+                    _ if text.len() > 8 => Err(FieldError::new(
+                        "system",
+                        format!("a {}-byte string is not a satellite system letter (one of G R E C J I S)", text.len()),
+                    )),
                     _ => Err(FieldError::new(
                         "system",
                         format!("{text:?} is not a satellite system letter (one of G R E C J I S)"),

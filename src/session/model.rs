@@ -99,6 +99,7 @@ fn single_clock(config: &SessionConfig) -> bool {
 
 /// The model of a session object: one line per (model, dimension), with the state size.
 pub(crate) fn build(config: &SessionConfig) -> Result<Box<dyn ModelSession>, FieldError> {
+    super::config::check_numbers(config)?;
     match (config.model, config.dimension) {
         // One clock (the paper's tuning, or `clock_groups: single`), or one per satellite system.
         (Model::ClockBias, 2) if single_clock(config) => clock_bias::build::<2, 4, 6, 4>(config),

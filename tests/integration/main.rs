@@ -4,9 +4,12 @@
 
 mod cli;
 mod dashboard;
+mod durability;
 mod earth_frame;
 mod gnss_input;
 mod golden;
+mod hostile;
+mod measure;
 mod motion;
 mod observer;
 mod operations;

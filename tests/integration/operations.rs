@@ -506,7 +506,12 @@ fn free_port() -> u16 {
 fn serve_with_env(env: &[(&str, String)], log: &std::path::Path) -> Child {
     let stderr = std::fs::File::create(log).unwrap();
     let mut command = Command::new(env!("CARGO_BIN_EXE_riccati-pnt"));
-    command.arg("serve").stdin(Stdio::null()).stdout(Stdio::null()).stderr(stderr).env_remove("RUST_LOG");
+    command
+        .args(["serve", "--ephemeral"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(stderr)
+        .env_remove("RUST_LOG");
     for (k, v) in env {
         command.env(k, v);
     }
