@@ -8,7 +8,10 @@
 //!   the supervised second stage (IEKF on position, clock, drift), GNSS scale;
 //! * `session/l` — a whole session epoch as the service and CLI run it: validation, observer,
 //!   DOPs, the faer uniqueness test, geodetic output, the JSON fix object;
-//! * `uniqueness/l` — the faer least-squares/SVD test alone.
+//! * `session/moving_in_place/l` — the same in place for a receiver driving east at 30 m/s
+//!   (ranges recomputed outside the timing), so the geoid and the geometry change every epoch;
+//! * `uniqueness/l` — the faer least-squares/SVD test alone;
+//! * `geoid/undulation` — one EGM96 geoid undulation (`geodesy::geoid_undulation_m`).
 //!
 //! Epochs come from a ring of pre-generated noisy epochs whose times are advanced in place,
 //! so nothing but the measured call runs inside the timing loop.
@@ -197,6 +200,41 @@ fn session(c: &mut Criterion) {
             });
         }
     }
+    // A receiver moving at 30 m/s (a car on a motorway): each epoch's ranges are made outside
+    // the timing from the position at its time.
+    let l = 12;
+    let (receiver, ring) = gnss_ring(l, 7);
+    let east = Vector3::new(-receiver.y, receiver.x, 0.0).normalize();
+    let mut epoch = riccati_pnt::session::convert::wire_epoch(&ring[0], None);
+    group.bench_with_input(BenchmarkId::new("moving_in_place", l), &l, |b, _| {
+        let config: wire::SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
+        let mut session = Session::new(config).unwrap();
+        let mut rng = Rng::seed_from(11);
+        let mut t = 0.0;
+        let mut next = |epoch: &mut wire::Epoch| {
+            t += 1.0;
+            let at = receiver + east * (30.0 * t);
+            epoch.t = t;
+            for s in &mut epoch.satellites {
+                let z = Vector3::from_column_slice(&s.position);
+                s.range = Some((at - z).norm() + CLOCK_BIAS_M + rng.gaussian());
+            }
+        };
+        for _ in 0..RING {
+            next(&mut epoch);
+            session.process_epoch(&epoch).unwrap();
+        }
+        b.iter_custom(|iters| {
+            let mut elapsed = Duration::ZERO;
+            for _ in 0..iters {
+                next(&mut epoch);
+                let start = Instant::now();
+                black_box(session.process_epoch(black_box(&epoch)).unwrap());
+                elapsed += start.elapsed();
+            }
+            elapsed
+        });
+    });
     group.finish();
 }
 
@@ -219,5 +257,20 @@ fn uniqueness_test(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, clock_bias, session, uniqueness_test);
+fn geoid(c: &mut Criterion) {
+    let mut group = c.benchmark_group("geoid");
+    let mut k = 0_u32;
+    group.bench_function("undulation", |b| {
+        b.iter(|| {
+            k = k.wrapping_add(1);
+            // Points spread over the globe (a golden-angle walk), never the same twice in a row.
+            let lat = (f64::from(k % 1000) * 0.179) - 89.5;
+            let lon = (f64::from(k) * 137.507_764).rem_euclid(360.0) - 180.0;
+            black_box(riccati_pnt::geodesy::geoid_undulation_m(black_box(lat), black_box(lon)))
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, clock_bias, session, uniqueness_test, geoid);
 criterion_main!(benches);

@@ -86,22 +86,71 @@ pub fn ecef_to_geodetic(ecef: &Vector3<f64>) -> Geodetic {
 }
 
 /// The EGM96 geoid undulation `N` at a point (metres of the geoid above the WGS-84
-/// ellipsoid): the height above mean sea level is `h − N`. Spherical-harmonic synthesis to
-/// degree and order 360 from NGA's EGM96 coefficients (the `egm96` crate, coefficients
-/// embedded, no grid): within a few millimetres of NGA's published check values (tests), ~1 ms
-/// per call, so callers cache it (the session recomputes after
-/// [`GEOID_RECOMPUTE_DISTANCE_M`] of movement). `None` for non-finite input.
+/// ellipsoid): the height above mean sea level is `h − N`. Interpolated (bicubic,
+/// [`geoid_cubic`]) in NGA's 15′ grid of the degree-360 synthesis, `src/geoid/egm96-15.i16`
+/// (721 × 1440 nodes, 5 mm units, 2 MB embedded; how it was made and checked:
+/// `src/geoid/README.md`). Against the full synthesis (the `egm96` crate, ~1 ms a point) at
+/// 20 000 uniformly random points on the sphere (`cargo run --release --example geoid_grid --
+/// --statistics`): RMS 7.3 mm, max 0.15 m (the worst in the
+/// steepest geoid, the Andes and the trenches); the tests hold RMS < 1 cm and max < 0.25 m on
+/// 2 000 of them, and NGA's own interpolation check values to 1 cm. About 20 ns a call, so
+/// every fix computes it afresh. `None` for non-finite input; latitudes beyond ±90° are
+/// clamped, longitudes taken modulo 360°.
 pub fn geoid_undulation_m(latitude_deg: f64, longitude_deg: f64) -> Option<f64> {
     if !(latitude_deg.is_finite() && longitude_deg.is_finite()) {
         return None;
     }
-    let n = egm96::egm96_compute_altitude_offset(latitude_deg.clamp(-90.0, 90.0), longitude_deg);
-    n.is_finite().then_some(n)
+    Some(geoid_cubic(latitude_deg.clamp(-90.0, 90.0), longitude_deg.rem_euclid(360.0)))
 }
 
-/// Movement (ECEF distance) after which a cached geoid undulation is recomputed (m): EGM96 slopes
-/// stay below ~2e-4 (0.2 m/km) almost everywhere, so the cache errs by ≲ 0.1 m.
-pub const GEOID_RECOMPUTE_DISTANCE_M: f64 = 500.0;
+/// The 15′ EGM96 grid: [`GEOID_ROWS`] rows from 90° N to 90° S, [`GEOID_COLS`] columns from
+/// 0° E eastwards (360° not repeated), each node `round(N / GEOID_UNIT_M)` as a little-endian
+/// i16 (`src/geoid/README.md`).
+static GEOID_GRID: &[u8; 2 * GEOID_ROWS * GEOID_COLS] = include_bytes!("geoid/egm96-15.i16");
+const GEOID_ROWS: usize = 721;
+const GEOID_COLS: usize = 1440;
+/// Grid spacing (degrees).
+const GEOID_STEP_DEG: f64 = 0.25;
+/// The stored unit (m): quantisation ≤ 2.5 mm.
+const GEOID_UNIT_M: f64 = 0.005;
+
+/// Node `(row, col)` of the grid in metres, for any row in −1…GEOID_ROWS (across a pole, a
+/// row continues on the opposite meridian) and any column (modulo the circle).
+fn geoid_node(row: isize, col: isize) -> f64 {
+    let last = GEOID_ROWS as isize - 1;
+    let (row, col) = match row {
+        r if r < 0 => (-r, col + GEOID_COLS as isize / 2),
+        r if r > last => (2 * last - r, col + GEOID_COLS as isize / 2),
+        r => (r, col),
+    };
+    let i = 2 * (row as usize * GEOID_COLS + col.rem_euclid(GEOID_COLS as isize) as usize);
+    f64::from(i16::from_le_bytes([GEOID_GRID[i], GEOID_GRID[i + 1]])) * GEOID_UNIT_M
+}
+
+/// Catmull–Rom cubic convolution weights (Keys 1981, `a = −½`) of the four nodes around a
+/// point at fraction `t` ∈ [0, 1] between the middle two: exact at nodes, C¹, third order.
+fn cubic_weights(t: f64) -> [f64; 4] {
+    let (t2, t3) = (t * t, t * t * t);
+    [0.5 * (-t3 + 2.0 * t2 - t), 0.5 * (3.0 * t3 - 5.0 * t2 + 2.0), 0.5 * (-3.0 * t3 + 4.0 * t2 + t), 0.5 * (t3 - t2)]
+}
+
+/// Bicubic interpolation of the grid at latitude ∈ [−90, 90], longitude ∈ [0, 360): the 4 × 4
+/// nodes around the point, Catmull–Rom weights in each direction.
+fn geoid_cubic(latitude_deg: f64, longitude_deg: f64) -> f64 {
+    let y = (90.0 - latitude_deg) / GEOID_STEP_DEG;
+    let x = longitude_deg / GEOID_STEP_DEG;
+    // At 90° S the point is the end of the last interval, not the start of one past it.
+    let row = (y.floor() as isize).min(GEOID_ROWS as isize - 2);
+    let col = x.floor() as isize;
+    let (wy, wx) = (cubic_weights(y - row as f64), cubic_weights(x - col as f64));
+    let mut n = 0.0;
+    for (i, wy) in wy.iter().enumerate() {
+        let r = row - 1 + i as isize;
+        let along: f64 = wx.iter().enumerate().map(|(j, wx)| wx * geoid_node(r, col - 1 + j as isize)).sum();
+        n += wy * along;
+    }
+    n
+}
 
 /// Geodetic to ECEF, metres.
 pub fn geodetic_to_ecef(g: &Geodetic) -> Vector3<f64> {
@@ -260,6 +309,45 @@ mod tests {
         assert_eq!(geoid_undulation_m(f64::NAN, 0.0), None);
         assert_eq!(geoid_undulation_m(0.0, f64::INFINITY), None);
         assert!(geoid_undulation_m(90.0, 0.0).is_some() && geoid_undulation_m(-95.0, 0.0).is_some());
+        // The poles are one value whatever the longitude.
+        for pole in [90.0, -90.0] {
+            let n = geoid_undulation_m(pole, 0.0).unwrap();
+            for lon in [-179.0, -45.0, 33.3, 180.0] {
+                assert!((geoid_undulation_m(pole, lon).unwrap() - n).abs() < 1e-9, "{pole} {lon}");
+            }
+        }
+    }
+
+    /// The grid against the full degree-360 synthesis (the `egm96` crate, a dev-dependency) at
+    /// uniformly random points on the sphere, the poles and the grid's seam: the bounds the doc
+    /// of [`geoid_undulation_m`] states.
+    #[test]
+    fn geoid_grid_matches_the_synthesis() {
+        let mut state: u64 = 0x2545_F491_4F6C_DD1D;
+        let mut uniform = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut points: Vec<(f64, f64)> = vec![(90.0, 0.0), (-90.0, 0.0), (0.0, 0.0), (0.1, -0.1), (0.1, 359.99)];
+        for _ in 0..2000 {
+            let lat = (2.0 * uniform() - 1.0).asin().to_degrees();
+            points.push((lat, 360.0 * uniform() - 180.0));
+        }
+        let (mut worst, mut sum_sq): (f64, f64) = (0.0, 0.0);
+        for &(lat, lon) in &points {
+            let d = geoid_undulation_m(lat, lon).unwrap() - egm96::egm96_compute_altitude_offset(lat, lon);
+            worst = worst.max(d.abs());
+            sum_sq += d * d;
+        }
+        let rms = (sum_sq / points.len() as f64).sqrt();
+        assert!(rms < 0.01 && worst < 0.25, "grid vs synthesis: RMS {rms} m, max {worst} m");
+        // The grid's nodes themselves are the synthesis up to the 2.5 mm quantisation.
+        for (lat, lon) in [(35.25, 139.5), (-14.5, 305.0), (78.75, 11.75)] {
+            let d = geoid_undulation_m(lat, lon).unwrap() - egm96::egm96_compute_altitude_offset(lat, lon);
+            assert!(d.abs() <= 0.5 * GEOID_UNIT_M + 1e-9, "node ({lat}, {lon}): {d} m");
+        }
     }
 
     #[test]

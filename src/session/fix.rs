@@ -41,27 +41,7 @@ impl Reference {
     }
 }
 
-/// The EGM96 undulation at the last place it was computed: ~1 ms to compute, so reused while
-/// the fixes stay within [`geodesy::GEOID_RECOMPUTE_DISTANCE_M`] of that place.
-#[derive(Clone, Copy, Debug, Default)]
-struct GeoidCache {
-    at: Option<Vector3<f64>>,
-    undulation_m: f64,
-}
-
-impl GeoidCache {
-    /// N at `position` (ECEF) with geodetic coordinates `g`.
-    fn undulation(&mut self, position: &Vector3<f64>, g: &geodesy::Geodetic) -> Option<f64> {
-        let near = |at: &Vector3<f64>| (at - position).norm() < geodesy::GEOID_RECOMPUTE_DISTANCE_M;
-        if !self.at.as_ref().is_some_and(near) {
-            self.undulation_m = geodesy::geoid_undulation_m(g.latitude_deg, g.longitude_deg)?;
-            self.at = Some(*position);
-        }
-        Some(self.undulation_m)
-    }
-}
-
-/// A session's output settings and the state they keep (the frame decided, the geoid cache).
+/// A session's output settings and the state they keep (the frame decided).
 #[derive(Clone, Debug)]
 pub(crate) struct FixOutputs {
     frame: Frame,
@@ -69,8 +49,6 @@ pub(crate) struct FixOutputs {
     reference: Option<Reference>,
     /// `output.nmea`.
     nmea: bool,
-    /// The geoid under the latest Earth-fixed fixes.
-    geoid: GeoidCache,
     /// `diagnostics.uniqueness_every`.
     uniqueness_every: u32,
     tolerance: UniquenessTolerance,
@@ -98,7 +76,6 @@ impl FixOutputs {
             frame: config.frame,
             reference,
             nmea,
-            geoid: GeoidCache::default(),
             uniqueness_every: config.diagnostics.uniqueness_every.unwrap_or(1),
             tolerance,
         })
@@ -135,14 +112,14 @@ impl FixOutputs {
 
     /// Geodetic coordinates (with the geoid), the error to the reference point and the local
     /// rotation of a fix at `position` in `frame`: all absent unless the frame is Earth-fixed.
-    pub(crate) fn earth<const D: usize>(&mut self, frame: Frame, position: &SVector<f64, D>) -> EarthFrame<D> {
+    pub(crate) fn earth<const D: usize>(&self, frame: Frame, position: &SVector<f64, D>) -> EarthFrame<D> {
         if frame != Frame::Ecef || D != 3 {
             return EarthFrame { local: None, geodetic: None, enu_error: None };
         }
         let p3 = Vector3::new(position[0], position[1], position[2]);
         let g = geodesy::ecef_to_geodetic(&p3);
         let r = geodesy::enu_rotation(&g);
-        let undulation = self.geoid.undulation(&p3, &g);
+        let undulation = geodesy::geoid_undulation_m(g.latitude_deg, g.longitude_deg);
         EarthFrame {
             local: Some(SMatrix::<f64, D, D>::from_fn(|i, j| r[(i, j)])),
             geodetic: Some(wire::Geodetic {
