@@ -192,7 +192,14 @@ pub fn ecef_to_enu(reference: &Vector3<f64>, point: &Vector3<f64>) -> Vector3<f6
 /// [0, 360)) of `satellite` seen from `receiver`, both ECEF metres. A
 /// satellite at the receiver gives (0, 0).
 pub fn elevation_azimuth_deg(receiver: &Vector3<f64>, satellite: &Vector3<f64>) -> (f64, f64) {
-    let enu = ecef_to_enu(receiver, satellite);
+    elevation_azimuth_of_enu_deg(&ecef_to_enu(receiver, satellite))
+}
+
+/// Elevation and azimuth (degrees, as [`elevation_azimuth_deg`]) of a line of sight given in
+/// the local east-north-up frame: with the rotation of the receiver's frame computed once,
+/// `elevation_azimuth_of_enu_deg(&(r * (satellite − receiver)))` is `elevation_azimuth_deg`
+/// to the bit, without a geodetic conversion per satellite.
+pub fn elevation_azimuth_of_enu_deg(enu: &Vector3<f64>) -> (f64, f64) {
     let elevation = enu.z.atan2(enu.x.hypot(enu.y)).to_degrees();
     let azimuth = enu.x.atan2(enu.y).to_degrees();
     // rem_euclid maps −0.0 and tiny negatives into [0, 360); a value that

@@ -209,14 +209,24 @@ impl<const D: usize, const N: usize, const M: usize, const E: usize> ClockBiasSe
             (fix.satellites.iter().map(|s| s.innovation_m * s.innovation_m).sum::<f64>() / fix.satellites.len() as f64)
                 .sqrt()
         };
-        // Where each satellite stands in the fix's sky (Earth-fixed frame only): sky plots.
-        let sky = |id: &str| -> Option<(f64, f64)> {
-            if earth.geodetic.is_none() || D != 3 {
-                return None;
-            }
-            let satellite = epoch.satellites.iter().find(|s| s.id == id)?;
-            let at = |v: &SVector<f64, D>| Vector3::new(v[0], v[1], v[2]);
-            let (elevation, azimuth) = geodesy::elevation_azimuth_deg(&at(&position), &at(&satellite.position));
+        // Where each satellite stands in the fix's sky (Earth-fixed frame only): sky plots. The
+        // local rotation is the fix's own (`earth.local`, at `position`), computed once.
+        let at = |v: &SVector<f64, D>| Vector3::new(v[0], v[1], v[2]);
+        let horizon = earth
+            .local
+            .as_ref()
+            .filter(|_| earth.geodetic.is_some() && D == 3)
+            .map(|r| nalgebra::Matrix3::from_fn(|i, j| r[(i, j)]));
+        let sky = |i: usize, id: &str| -> Option<(f64, f64)> {
+            let rotation = horizon.as_ref()?;
+            // The fix's satellites are the epoch's, in order; the id search is the fallback.
+            let satellite = epoch
+                .satellites
+                .get(i)
+                .filter(|s| s.id == id)
+                .or_else(|| epoch.satellites.iter().find(|s| s.id == id))?;
+            let line_of_sight = at(&satellite.position) - at(&position);
+            let (elevation, azimuth) = geodesy::elevation_azimuth_of_enu_deg(&(rotation * line_of_sight));
             // A thousandth of a degree is far finer than any plot; the fix stays small.
             let round = |deg: f64| (deg * 1e3).round() / 1e3;
             Some((round(elevation), round(azimuth) % 360.0))
@@ -297,7 +307,7 @@ impl<const D: usize, const N: usize, const M: usize, const E: usize> ClockBiasSe
                 .map(|(i, s)| {
                     let r = residual(i, s.residual_m);
                     let sigma = epoch.satellites[i].range_sigma_m.unwrap_or(self.range_sigma_m);
-                    let sky = sky(&s.id);
+                    let sky = sky(i, &s.id);
                     wire::Residual {
                         id: s.id.clone(),
                         innovation: s.innovation_m,
