@@ -70,7 +70,7 @@ fn median(mut v: Vec<Duration>) -> Duration {
 
 fn rnx2rtkp() -> Option<PathBuf> {
     if let Some(path) = std::env::var_os("RNX2RTKP") {
-        return Some(PathBuf::from(path));
+        return Some(PathBuf::from(path)).filter(|p| p.is_file());
     }
     std::env::var_os("PATH")?.to_str()?.split(':').map(|d| Path::new(d).join("rnx2rtkp")).find(|p| p.is_file())
 }
