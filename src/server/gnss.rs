@@ -260,10 +260,7 @@ pub async fn post_observations(
     SessionId(id): SessionId,
     request: Request,
 ) -> Result<Response, AppError> {
-    let entry = state.registry().authorize(&id, auth::bearer(request.headers()))?;
-    if state.registry().drain().is_draining() {
-        return Err(super::registry::shutting_down());
-    }
+    let entry = state.registry().authorize_change(&id, auth::bearer(request.headers()))?;
     gnss_session(&entry, "raw observations")?;
     let key = idempotency_header(request.headers())?;
     let kind = kind_of(&request, true)?;
@@ -303,10 +300,7 @@ pub async fn post_navigation(
     SessionId(id): SessionId,
     request: Request,
 ) -> Result<Response, AppError> {
-    let entry = state.registry().authorize(&id, auth::bearer(request.headers()))?;
-    if state.registry().drain().is_draining() {
-        return Err(super::registry::shutting_down());
-    }
+    let entry = state.registry().authorize_change(&id, auth::bearer(request.headers()))?;
     gnss_session(&entry, "navigation data")?;
     let key = idempotency_header(request.headers())?;
     let kind = kind_of(&request, false)?;

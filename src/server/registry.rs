@@ -265,6 +265,22 @@ struct SessionState {
 }
 
 impl SessionState {
+    /// A session as created or restored: no history, stream or log yet.
+    fn new(session: Session, last_active_unix_s: f64) -> Self {
+        Self {
+            session: Arc::new(session),
+            rejected_batches: 0,
+            history: VecDeque::new(),
+            history_bytes: 0,
+            stream: None,
+            next_seq: 0,
+            log_bytes: 0,
+            remembered: VecDeque::new(),
+            remembered_bytes: 0,
+            last_active_unix_s,
+        }
+    }
+
     /// Push fixes into the history and drop the oldest beyond the limits; returns the `t` of the
     /// oldest kept when some were dropped.
     fn push_history(&mut self, fixes: &[StreamedFix], limits: &Limits) -> Option<f64> {
@@ -758,18 +774,7 @@ impl Registry {
             token_hash: record.token_hash,
             created_unix_s: record.created_unix_s,
             writer: Arc::default(),
-            state: Mutex::new(SessionState {
-                session: Arc::new(session),
-                rejected_batches: 0,
-                history: VecDeque::new(),
-                history_bytes: 0,
-                stream: None,
-                next_seq: 0,
-                log_bytes: 0,
-                remembered: VecDeque::new(),
-                remembered_bytes: 0,
-                last_active_unix_s: record.last_active_unix_s,
-            }),
+            state: Mutex::new(SessionState::new(session, record.last_active_unix_s)),
             closed: sockets.child_token(),
             store: Arc::clone(&self.store),
             drain: Arc::clone(&self.drain),
@@ -847,6 +852,17 @@ impl Registry {
                 Err(AppError::session_not_found())
             }
         }
+    }
+
+    /// [`Self::authorize`] for a request that changes the session: refused with
+    /// `503 shutting_down` once the server drains (a batch queued now could not be committed
+    /// and streamed before the exit).
+    pub fn authorize_change(&self, id: &str, presented: Option<&str>) -> Result<Arc<SessionEntry>, AppError> {
+        let entry = self.authorize(id, presented)?;
+        if self.drain().is_draining() {
+            return Err(shutting_down());
+        }
+        Ok(entry)
     }
 
     /// Remove a session (after [`Self::authorize`]), close its sockets, and — once its batch in
@@ -984,18 +1000,7 @@ impl Registry {
                 return None;
             }
         };
-        let mut state = SessionState {
-            session: Arc::new(session),
-            rejected_batches: 0,
-            history: VecDeque::new(),
-            history_bytes: 0,
-            stream: None,
-            next_seq: 0,
-            log_bytes: 0,
-            remembered: VecDeque::new(),
-            remembered_bytes: 0,
-            last_active_unix_s: stored.record.last_active_unix_s,
-        };
+        let mut state = SessionState::new(session, stored.record.last_active_unix_s);
         let mut session = (*state.session).clone();
         let mut epochs_replayed = 0;
         let mut failed = false;

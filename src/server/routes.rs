@@ -329,10 +329,7 @@ async fn post_measurements(
     SessionId(id): SessionId,
     request: Request,
 ) -> Result<Response, AppError> {
-    let entry = state.registry().authorize(&id, auth::bearer(request.headers()))?;
-    if state.registry().drain().is_draining() {
-        return Err(super::registry::shutting_down());
-    }
+    let entry = state.registry().authorize_change(&id, auth::bearer(request.headers()))?;
     let limits = state.limits();
     let header_key = idempotency_header(request.headers())?;
     let (format, bytes) = body::read(request, true).await?;
