@@ -7,9 +7,6 @@
 //!
 //! Every wait is bounded; every server is killed at the end whatever happens.
 
-use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -17,13 +14,14 @@ use futures_util::StreamExt;
 use reqwest::StatusCode;
 use riccati_pnt::server::{self, Config, Limits};
 use riccati_pnt::session::Session;
-use riccati_pnt::sim::{ScenarioConfig, generate_3d};
 use riccati_pnt::store::{MemoryStore, Store};
 use riccati_pnt::wire::{self, Epoch, SessionConfig};
 use serde_json::{Value, json};
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
+
+use crate::process::{Process, TempDir, gnss_session, gps_epochs};
 
 const STEP: Duration = Duration::from_secs(30);
 
@@ -32,145 +30,6 @@ async fn within<F: std::future::Future>(what: &str, future: F) -> F::Output {
         Ok(v) => v,
         Err(_) => panic!("timed out: {what}"),
     }
-}
-
-/// A fresh directory under the system's temporary one, removed on drop.
-pub struct TempDir(pub PathBuf);
-
-impl TempDir {
-    pub fn new(name: &str) -> Self {
-        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
-        let dir = std::env::temp_dir().join(format!("riccati-pnt-{name}-{}-{nanos}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        Self(dir)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-/// `riccati-pnt serve` as a child process.
-pub struct Process {
-    child: Child,
-    pub base: String,
-    pub addr: String,
-}
-
-impl Drop for Process {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn strip_ansi(line: &str) -> String {
-    let mut out = String::with_capacity(line.len());
-    let mut chars = line.chars();
-    while let Some(c) = chars.next() {
-        if c == '\u{1b}' {
-            for d in chars.by_ref() {
-                if d.is_ascii_alphabetic() {
-                    break;
-                }
-            }
-        } else {
-            out.push(c);
-        }
-    }
-    out
-}
-
-impl Process {
-    /// Start on a free port with `dir` as the data directory; waits for "listening".
-    pub fn start(dir: &Path, extra: &[&str]) -> Self {
-        let mut data_dir = vec!["--data-dir".as_ref(), dir.as_os_str()];
-        data_dir.extend(extra.iter().map(std::ffi::OsStr::new));
-        Self::spawn(&data_dir)
-    }
-
-    /// Start with `--ephemeral` (and `extra`).
-    pub fn start_ephemeral(extra: &[&str]) -> Self {
-        let mut args = vec![std::ffi::OsStr::new("--ephemeral")];
-        args.extend(extra.iter().map(std::ffi::OsStr::new).filter(|a| *a != "--ephemeral"));
-        Self::spawn(&args)
-    }
-
-    fn spawn(extra: &[&std::ffi::OsStr]) -> Self {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_riccati-pnt"))
-            .args(["serve", "--addr", "127.0.0.1:0", "--create-burst", "0"])
-            .args(extra)
-            .env("RUST_LOG", "info")
-            .env("NO_COLOR", "1")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("the binary starts");
-        let stderr = child.stderr.take().unwrap();
-        let (found, wait) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            let mut sent = false;
-            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                let line = strip_ansi(&line);
-                if !sent
-                    && line.contains("listening")
-                    && let Some(at) = line.split("addr=").nth(1)
-                {
-                    let _ = found.send(at.split_whitespace().next().unwrap_or("").to_string());
-                    sent = true;
-                }
-            }
-        });
-        let addr = wait.recv_timeout(STEP).expect("the server says where it listens");
-        Self { child, base: format!("http://{addr}"), addr }
-    }
-
-    pub fn pid(&self) -> i32 {
-        i32::try_from(self.child.id()).unwrap()
-    }
-
-    /// SIGKILL: no shutdown, no flush.
-    fn kill_9(mut self) {
-        self.child.kill().unwrap();
-        self.child.wait().unwrap();
-    }
-
-    /// Wait (bounded) for the process to exit by itself; its exit code.
-    fn wait_exit(&mut self) -> Option<i32> {
-        let deadline = Instant::now() + STEP;
-        while Instant::now() < deadline {
-            if let Some(status) = self.child.try_wait().unwrap() {
-                return status.code();
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        None
-    }
-}
-
-/// A static GPS receiver's epochs, noise-free.
-pub fn gps_epochs(duration_s: f64) -> Vec<Epoch> {
-    let cfg = ScenarioConfig { range_sigma_m: 0.5, duration_s, ..ScenarioConfig::default_for("gps-static").unwrap() };
-    generate_3d("gps-static", &cfg)
-        .unwrap()
-        .iter()
-        .map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None))
-        .collect()
-}
-
-/// A session with the Earth-frame outputs (NMEA and the error to the receiver), so every part
-/// of a fix is covered.
-pub fn gnss_session(epochs: &[Epoch]) -> Value {
-    // Any point near the receiver will do as the reference.
-    let first = &epochs[0].satellites[0].position;
-    let r = (first[0] * first[0] + first[1] * first[1] + first[2] * first[2]).sqrt();
-    let surface: Vec<f64> = first.iter().map(|c| c / r * 6.371e6).collect();
-    json!({"model": "clock_bias", "dimension": 3, "frame": "ecef", "diagnostics": {"uniqueness_every": 3},
-           "output": {"reference_position": surface, "nmea": true}})
 }
 
 /// The raw JSON text of each object of the `fixes` array of a reply (or page), in order.

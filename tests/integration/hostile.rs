@@ -20,7 +20,7 @@ use serde_json::{Value, json};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
-use crate::durability::{gnss_session, gps_epochs};
+use crate::process::{gnss_session, gps_epochs};
 
 const STEP: Duration = Duration::from_secs(20);
 const ADMIN: &str = "admin-token-for-tests-0123456789";

@@ -1,6 +1,8 @@
-//! The figures of docs/service.md ("What it costs"), measured against the real binary on
-//! 127.0.0.1. Ignored by default (they take a minute and print rather than assert much):
-//! `cargo test --release --test integration measure -- --ignored --nocapture --test-threads 1`.
+//! The figures of docs/service.md ("What it costs") that a criterion loop cannot take: memory
+//! per session at 10 000 sessions (in memory and durable), connections held, and what ten
+//! clients that post and never read cost the others — measured against the real binary on
+//! 127.0.0.1 (its process helpers: `tests/integration/process.rs`). It prints; it asserts
+//! nothing (`cargo bench --bench service_measure`, about two minutes).
 
 use std::time::{Duration, Instant};
 
@@ -10,7 +12,10 @@ use serde_json::Value;
 use tokio::io::AsyncWriteExt;
 use tokio::net::TcpStream;
 
-use crate::durability::{Process, TempDir, gnss_session, gps_epochs};
+#[path = "../tests/integration/process.rs"]
+mod process;
+
+use process::{Process, TempDir, gnss_session, gps_epochs};
 
 /// Resident memory of a process (KiB), from /proc.
 fn rss_kib(pid: i32) -> u64 {
@@ -56,8 +61,6 @@ async fn create_many(http: &reqwest::Client, base: &str, session: &Value, n: usi
     out
 }
 
-#[tokio::test(flavor = "multi_thread")]
-#[ignore = "a measurement: run with --ignored --nocapture"]
 async fn measure_memory_per_session_at_10000_sessions() {
     for durable in [false, true] {
         let dir = TempDir::new("measure-sessions");
@@ -120,8 +123,6 @@ async fn measure_memory_per_session_at_10000_sessions() {
     }
 }
 
-#[tokio::test(flavor = "multi_thread")]
-#[ignore = "a measurement: run with --ignored --nocapture"]
 async fn measure_connections_held_and_a_slow_readers_effect_on_others() {
     riccati_pnt::server::conn::raise_open_file_limit();
     let dir = TempDir::new("measure-connections");
@@ -201,4 +202,17 @@ async fn measure_connections_held_and_a_slow_readers_effect_on_others() {
     println!("RSS with the ten replies pinned: {pinned} KiB (idle server {idle} KiB)");
     tokio::time::sleep(Duration::from_secs(35)).await;
     println!("RSS after the write timeout (30 s) closed them: {} KiB", rss_kib(server.pid()));
+}
+
+#[tokio::main(flavor = "multi_thread")]
+async fn main() {
+    // `cargo bench` passes `--bench`; a filter argument (as for criterion) picks one part.
+    let filter: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with("--")).collect();
+    let wanted = |name: &str| filter.is_empty() || filter.iter().any(|f| name.contains(f.as_str()));
+    if wanted("memory_per_session") {
+        measure_memory_per_session_at_10000_sessions().await;
+    }
+    if wanted("connections") {
+        measure_connections_held_and_a_slow_readers_effect_on_others().await;
+    }
 }
