@@ -196,22 +196,10 @@ pub fn uniqueness<const D: usize>(
     }
     let relative_tolerance = tolerance.relative.max(0.0);
 
-    // pᵢ = zᵢ − x: every later quantity is a difference of these, so the
-    // absolute position of the scene never meets round-off.
-    let p_m: Vec<SVector<f64, D>> = satellites.iter().map(|z| z - position).collect();
-    // Work in a power-of-two unit near the scene's size: exact (only the
-    // exponent changes), and it keeps squares in `norm()` from overflowing or
-    // underflowing for any finite input.
-    let max_abs_m = p_m.iter().flatten().fold(0.0_f64, |m, v| m.max(v.abs()));
-    if !max_abs_m.is_finite() {
+    let Some(Scene { p, d, scale, unit_m }) = Scene::of(position, satellites) else {
         // zᵢ − x overflowed: the scene does not fit in f64.
         return UniquenessReport::insufficient(l, tolerance.relative);
-    }
-    let unit_m =
-        if max_abs_m > 0.0 { 2.0_f64.powi(max_abs_m.log2().floor().clamp(-1022.0, 1023.0) as i32) } else { 1.0 };
-    let p: Vec<SVector<f64, D>> = p_m.iter().map(|pi| pi / unit_m).collect();
-    let d: Vec<f64> = p.iter().map(|pi| pi.norm()).collect();
-    let scale = d.iter().copied().fold(0.0, f64::max);
+    };
 
     // G has rows (zᵢ − z₁)ᵀ = (pᵢ − p₁)ᵀ, Δd = dᵢ − d₁, i = 2..l (in units).
     let g = Mat::<f64>::from_fn(l - 1, D, |i, j| p[i + 1][j] - p[0][j]);
@@ -297,16 +285,10 @@ pub fn uniqueness_with_clocks<const D: usize>(
     if !finite || D == 0 {
         return UniquenessReport::insufficient(l, tolerance.relative);
     }
-    let p_m: Vec<SVector<f64, D>> = satellites.iter().map(|z| z - position).collect();
-    let max_abs_m = p_m.iter().flatten().fold(0.0_f64, |m, v| m.max(v.abs()));
-    if !max_abs_m.is_finite() {
+    let Some(Scene { p, d, scale, unit_m }) = Scene::of(position, satellites) else {
+        // zᵢ − x overflowed: the scene does not fit in f64.
         return UniquenessReport::insufficient(l, tolerance.relative);
-    }
-    let unit_m =
-        if max_abs_m > 0.0 { 2.0_f64.powi(max_abs_m.log2().floor().clamp(-1022.0, 1023.0) as i32) } else { 1.0 };
-    let p: Vec<SVector<f64, D>> = p_m.iter().map(|pi| pi / unit_m).collect();
-    let d: Vec<f64> = p.iter().map(|pi| pi.norm()).collect();
-    let scale = d.iter().copied().fold(0.0, f64::max);
+    };
     // The groups with two satellites or more, each with its members.
     let mut labels: Vec<usize> = clocks.to_vec();
     labels.sort_unstable();
@@ -441,6 +423,37 @@ fn observability_sigma_ratio<const D: usize>(p: &[SVector<f64, D>], d: &[f64], c
             _ => 0.0,
         },
         Err(_) => 0.0,
+    }
+}
+
+/// The satellites as seen from the position, in a power-of-two unit near the scene's size.
+struct Scene<const D: usize> {
+    /// `pᵢ = (zᵢ − x)/unit`: every later quantity is a difference of these, so the absolute
+    /// position of the scene never meets round-off.
+    p: Vec<SVector<f64, D>>,
+    /// `|pᵢ|`.
+    d: Vec<f64>,
+    /// `max |pᵢ|`.
+    scale: f64,
+    /// The unit (m): a power of two, so the scaling is exact (only the exponent changes), and
+    /// it keeps squares in `norm()` from overflowing or underflowing for any finite input.
+    unit_m: f64,
+}
+
+impl<const D: usize> Scene<D> {
+    /// `None` when `zᵢ − x` overflows: the scene does not fit in f64.
+    fn of(position: &SVector<f64, D>, satellites: &[SVector<f64, D>]) -> Option<Self> {
+        let p_m: Vec<SVector<f64, D>> = satellites.iter().map(|z| z - position).collect();
+        let max_abs_m = p_m.iter().flatten().fold(0.0_f64, |m, v| m.max(v.abs()));
+        if !max_abs_m.is_finite() {
+            return None;
+        }
+        let unit_m =
+            if max_abs_m > 0.0 { 2.0_f64.powi(max_abs_m.log2().floor().clamp(-1022.0, 1023.0) as i32) } else { 1.0 };
+        let p: Vec<SVector<f64, D>> = p_m.iter().map(|pi| pi / unit_m).collect();
+        let d: Vec<f64> = p.iter().map(|pi| pi.norm()).collect();
+        let scale = d.iter().copied().fold(0.0, f64::max);
+        Some(Self { p, d, scale, unit_m })
     }
 }
 
