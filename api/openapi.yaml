@@ -1142,6 +1142,7 @@ components:
         satellites: {type: integer}
         clock_groups: {type: integer, description: 'Receiver clocks (systems) the test used: those seen by two satellites or more.'}
         unused_satellites: {type: integer, description: 'Satellites alone in their system: their range fixes only their clock, not the position (absent when none).'}
+        computed_t: {type: number, description: 'In a fix: the t of the epoch whose geometry the test ran on. The test is redone when a satellite offset from the position has moved by more than 0.5% of its length, when the satellites or their clocks change, or when the clock bias has moved by 0.5% of the farthest range; otherwise a fix repeats the last report (about once in 35 epochs at 1 Hz for GNSS). Absent from POST /v1/uniqueness.'}
     RefinementDiagnostics:
       type: object
       required: [engaged, applied, resets, clock_reacquisitions, exclusions, riccati_position, riccati_clock_bias]

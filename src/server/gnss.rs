@@ -261,11 +261,14 @@ pub async fn post_observations(
     request: Request,
 ) -> Result<Response, AppError> {
     let entry = state.registry().authorize_change(&id, auth::bearer(request.headers()))?;
-    gnss_session(&entry, "raw observations")?;
     let key = idempotency_header(request.headers())?;
     let kind = kind_of(&request, true)?;
     let code = if kind == Kind::Json { ErrorCode::InvalidJson } else { ErrorCode::InvalidRinex };
+    // The body is read (bounded by the body limit) before the session's input is checked: a
+    // reply sent while the client is still sending would make the kernel reset the connection,
+    // and the client would see a broken pipe instead of the error.
     let bytes = body::bytes(request, code).await?;
+    gnss_session(&entry, "raw observations")?;
     let body = match kind {
         Kind::Rtcm => GnssBody::RtcmObservations(bytes),
         Kind::Rinex => GnssBody::RinexObservations(bytes),
@@ -301,10 +304,11 @@ pub async fn post_navigation(
     request: Request,
 ) -> Result<Response, AppError> {
     let entry = state.registry().authorize_change(&id, auth::bearer(request.headers()))?;
-    gnss_session(&entry, "navigation data")?;
     let key = idempotency_header(request.headers())?;
     let kind = kind_of(&request, false)?;
+    // Read first, as for observations: an early reply would reset a client still sending.
     let bytes = body::bytes(request, ErrorCode::InvalidRinex).await?;
+    gnss_session(&entry, "navigation data")?;
     let body = match kind {
         Kind::Rtcm => GnssBody::RtcmNavigation(bytes),
         _ => GnssBody::RinexNavigation(bytes),

@@ -207,7 +207,7 @@ impl<const D: usize, const N: usize, const M: usize, const E: usize> ClockBiasSe
         let position = refined.as_ref().map_or(fix.position, |r| r.position);
         let earth = outputs.earth(frame, &position);
         let dop = fix::dop(&position, &positions, &clocks, reference, earth.local.as_ref());
-        let uniqueness = outputs.uniqueness(epoch_count, &position, &positions, &clocks, clock.0);
+        let uniqueness = outputs.uniqueness(epoch_count, epoch.t_s, &position, &positions, &clocks, clock.0);
         let innovation_rms = if fix.satellites.is_empty() {
             0.0
         } else {

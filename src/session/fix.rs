@@ -52,6 +52,55 @@ pub(crate) struct FixOutputs {
     /// `diagnostics.uniqueness_every`.
     uniqueness_every: u32,
     tolerance: UniquenessTolerance,
+    /// The last uniqueness report and the geometry it was computed for.
+    last_uniqueness: Option<UniquenessCache>,
+}
+
+/// A uniqueness report and what it depends on: the offsets `zᵢ − x` (flattened, `D` per
+/// satellite), the satellites' clocks and the clock bias (`observability::uniqueness`).
+#[derive(Clone, Debug)]
+struct UniquenessCache {
+    report: wire::Uniqueness,
+    offsets: Vec<f64>,
+    clocks: Vec<usize>,
+    clock_bias_m: f64,
+}
+
+/// The uniqueness test is redone when a satellite's offset from the position `zᵢ − x` has moved
+/// by more than this fraction of its length (0.5%: a line of sight turned by 0.29°, or a range
+/// changed by 0.5%), when the satellites or their clocks change, or when the clock bias has
+/// moved by more than the same fraction of the farthest range; otherwise the fix repeats the
+/// last report with the `t` it was computed at (`computed_t`). The report's singular values
+/// and margin move by about the same fraction. GNSS satellites move their offsets by ~1.8·10⁻⁴
+/// per second: at 1 Hz the test runs about once in 35 epochs (gps-static: at t = 0, 36, 106 s).
+pub const UNIQUENESS_RECOMPUTE_FRACTION: f64 = 5e-3;
+
+impl UniquenessCache {
+    /// Whether `report` still describes this geometry.
+    fn holds<const D: usize>(
+        &self,
+        position: &SVector<f64, D>,
+        satellites: &[SVector<f64, D>],
+        clocks: &[usize],
+        clock_bias_m: f64,
+    ) -> bool {
+        if self.clocks != clocks || self.offsets.len() != D * satellites.len() {
+            return false;
+        }
+        let mut farthest = 0.0_f64;
+        for (z, old) in satellites.iter().zip(self.offsets.chunks_exact(D)) {
+            let offset = z - position;
+            let old = SVector::<f64, D>::from_column_slice(old);
+            let length = old.norm();
+            farthest = farthest.max(length);
+            let moved = (offset - old).norm();
+            // A NaN anywhere is a change.
+            if moved.is_nan() || moved > UNIQUENESS_RECOMPUTE_FRACTION * length {
+                return false;
+            }
+        }
+        (clock_bias_m - self.clock_bias_m).abs() <= UNIQUENESS_RECOMPUTE_FRACTION * farthest
+    }
 }
 
 /// What an Earth-fixed frame adds to a fix.
@@ -78,6 +127,7 @@ impl FixOutputs {
             nmea,
             uniqueness_every: config.diagnostics.uniqueness_every.unwrap_or(1),
             tolerance,
+            last_uniqueness: None,
         })
     }
 
@@ -134,25 +184,42 @@ impl FixOutputs {
     }
 
     /// The uniqueness report at `position` with clock bias `clock_bias_m` on the epochs the
-    /// cadence (`diagnostics.uniqueness_every`) selects; `epoch_count` epochs came before.
+    /// cadence (`diagnostics.uniqueness_every`) selects; `epoch_count` epochs came before, the
+    /// epoch is at `t`. Redone only when the geometry has moved
+    /// ([`UNIQUENESS_RECOMPUTE_FRACTION`]); else the last report, with its `computed_t`.
     pub(crate) fn uniqueness<const D: usize>(
-        &self,
+        &mut self,
         epoch_count: u64,
+        t: f64,
         position: &SVector<f64, D>,
         satellites: &[SVector<f64, D>],
         clocks: &[usize],
         clock_bias_m: f64,
     ) -> Option<wire::Uniqueness> {
         let due = self.uniqueness_every > 0 && epoch_count.is_multiple_of(u64::from(self.uniqueness_every));
-        due.then(|| {
-            uniqueness_to_wire(&observability::uniqueness_with_clocks(
-                position,
-                satellites,
-                clocks,
-                clock_bias_m,
-                self.tolerance,
-            ))
-        })
+        if !due {
+            return None;
+        }
+        if let Some(cache) = &self.last_uniqueness
+            && cache.holds(position, satellites, clocks, clock_bias_m)
+        {
+            return Some(cache.report.clone());
+        }
+        let mut report = uniqueness_to_wire(&observability::uniqueness_with_clocks(
+            position,
+            satellites,
+            clocks,
+            clock_bias_m,
+            self.tolerance,
+        ));
+        report.computed_t = Some(t);
+        self.last_uniqueness = Some(UniquenessCache {
+            report: report.clone(),
+            offsets: satellites.iter().flat_map(|z| (z - position).iter().copied().collect::<Vec<_>>()).collect(),
+            clocks: clocks.to_vec(),
+            clock_bias_m,
+        });
+        Some(report)
     }
 
     /// Attach the NMEA sentences (`output.nmea`) to a fix; `previous` gives RMC its speed.
@@ -265,6 +332,7 @@ pub(crate) fn uniqueness_to_wire(r: &UniquenessReport) -> wire::Uniqueness {
         satellites: r.satellites,
         clock_groups: r.clock_groups,
         unused_satellites: r.unused_satellites,
+        computed_t: None,
     }
 }
 

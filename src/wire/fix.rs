@@ -32,6 +32,11 @@ pub struct Uniqueness {
     /// clock and says nothing about the position.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub unused_satellites: usize,
+    /// In a fix: the `t` of the epoch whose geometry the test was run on — the fix's own, or an
+    /// earlier one when the geometry has not moved since (`session::fix::UNIQUENESS_RECOMPUTE_FRACTION`).
+    /// Absent from `POST /v1/uniqueness`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub computed_t: Option<f64>,
 }
 
 fn one_clock() -> usize {

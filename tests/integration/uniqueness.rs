@@ -114,3 +114,42 @@ fn malformed_queries_name_the_field() {
     let err = wire::decode::<CheckQuery>(r#"{"position": [1, 2, 3], "satellites": [{"position": "x"}]}"#).unwrap_err();
     assert_eq!(err.path, "satellites[0].position");
 }
+
+/// A session runs the uniqueness test only when the geometry has moved: at 1 Hz a GNSS fix
+/// repeats the last report (saying which epoch it describes) for tens of epochs, and a change of
+/// satellites brings a fresh one at once.
+#[test]
+fn a_session_reruns_the_test_only_when_the_geometry_moves() {
+    use riccati_pnt::session::Session;
+    use riccati_pnt::sim::{ScenarioConfig, generate_3d};
+    use riccati_pnt::wire;
+    let cfg = ScenarioConfig { duration_s: 119.0, ..ScenarioConfig::default_for("gps-static").unwrap() };
+    let mut epochs: Vec<wire::Epoch> = generate_3d("gps-static", &cfg)
+        .unwrap()
+        .iter()
+        .map(|e| riccati_pnt::session::convert::wire_epoch(&e.epoch, None))
+        .collect();
+    let dropped_at = 70;
+    for e in epochs.iter_mut().skip(dropped_at) {
+        e.satellites.pop();
+    }
+    let config: wire::SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
+    let fixes = Session::new(config).unwrap().process_batch(&epochs).unwrap();
+    let computed: Vec<f64> =
+        fixes.iter().map(|f| f.diagnostics.uniqueness.as_ref().unwrap().computed_t.expect("computed_t")).collect();
+    let mut runs = computed.clone();
+    runs.dedup();
+    eprintln!("uniqueness computed at t = {runs:?}");
+    assert_eq!(computed[0], fixes[0].t, "the first fix has its own");
+    assert!(computed.iter().zip(&fixes).all(|(c, f)| *c <= f.t), "never a report from the future");
+    assert!(runs.len() >= 3 && runs.len() <= 12, "{} runs over 120 epochs at 1 Hz", runs.len());
+    assert_eq!(computed[dropped_at], fixes[dropped_at].t, "a change of satellites reruns it at once");
+    // The repeated report is the one computed then: equal to a fresh session's at that epoch.
+    let last_run = computed[dropped_at - 1];
+    let k = fixes.iter().position(|f| f.t == last_run).unwrap();
+    assert_eq!(
+        fixes[dropped_at - 1].diagnostics.uniqueness,
+        fixes[k].diagnostics.uniqueness,
+        "the report repeated is the one of t = {last_run}"
+    );
+}
