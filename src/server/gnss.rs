@@ -254,21 +254,37 @@ fn json_reply(body: Vec<u8>, replayed: bool) -> Response {
     response
 }
 
+/// What a GNSS post brings, checked in the order both routes keep.
+struct GnssPost {
+    entry: Arc<SessionEntry>,
+    key: Option<String>,
+    kind: Kind,
+    bytes: Bytes,
+}
+
+impl GnssPost {
+    /// Authorise the change, read the idempotency key and the media type (`observations`: JSON
+    /// allowed), then the body (bounded by the body limit), and only then check that the session
+    /// takes raw GNSS input: a reply sent while the client is still sending would make the
+    /// kernel reset the connection, and the client would see a broken pipe instead of the error.
+    async fn read(state: &AppState, id: &str, request: Request, observations: bool) -> Result<Self, AppError> {
+        let entry = state.registry().authorize_change(id, auth::bearer(request.headers()))?;
+        let key = idempotency_header(request.headers())?;
+        let kind = kind_of(&request, observations)?;
+        let code = if kind == Kind::Json { ErrorCode::InvalidJson } else { ErrorCode::InvalidRinex };
+        let bytes = body::bytes(request, code).await?;
+        gnss_session(&entry, if observations { "raw observations" } else { "navigation data" })?;
+        Ok(Self { entry, key, kind, bytes })
+    }
+}
+
 /// `POST /v1/sessions/{id}/observations`.
 pub async fn post_observations(
     State(state): State<AppState>,
     SessionId(id): SessionId,
     request: Request,
 ) -> Result<Response, AppError> {
-    let entry = state.registry().authorize_change(&id, auth::bearer(request.headers()))?;
-    let key = idempotency_header(request.headers())?;
-    let kind = kind_of(&request, true)?;
-    let code = if kind == Kind::Json { ErrorCode::InvalidJson } else { ErrorCode::InvalidRinex };
-    // The body is read (bounded by the body limit) before the session's input is checked: a
-    // reply sent while the client is still sending would make the kernel reset the connection,
-    // and the client would see a broken pipe instead of the error.
-    let bytes = body::bytes(request, code).await?;
-    gnss_session(&entry, "raw observations")?;
+    let GnssPost { entry, key, kind, bytes } = GnssPost::read(&state, &id, request, true).await?;
     let body = match kind {
         Kind::Rtcm => GnssBody::RtcmObservations(bytes),
         Kind::Rinex => GnssBody::RinexObservations(bytes),
@@ -303,12 +319,7 @@ pub async fn post_navigation(
     SessionId(id): SessionId,
     request: Request,
 ) -> Result<Response, AppError> {
-    let entry = state.registry().authorize_change(&id, auth::bearer(request.headers()))?;
-    let key = idempotency_header(request.headers())?;
-    let kind = kind_of(&request, false)?;
-    // Read first, as for observations: an early reply would reset a client still sending.
-    let bytes = body::bytes(request, ErrorCode::InvalidRinex).await?;
-    gnss_session(&entry, "navigation data")?;
+    let GnssPost { entry, key, kind, bytes } = GnssPost::read(&state, &id, request, false).await?;
     let body = match kind {
         Kind::Rtcm => GnssBody::RtcmNavigation(bytes),
         _ => GnssBody::RinexNavigation(bytes),

@@ -363,21 +363,23 @@ fn hash_of(bytes: Vec<u8>) -> rusqlite::Result<Hash> {
     })
 }
 
+/// The columns of `SELECT id, token_hash, config, created_unix_s, last_active_unix_s`.
+fn record_of(r: &rusqlite::Row<'_>) -> rusqlite::Result<SessionRecord> {
+    Ok(SessionRecord {
+        id: r.get(0)?,
+        token_hash: hash_of(r.get(1)?)?,
+        config_json: r.get(2)?,
+        created_unix_s: r.get(3)?,
+        last_active_unix_s: r.get(4)?,
+    })
+}
+
 fn records(connection: &Connection) -> Result<Vec<SessionRecord>, StoreError> {
     let read = || -> rusqlite::Result<Vec<SessionRecord>> {
         let mut rows = connection.prepare_cached(
             "SELECT id, token_hash, config, created_unix_s, last_active_unix_s FROM sessions ORDER BY created_unix_s, id",
         )?;
-        rows.query_map([], |r| {
-            Ok(SessionRecord {
-                id: r.get(0)?,
-                token_hash: hash_of(r.get(1)?)?,
-                config_json: r.get(2)?,
-                created_unix_s: r.get(3)?,
-                last_active_unix_s: r.get(4)?,
-            })
-        })?
-        .collect()
+        rows.query_map([], record_of)?.collect()
     };
     read().map_err(backend)
 }
@@ -388,15 +390,7 @@ fn load_session(connection: &Connection, id: &str) -> Result<Option<StoredSessio
             .prepare_cached(
                 "SELECT id, token_hash, config, created_unix_s, last_active_unix_s FROM sessions WHERE id = ?1",
             )?
-            .query_row([id], |r| {
-                Ok(SessionRecord {
-                    id: r.get(0)?,
-                    token_hash: hash_of(r.get(1)?)?,
-                    config_json: r.get(2)?,
-                    created_unix_s: r.get(3)?,
-                    last_active_unix_s: r.get(4)?,
-                })
-            })
+            .query_row([id], record_of)
             .optional()?;
         let Some(record) = record else { return Ok(None) };
         let log = connection
