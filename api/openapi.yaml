@@ -529,7 +529,9 @@ paths:
       description: |
         Open, or behind the admin token with `--metrics-admin-only` (else `401`).
         `riccati_pnt_sessions` (gauge), `riccati_pnt_connections_open` (gauge),
-        `riccati_pnt_connections_refused_total`, `riccati_pnt_session_creations_total`,
+        `riccati_pnt_connections_refused_total`, `riccati_pnt_snapshots_written_total`,
+        `riccati_pnt_snapshot_bytes_written_total`, `riccati_pnt_snapshot_failures_total`,
+        `riccati_pnt_session_creations_total`,
         `riccati_pnt_session_deletions_total`, `riccati_pnt_session_expiries_total`,
         `riccati_pnt_batches_processed_total`,
         `riccati_pnt_epochs_processed_total`, `riccati_pnt_fixes_streamed_total`,

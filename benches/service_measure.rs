@@ -1,6 +1,6 @@
 //! The figures of docs/service.md ("What it costs") that a criterion loop cannot take: memory
 //! per session at 10 000 sessions (in memory and durable), connections held, and what ten
-//! clients that post and never read cost the others — measured against the real binary on
+//! clients that post and never read cost the others, a restart with and without snapshots — measured against the real binary on
 //! 127.0.0.1 (its process helpers: `tests/integration/process.rs`). It prints; it asserts
 //! nothing (`cargo bench --bench service_measure`, about two minutes).
 
@@ -204,6 +204,50 @@ async fn measure_connections_held_and_a_slow_readers_effect_on_others() {
     println!("RSS after the write timeout (30 s) closed them: {} KiB", rss_kib(server.pid()));
 }
 
+/// A restart of 50 sessions × 3000 epochs (1000-epoch batches), written with snapshots at the
+/// default cadence and without (`--snapshot-every-epochs 0`): how long until the server listens
+/// again, and how many epochs it replayed.
+async fn measure_restart_with_and_without_snapshots() {
+    let epochs = gps_epochs(2999.0);
+    let session = gnss_session(&epochs);
+    let bodies: Vec<String> = epochs
+        .chunks(1000)
+        .map(|c| serde_json::to_string(&wire::Batch { epochs: c.to_vec(), idempotency_key: None }).unwrap())
+        .collect();
+    for every in ["1000", "0"] {
+        let dir = TempDir::new("measure-snapshots");
+        let flags = ["--snapshot-every-epochs", every];
+        let server = Process::start(&dir.0, &flags);
+        let http = reqwest::Client::new();
+        let sessions = create_many(&http, &server.base, &session, 50).await;
+        let mut tasks = Vec::new();
+        for part in sessions.chunks(25) {
+            let (http, base, bodies, part) = (http.clone(), server.base.clone(), bodies.clone(), part.to_vec());
+            tasks.push(tokio::spawn(async move {
+                for (id, token) in part {
+                    for body in &bodies {
+                        assert_eq!(post(&http, &base, &id, &token, body.clone()).await, StatusCode::OK);
+                    }
+                }
+            }));
+        }
+        for task in tasks {
+            task.await.unwrap();
+        }
+        drop(server);
+        let started = Instant::now();
+        let server = Process::start(&dir.0, &flags);
+        println!(
+            "restart of 50 sessions × 3000 epochs, --snapshot-every-epochs {every}: listening after {:.2} s \
+             ({} epochs replayed, {} sessions from a snapshot), {} KiB",
+            started.elapsed().as_secs_f64(),
+            server.restored("epochs_replayed").unwrap_or(0),
+            server.restored("from_snapshots").unwrap_or(0),
+            rss_kib(server.pid())
+        );
+    }
+}
+
 #[tokio::main(flavor = "multi_thread")]
 async fn main() {
     // `cargo bench` passes `--bench`; a filter argument (as for criterion) picks one part.
@@ -214,5 +258,8 @@ async fn main() {
     }
     if wanted("connections") {
         measure_connections_held_and_a_slow_readers_effect_on_others().await;
+    }
+    if wanted("snapshots") {
+        measure_restart_with_and_without_snapshots().await;
     }
 }

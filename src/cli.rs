@@ -399,6 +399,10 @@ pub struct ServeArgs {
     /// GET /metrics needs the admin token (RICCATI_PNT_ADMIN_TOKEN).
     #[arg(long, env = "RICCATI_PNT_METRICS_ADMIN_ONLY")]
     pub metrics_admin_only: bool,
+    /// A session's state is snapshotted every this many epochs, so a restart replays at most
+    /// about as many per session (0: never; restarts replay every log since its last reset).
+    #[arg(long, env = "RICCATI_PNT_SNAPSHOT_EVERY_EPOCHS", default_value_t = limits::DEFAULT_SNAPSHOT_EVERY_EPOCHS)]
+    pub snapshot_every_epochs: u64,
 }
 
 /// Environment variable of the data directory (`--data-dir` wins).
@@ -436,6 +440,7 @@ impl ServeArgs {
             create_burst: self.create_burst,
             create_per_minute: self.create_per_minute,
             metrics_admin_only: self.metrics_admin_only,
+            snapshot_every_epochs: self.snapshot_every_epochs,
         };
         let secret = |name: &str| std::env::var(name).ok().filter(|t| !t.is_empty()).map(Token::from_secret);
         let store: Arc<dyn Store> = if self.ephemeral {

@@ -12,6 +12,7 @@
 use super::fields::{self, Line, ParseError};
 use super::system::{SatId, System};
 use super::time::{BDT_MINUS_GPS_S, BDT_WEEK_OFFSET, GpsTime};
+use crate::persist::{persist_enum, persist_struct};
 
 /// The Klobuchar single-frequency ionosphere coefficients (IS-GPS-200 §20.3.3.5.1.7:
 /// αₙ in s, s/semicircle, …; βₙ in s, s/semicircle, …).
@@ -599,6 +600,15 @@ fn ephemeris(sat: SatId, toc_system: GpsTime, v: &Values, line: &Line<'_>) -> Re
         line: line.number,
     })
 }
+
+// Snapshots (`crate::persist`): a GNSS session's navigation data.
+persist_struct!([] Klobuchar { alpha, beta });
+persist_enum!([] GalileoClock { 0 => E1E5b, 1 => E1E5a });
+persist_struct!([] Ephemeris {
+    sat, toc, toe, toe_s, af0, af1, af2, iode, crs, delta_n, m0, cuc, e, cus, sqrt_a, cic, omega0, cis, i0, crc,
+    omega, omega_dot, idot, accuracy_m, health, group_delay_s, galileo_clock, line,
+});
+persist_struct!([] Navigation { version, klobuchar, leap_seconds, ephemerides });
 
 #[cfg(test)]
 mod tests {

@@ -33,6 +33,7 @@ use super::system::{SatId, System};
 use super::time::GpsTime;
 use crate::geodesy::{DEFAULT_ELEVATION_MASK_DEG, ecef_to_geodetic, enu_rotation};
 use crate::observer;
+use crate::persist::{persist_enum, persist_struct};
 
 /// An ephemeris is used up to this far from its t_oe (s): the 4-hour curve-fit interval of
 /// IS-GPS-200 §20.3.4.4 is centred on t_oe, and a daily file starts with ephemerides whose
@@ -624,3 +625,7 @@ pub fn reduce(obs: &Observations, nav: &Navigation, options: &ReductionOptions) 
     }
     reduction
 }
+
+// Snapshots (`crate::persist`).
+persist_enum!([] CorrectionPosition { 0 => Snapshot, 1 => Header });
+persist_struct!([] ReductionOptions { elevation_mask_deg, systems, correction_position });

@@ -74,6 +74,7 @@ mod tests;
 use std::fmt;
 
 use super::system::{SatId, System};
+use crate::persist::{persist_enum, persist_struct};
 
 pub use decoder::{BeiDouMsmTime, DecoderOptions, DecoderStats, Event, StreamDecoder};
 pub use ephemeris::BroadcastEphemeris;
@@ -250,3 +251,7 @@ pub fn decode_message(payload: &[u8]) -> Result<Message, RtcmError> {
         _ => Err(RtcmError::Unsupported { message_type }),
     }
 }
+
+// Snapshots (`crate::persist`).
+persist_enum!([] Constellation { 0 => Gps, 1 => Galileo, 2 => Qzss, 3 => BeiDou });
+persist_struct!([] RtcmSat { constellation, prn });

@@ -1,6 +1,7 @@
 //! Satellite systems and satellite ids (RINEX 3.05 §3.5 "satellite numbers": a system
 //! letter and a two-digit PRN, `G05`; in RINEX 2 a blank letter means GPS, §4 table A1).
 
+use crate::persist::{persist_enum, persist_struct};
 use std::fmt;
 
 /// The satellite systems whose broadcast ephemerides this crate evaluates.
@@ -96,6 +97,10 @@ pub fn parse_systems(text: &str) -> Result<Vec<System>, String> {
     systems.sort();
     Ok(systems)
 }
+
+// Snapshots (`crate::persist`).
+persist_enum!([] System { 0 => Gps, 1 => Galileo, 2 => BeiDou });
+persist_struct!([] SatId { system, prn });
 
 #[cfg(test)]
 mod tests {

@@ -8,6 +8,8 @@
 //! (IERS Bulletin C; for NMEA output), and the offsets of Galileo System Time and
 //! BeiDou Time (Galileo OS SIS ICD §5.1.2, BeiDou ICD B1I §5.2).
 
+use crate::persist::persist_struct;
+
 /// Seconds in a GPS week.
 pub const SECONDS_PER_WEEK: i64 = 604_800;
 /// Seconds in a day.
@@ -255,6 +257,9 @@ pub fn gps_minus_utc_s(t: GpsTime) -> i32 {
     }
     0
 }
+
+// Snapshots (`crate::persist`).
+persist_struct!([] GpsTime { whole, fraction });
 
 #[cfg(test)]
 mod tests {

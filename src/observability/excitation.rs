@@ -30,6 +30,7 @@ use crate::observer::engine::{Dynamics, Information};
 use crate::observer::epoch::SourceEpoch;
 use crate::observer::linalg::{Matrix, symmetrize};
 use crate::observer::model::{Measurement, Measures, OutputModel, projection};
+use crate::persist::{persist_enum, persist_struct};
 
 /// Default window δ (s): longer than one lap of the paper's trajectories (2π s).
 pub const DEFAULT_WINDOW_S: f64 = 10.0;
@@ -325,6 +326,13 @@ fn exponential<const N: usize>(m: &Matrix<N>) -> Matrix<N> {
     }
     sum
 }
+
+// Snapshots (`crate::persist`).
+persist_enum!([] Condition { 0 => Directions, 1 => Velocity, 2 => Acceleration, 3 => ClockBias });
+persist_struct!([const D: usize] Block<D> { duration_s, pe, velocity, acceleration, range_rate_max });
+persist_struct!([const D: usize, const N: usize] ExcitationTracker<D, N> {
+    condition, window_s, blocks, current, previous_block_velocity, grammian, seen_s, last_t_s, previous_ranges,
+});
 
 #[cfg(test)]
 mod tests {

@@ -17,6 +17,7 @@
 //! same vector in both conventions: with `rᵢ = (x − zᵢ)/dᵢ` (the paper's),
 //! `dᵢ(1 + w*ᵀrᵢ) = dᵢ − w*ᵀ(zᵢ − x)` is the common value.
 
+use crate::persist::persist_struct;
 use faer::Mat;
 use nalgebra::SVector;
 use std::fmt;
@@ -456,6 +457,9 @@ impl<const D: usize> Scene<D> {
         Some(Self { p, d, scale, unit_m })
     }
 }
+
+// Snapshots (`crate::persist`).
+persist_struct!([] UniquenessTolerance { relative });
 
 #[cfg(test)]
 mod tests {

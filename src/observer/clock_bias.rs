@@ -64,6 +64,7 @@ use super::epoch::{
 };
 use super::linalg::{Matrix, Vector};
 use super::tuning::{Form, PaperTuning, PhysicalTuning};
+use crate::persist::{persist_enum, persist_struct};
 
 /// How the clock-bias observer is tuned.
 #[derive(Clone, Debug, PartialEq)]
@@ -984,3 +985,11 @@ pub fn doppler_velocity<const D: usize>(epoch: &Epoch<D>, position: &SVector<f64
 fn same_ids<const D: usize>(ids: &[String], epoch: &Epoch<D>) -> bool {
     ids.len() == epoch.satellites.len() && ids.iter().zip(&epoch.satellites).all(|(a, s)| *a == s.id)
 }
+
+// Snapshots (`crate::persist`).
+persist_enum!([] Parameterisation { 0 => Paper(tuning: PaperTuning), 1 => Physical(tuning: PhysicalTuning) });
+persist_struct!([] PaperBookkeeping { ids });
+persist_struct!([const D: usize, const N: usize] ClockBiasObserver<D, N> {
+    engine, parameterisation, origin, reference, scale_m, last_t_s, paper, rows, outputs, last_v, groups,
+    doppler_velocity, clock_steps,
+});

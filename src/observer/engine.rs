@@ -41,6 +41,7 @@
 //! Kalman–Bucy gain — is exact.
 
 use super::linalg::{Matrix, Vector, inverse, posterior, psd_factor, symmetrize};
+use crate::persist::persist_struct;
 
 /// Errors of the engine: each says what is wrong with the numbers it was given.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -518,6 +519,11 @@ fn affine_exponential<const N: usize>(m: &Matrix<N>, f: &Vector<N>, h: f64) -> (
     }
     (phi, integral * f)
 }
+
+// Snapshots (`crate::persist`): the estimate, `P` and the gain factor are the whole state.
+persist_struct!([const N: usize] RiccatiEngine<N> { x, p, k });
+persist_struct!([const N: usize] Information<N> { matrix, vector });
+persist_struct!([const N: usize] Dynamics<N> { a, u_bar, v });
 
 #[cfg(test)]
 mod tests {

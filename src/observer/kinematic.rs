@@ -32,6 +32,7 @@ use nalgebra::SVector;
 use super::engine::{EngineError, Information, RiccatiEngine};
 use super::epoch::{Epoch, MAX_CLOCK_GROUPS, Satellite};
 use super::linalg::{Matrix, Vector, psd_factor, symmetrize};
+use crate::persist::persist_enum;
 
 /// Gauss–Newton iterations of the measurement update at most.
 const MAX_ITERATIONS: usize = 8;
@@ -393,3 +394,9 @@ pub fn residuals<const D: usize, const M: usize>(
         })
         .collect()
 }
+
+// Snapshots (`crate::persist`).
+persist_enum!([] Motion {
+    0 => Static { position_random_walk_m2_per_s: f64 },
+    1 => ConstantVelocity { acceleration_psd_m2_per_s3: f64 },
+});

@@ -29,6 +29,7 @@ use super::epoch::{
 use super::linalg::{Matrix, Vector, symmetrize};
 use super::model::{Measurement, Measures, OutputModel};
 use super::tuning::{MatrixSpec, PaperTuning};
+use crate::persist::{persist_enum, persist_struct};
 
 /// Directions must be unit vectors to within this (relative); they are then normalised.
 pub const DIRECTION_NORM_TOLERANCE: f64 = 1e-3;
@@ -317,3 +318,10 @@ pub fn weighted_information<const N: usize>(rows: &[Vector<N>], ys: &[f64], q: &
     }
     info
 }
+
+// Snapshots (`crate::persist`).
+persist_enum!([] ProcessWeight { 0 => Tuning, 1 => Information(weight: f64) });
+persist_struct!([M: OutputModel<D, N>, const D: usize, const N: usize] PositionObserver<M, D, N> {
+    engine, tuning, v, process_weight, reference, initial_position, initial_bias, last_t_s, previous,
+    last_dynamics, last_rate, rows, ys, model,
+});

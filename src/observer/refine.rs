@@ -44,6 +44,7 @@ use super::engine::{EngineError, RiccatiEngine};
 use super::epoch::{Epoch, MAX_CLOCK_GROUPS};
 use super::kinematic::{self, ClockNoise, Fit, Groups, Layout, Motion, Noise};
 use super::linalg::{Matrix, Vector};
+use crate::persist::{persist_enum, persist_struct};
 
 /// Probability of the NIS gate: an epoch whose NIS exceeds the χ² quantile at this probability
 /// is a strike. At 1 − 10⁻⁴ a consistent filter strikes once in 10 000 epochs.
@@ -736,3 +737,16 @@ pub fn chi_square_quantile(k: f64) -> f64 {
     let a = 2.0 / (9.0 * k);
     k * (1.0 - a + NIS_GATE_Z * a.sqrt()).powi(3)
 }
+
+// Snapshots (`crate::persist`).
+persist_enum!([] ReceiverDynamics { 0 => Static, 1 => Pedestrian, 2 => Vehicle, 3 => Airborne, 4 => Auto });
+persist_struct!([] RefineTuning {
+    range_sigma_m, range_rate_sigma_m_per_s, position_random_walk_m2_per_s, dynamics, clock_random_walk_m2_per_s,
+    drift_random_walk_m2_per_s3, inter_system_random_walk_m2_per_s, initial_inter_system_sigma_m, engage_sigma_m,
+    initial_drift_sigma_m_per_s, engage_residual_m, gate_sigmas, disagreement_floor_m,
+});
+persist_struct!([const M: usize] Mode<M> { motion, engine, probability });
+persist_struct!([const D: usize, const M: usize] Engaged<D, M> { modes, origin, last_t_s, groups });
+persist_struct!([const D: usize, const M: usize] LocalFilter<D, M> {
+    tuning, engaged, strikes, resets, clock_reacquisitions, exclusions, used,
+});

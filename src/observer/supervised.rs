@@ -4,6 +4,7 @@
 use super::clock_bias::{ClockBiasFix, ClockBiasObserver, InitialEstimate, Parameterisation};
 use super::epoch::{Epoch, ModelError};
 use super::refine::{FirstStage, LocalFilter, RefineTuning, RefinedFix};
+use crate::persist::persist_struct;
 
 /// First stage (`N = D + 2G` states) plus optional second stage (`M = 2D + 1 + G`), for `G`
 /// clock groups.
@@ -108,3 +109,6 @@ impl<const D: usize, const N: usize, const M: usize> SupervisedClockBias<D, N, M
         Ok((fix, refined))
     }
 }
+
+// Snapshots (`crate::persist`).
+persist_struct!([const D: usize, const N: usize, const M: usize] SupervisedClockBias<D, N, M> { first, second });

@@ -5,6 +5,7 @@
 //! [`super::clock_bias`]); this file only holds the validated numbers.
 
 use super::linalg::Matrix;
+use crate::persist::{persist_enum, persist_struct};
 
 /// Errors in a tuning, each naming the offending field.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -238,3 +239,12 @@ impl PaperTuning {
         Ok(())
     }
 }
+
+// Snapshots (`crate::persist`): a session's tuning is part of its observer's state.
+persist_enum!([] MatrixSpec { 0 => Scalar(value: f64), 1 => Diagonal(values: Vec<f64>), 2 => Full(rows: Vec<Vec<f64>>) });
+persist_struct!([] PaperTuning { k, p0, q, v, alpha });
+persist_enum!([] Form { 0 => Hold, 1 => ContinuousDiscrete });
+persist_struct!([] PhysicalTuning {
+    range_sigma_m, position_random_walk_m2_per_s, clock_random_walk_m2_per_s, initial_position_sigma_m,
+    initial_clock_sigma_m, form, bias_compensation,
+});

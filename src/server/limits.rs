@@ -106,6 +106,12 @@ pub const DEFAULT_CREATE_BURST: u32 = 10;
 /// See [`DEFAULT_CREATE_BURST`].
 pub const DEFAULT_CREATE_PER_MINUTE: u32 = 10;
 
+/// A session's snapshot is written once this many epochs were applied since its last one, so a
+/// restart replays at most about this many epochs per session (`0`: never; every restart
+/// replays each session's whole log since its last reset). A snapshot is ~10 KiB for an epochs
+/// session and grows with a GNSS session's navigation data; at 1 Hz this is one every ~17 min.
+pub const DEFAULT_SNAPSHOT_EVERY_EPOCHS: u64 = 1000;
+
 /// Idempotency keys remembered per session (the newest; a retry comes within seconds).
 pub const IDEMPOTENCY_KEYS_PER_SESSION: usize = 256;
 
@@ -168,6 +174,8 @@ pub struct Limits {
     pub create_per_minute: u32,
     /// `GET /metrics` needs the admin token (default: open, like `/healthz`).
     pub metrics_admin_only: bool,
+    /// See [`DEFAULT_SNAPSHOT_EVERY_EPOCHS`].
+    pub snapshot_every_epochs: u64,
 }
 
 impl Limits {
@@ -195,6 +203,7 @@ impl Limits {
         create_burst: DEFAULT_CREATE_BURST,
         create_per_minute: DEFAULT_CREATE_PER_MINUTE,
         metrics_admin_only: false,
+        snapshot_every_epochs: DEFAULT_SNAPSHOT_EVERY_EPOCHS,
     };
 
     /// Zero capacities would make the service refuse everything (or panic in `broadcast`);

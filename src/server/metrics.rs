@@ -61,6 +61,9 @@ pub struct Metrics {
     epoch_seconds: Histogram,
     commit_seconds: Histogram,
     connections_refused: AtomicU64,
+    snapshots_written: AtomicU64,
+    snapshot_bytes: AtomicU64,
+    snapshots_failed: AtomicU64,
     gnss: GnssCounters,
 }
 
@@ -112,6 +115,17 @@ impl Metrics {
     /// A batch was made durable in `elapsed` (the store's commit, group commit included).
     pub fn store_committed(&self, elapsed: Duration) {
         self.commit_seconds.observe_in(&COMMIT_SECONDS_BUCKETS, elapsed, 1);
+    }
+
+    /// A session's snapshot of `bytes` was made durable.
+    pub fn snapshot_written(&self, bytes: usize) {
+        self.snapshots_written.fetch_add(1, Relaxed);
+        self.snapshot_bytes.fetch_add(bytes as u64, Relaxed);
+    }
+
+    /// A session's snapshot could not be written (its log still has everything).
+    pub fn snapshot_failed(&self) {
+        self.snapshots_failed.fetch_add(1, Relaxed);
     }
 
     /// A connection was refused at the cap with every connection busy.
@@ -219,6 +233,24 @@ impl Metrics {
             "riccati_pnt_connections_refused",
             "Connections refused at the cap with none idle to close.",
             self.connections_refused.load(Relaxed),
+        );
+        counter(
+            &mut out,
+            "riccati_pnt_snapshots_written",
+            "Session snapshots written (a restart replays only the log after each session's latest).",
+            self.snapshots_written.load(Relaxed),
+        );
+        counter(
+            &mut out,
+            "riccati_pnt_snapshot_bytes_written",
+            "Bytes of session snapshots written.",
+            self.snapshot_bytes.load(Relaxed),
+        );
+        counter(
+            &mut out,
+            "riccati_pnt_snapshot_failures",
+            "Session snapshots that could not be written.",
+            self.snapshots_failed.load(Relaxed),
         );
         counter(&mut out, "riccati_pnt_session_creations", "Sessions created.", self.sessions_created.load(Relaxed));
         counter(&mut out, "riccati_pnt_session_deletions", "Sessions deleted.", self.sessions_deleted.load(Relaxed));

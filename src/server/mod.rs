@@ -39,6 +39,7 @@ pub mod limits;
 pub mod metrics;
 pub mod registry;
 pub mod routes;
+mod snapshot;
 pub mod stream;
 
 use std::net::SocketAddr;
@@ -71,6 +72,11 @@ pub const ADMIN_TOKEN_ENV: &str = "RICCATI_PNT_ADMIN_TOKEN";
 
 /// Environment variable of the creation token: when set, `POST /v1/sessions` needs it.
 pub const CREATE_TOKEN_ENV: &str = "RICCATI_PNT_CREATE_TOKEN";
+
+/// How long shutdown waits, beyond the grace, for changes that got their session's turn before
+/// the deadline to commit and broadcast (a 1000-epoch batch takes well under a second; a
+/// loaded machine may take several).
+const IN_FLIGHT_WAIT: Duration = Duration::from_secs(30);
 
 /// How to run the service.
 #[derive(Clone, Debug)]
@@ -325,6 +331,7 @@ pub async fn spawn(config: Config) -> Result<Running, ServerError> {
         store = %config.store.describe(),
         sessions = restored.sessions,
         epochs_replayed = restored.epochs,
+        from_snapshots = restored.from_snapshots,
         failed = restored.failed,
         diverged = restored.diverged,
         elapsed_ms = restored.elapsed.as_secs_f64() * 1e3,
@@ -355,6 +362,17 @@ pub async fn spawn(config: Config) -> Result<Running, ServerError> {
         connections.close();
         if tokio::time::timeout(grace + Duration::from_secs(1), connections.wait()).await.is_err() {
             tracing::warn!(open = connections.len(), "HTTP connections still open after the grace period");
+        }
+        // A change that had its turn before the deadline finishes — commits and broadcasts —
+        // even when its connection is gone; wait for every one (each is bounded by the batch
+        // limits), so that no committed fix misses the subscribers.
+        let drain = Arc::clone(state.registry().drain());
+        let limit = Instant::now() + grace + IN_FLIGHT_WAIT;
+        while drain.in_flight() > 0 && Instant::now() < limit {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        if drain.in_flight() > 0 {
+            tracing::warn!(in_flight = drain.in_flight(), "changes still running after the grace period");
         }
         // Every fix is committed now: the WebSockets send what they hold and close.
         state.sockets().cancel();

@@ -28,7 +28,7 @@
 //! was told about; after it, the restart replays it.
 
 use std::collections::{HashMap, VecDeque};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError, RwLock};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -43,6 +43,7 @@ use super::error::AppError;
 use super::gnss::{self, GnssBody};
 use super::limits::{IDEMPOTENCY_KEYS_PER_SESSION, Limits};
 use super::metrics::Metrics;
+use super::snapshot::ServiceSnapshot;
 use crate::session::{ObservationOutcome, ResetState, Session, SessionError};
 use crate::store::{self, Hash, Idempotency, LogEntry, SessionRecord, Store, StoredFix, StoredSession, Write};
 use crate::wire::service::{CountersBody, SessionInfo, SessionSummary};
@@ -230,14 +231,14 @@ pub struct BatchRequest {
 
 /// An accepted change remembered under its idempotency key.
 #[derive(Clone, Debug)]
-struct Remembered {
-    key: String,
-    hash: Hash,
+pub(super) struct Remembered {
+    pub key: String,
+    pub hash: Hash,
     /// `t` of the change's first fix (`None`: no fix) and how many it had.
-    first_t: Option<f64>,
-    count: usize,
+    pub first_t: Option<f64>,
+    pub count: usize,
     /// The rest of its reply.
-    reply: Reply,
+    pub reply: Reply,
 }
 
 /// A session's mutable state.
@@ -256,6 +257,8 @@ struct SessionState {
     next_seq: u64,
     /// Bytes of input logged since the last reset (epochs as JSON, GNSS inputs as sent).
     log_bytes: usize,
+    /// Epochs applied since the last snapshot (or the last reset, or the restore).
+    epochs_since_snapshot: u64,
     /// The newest idempotency keys, oldest first.
     remembered: VecDeque<Remembered>,
     /// About how many bytes their replies hold ([`Reply::weight`]).
@@ -275,6 +278,7 @@ impl SessionState {
             stream: None,
             next_seq: 0,
             log_bytes: 0,
+            epochs_since_snapshot: 0,
             remembered: VecDeque::new(),
             remembered_bytes: 0,
             last_active_unix_s,
@@ -353,9 +357,33 @@ impl std::fmt::Debug for SessionEntry {
 pub struct Drain {
     draining: AtomicBool,
     deadline: Mutex<Option<Instant>>,
+    /// Changes holding their session's turn (applying, committing, broadcasting).
+    in_flight: AtomicUsize,
+}
+
+/// A change that holds its session's turn, counted while it runs: shutdown waits for every one
+/// to broadcast its fixes before it closes the WebSockets (a change whose request connection
+/// was dropped still commits and broadcasts).
+pub struct InFlight(Arc<Drain>);
+
+impl Drop for InFlight {
+    fn drop(&mut self) {
+        self.0.in_flight.fetch_sub(1, Ordering::AcqRel);
+    }
 }
 
 impl Drain {
+    /// Count a change that got its turn until the returned guard is dropped.
+    fn enter(self: &Arc<Self>) -> InFlight {
+        self.in_flight.fetch_add(1, Ordering::AcqRel);
+        InFlight(Arc::clone(self))
+    }
+
+    /// Changes that got their turn and have not finished.
+    pub fn in_flight(&self) -> usize {
+        self.in_flight.load(Ordering::Acquire)
+    }
+
     /// Start draining: batches not yet queued are refused at once, queued ones until `deadline`.
     pub fn start(&self, deadline: Instant) {
         *self.deadline.lock().unwrap_or_else(PoisonError::into_inner) = Some(deadline);
@@ -506,11 +534,12 @@ impl SessionEntry {
             return Err(shutting_down());
         }
         let turn = self.writer.clone().lock_owned().await;
+        let in_flight = self.drain.enter();
         let entry = Arc::clone(self);
         let metrics = Arc::clone(metrics);
         let limits = limits.clone();
         let job = move || {
-            let _turn = turn;
+            let (_turn, _in_flight) = (turn, in_flight);
             entry.apply_now(request, &limits, &metrics)
         };
         tokio::task::spawn_blocking(job).await.map_err(AppError::internal)?
@@ -613,6 +642,7 @@ impl SessionEntry {
         state.session = Arc::new(next);
         state.next_seq = seq + 1;
         state.log_bytes += logged_len;
+        state.epochs_since_snapshot += streamed.len() as u64;
         state.last_active_unix_s = now;
         if change.is_batch() {
             metrics.batch_applied(streamed.len(), elapsed);
@@ -638,7 +668,42 @@ impl SessionEntry {
                 }
             }
         }
+        let due =
+            durable && limits.snapshot_every_epochs > 0 && state.epochs_since_snapshot >= limits.snapshot_every_epochs;
+        drop(state);
+        if due {
+            self.write_snapshot(metrics);
+        }
         Ok(Applied { fixes: streamed, replayed: false, reply })
+    }
+
+    /// Write the session's snapshot (its state after the last log entry, the quota's count and
+    /// the idempotency keys), so that a restart replays only what comes after. Called with the
+    /// session's turn held, after the batch that made it due was committed and answered for: a
+    /// snapshot that fails to be written costs only replay time (the log has everything), so the
+    /// failure is logged and counted, and the next batch tries again.
+    fn write_snapshot(&self, metrics: &Metrics) {
+        let (service, covers_seq, epochs) = {
+            let state = self.lock();
+            let service = ServiceSnapshot {
+                log_bytes: state.log_bytes,
+                remembered: state.remembered.iter().cloned().collect(),
+                session: state.session.snapshot(),
+            };
+            (service, state.next_seq.saturating_sub(1), state.session.counters().epochs)
+        };
+        let snapshot = store::Snapshot { covers_seq, epochs, state: service.to_bytes() };
+        let bytes = snapshot.state.len();
+        match self.store.commit(vec![Write::PutSnapshot { session: self.id.clone(), snapshot }]) {
+            Ok(()) => {
+                self.lock().epochs_since_snapshot = 0;
+                metrics.snapshot_written(bytes);
+            }
+            Err(e) => {
+                metrics.snapshot_failed();
+                tracing::warn!(session = %self.id, error = %e, "snapshot not written; the next batch tries again");
+            }
+        }
     }
 
     /// How many of `fixes` the history will keep after taking them, and the `t` before which
@@ -669,10 +734,11 @@ impl SessionEntry {
             return Err(shutting_down());
         }
         let turn = self.writer.clone().lock_owned().await;
+        let in_flight = self.drain.enter();
         let entry = Arc::clone(self);
         let limits = limits.clone();
         let job = move || {
-            let _turn = turn;
+            let (_turn, _in_flight) = (turn, in_flight);
             let (current, seq) = {
                 let state = entry.lock();
                 (Arc::clone(&state.session), state.next_seq)
@@ -692,6 +758,7 @@ impl SessionEntry {
                 state.session = Arc::new(next);
                 state.next_seq = seq + 1;
                 state.log_bytes = 0;
+                state.epochs_since_snapshot = 0;
                 state.forget_all();
                 state.last_active_unix_s = now;
             }
@@ -730,8 +797,22 @@ pub struct Restored {
     pub failed: usize,
     /// Sessions whose rebuilt last fix differs from the stored one (another estimator version).
     pub diverged: usize,
+    /// Sessions rebuilt from a snapshot (only the log after it replayed).
+    pub from_snapshots: usize,
     /// How long it took.
     pub elapsed: Duration,
+}
+
+/// How one stored session was rebuilt.
+struct Replayed {
+    /// Epochs replayed (after the snapshot, if one was used).
+    epochs: u64,
+    /// The replay stopped early.
+    failed: bool,
+    /// The rebuilt last fix differs from the stored one.
+    diverged: bool,
+    /// A snapshot was used.
+    from_snapshot: bool,
 }
 
 impl Registry {
@@ -936,7 +1017,7 @@ impl Registry {
         let records = self.store.records()?;
         let threads = std::thread::available_parallelism().map_or(1, std::num::NonZero::get).min(records.len().max(1));
         let next = std::sync::atomic::AtomicUsize::new(0);
-        let results: Mutex<Vec<(SessionEntry, u64, bool, bool)>> = Mutex::default();
+        let results: Mutex<Vec<(SessionEntry, Replayed)>> = Mutex::default();
         let failure: Mutex<Option<store::StoreError>> = Mutex::default();
         // One session at a time per thread: only a few sessions' logs are in memory at once.
         std::thread::scope(|scope| {
@@ -965,11 +1046,12 @@ impl Registry {
         }
         let mut restored = Restored::default();
         let mut sessions = self.write();
-        for (entry, epochs, failed, diverged) in results.into_inner().unwrap_or_else(PoisonError::into_inner) {
+        for (entry, replayed) in results.into_inner().unwrap_or_else(PoisonError::into_inner) {
             restored.sessions += 1;
-            restored.epochs += epochs;
-            restored.failed += usize::from(failed);
-            restored.diverged += usize::from(diverged);
+            restored.epochs += replayed.epochs;
+            restored.failed += usize::from(replayed.failed);
+            restored.diverged += usize::from(replayed.diverged);
+            restored.from_snapshots += usize::from(replayed.from_snapshot);
             sessions.insert(entry.id.clone(), Arc::new(entry));
         }
         restored.elapsed = started.elapsed();
@@ -984,7 +1066,7 @@ impl Registry {
         stored: &StoredSession,
         limits: &Limits,
         sockets: &CancellationToken,
-    ) -> Option<(SessionEntry, u64, bool, bool)> {
+    ) -> Option<(SessionEntry, Replayed)> {
         let id = &stored.record.id;
         let config = match wire::decode::<SessionConfig>(&stored.record.config_json) {
             Ok(config) => config,
@@ -1002,11 +1084,28 @@ impl Registry {
         };
         let mut state = SessionState::new(session, stored.record.last_active_unix_s);
         let mut session = (*state.session).clone();
+        // The snapshot, when this build can read it, stands for the log up to `covers_seq`.
+        let mut covered = None;
+        if let Some(snapshot) = &stored.snapshot {
+            match ServiceSnapshot::from_bytes(&snapshot.state, &session) {
+                Ok((service, restored)) => {
+                    session = restored;
+                    state.log_bytes = service.log_bytes;
+                    for remembered in service.remembered {
+                        state.remember(remembered);
+                    }
+                    covered = Some(snapshot.covers_seq);
+                }
+                Err(e) => {
+                    tracing::warn!(session = %id, error = %e, "snapshot not usable: the whole log is replayed");
+                }
+            }
+        }
         let mut epochs_replayed = 0;
         let mut failed = false;
         for entry in &stored.log {
             state.next_seq = entry.seq() + 1;
-            if failed {
+            if failed || covered.is_some_and(|c| entry.seq() <= c) {
                 continue;
             }
             let (logged_len, idempotency) = match entry {
@@ -1078,6 +1177,6 @@ impl Registry {
             store: Arc::clone(&self.store),
             drain: Arc::clone(&self.drain),
         };
-        Some((entry, epochs_replayed, failed, diverged))
+        Some((entry, Replayed { epochs: epochs_replayed, failed, diverged, from_snapshot: covered.is_some() }))
     }
 }

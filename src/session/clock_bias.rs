@@ -20,6 +20,7 @@ use crate::observer::linalg::{Matrix, Vector};
 use crate::observer::refine::RefinedFix;
 use crate::observer::supervised::SupervisedClockBias;
 use crate::observer::{ClockBiasFix, Epoch};
+use crate::persist::persist_struct;
 use crate::wire::{self, FieldError, Frame, SessionConfig};
 
 /// Which receiver clock a range is biased by: clock groups in order of appearance, each labelled
@@ -390,3 +391,10 @@ impl<const D: usize, const N: usize> ClockTracker<D, N> {
         fix::excitation_to_wire(&self.tracker.observe_sample(&sample, &a, &information))
     }
 }
+
+// Snapshots (`crate::persist`).
+persist_struct!([] ClockMap { single, labels });
+persist_struct!([const D: usize, const N: usize, const M: usize, const E: usize] ClockBiasSession<D, N, M, E> {
+    observer, excitation, clocks, range_sigma_m,
+});
+persist_struct!([const D: usize, const N: usize] ClockTracker<D, N> { tracker, reference });

@@ -11,6 +11,7 @@ use crate::geodesy;
 use crate::observability::conditioning::Conditioning;
 use crate::observability::excitation::ExcitationReport;
 use crate::observability::{self, UniquenessReport, UniquenessTolerance};
+use crate::persist::{persist_enum, persist_struct};
 use crate::wire::{self, FieldError, Frame, SessionConfig};
 
 /// Sources farther than this from the origin mark an Earth-fixed GNSS frame (`frame: auto`).
@@ -350,3 +351,10 @@ pub(crate) fn excitation_to_wire(r: &ExcitationReport) -> wire::Excitation {
         uniformly_observable: r.uniformly_observable,
     }
 }
+
+// Snapshots (`crate::persist`).
+persist_enum!([] Frame { 0 => Auto, 1 => Ecef, 2 => Local });
+persist_struct!([] Reference { ecef, enu });
+persist_struct!([] UniquenessCache { report, offsets, clocks, clock_bias_m });
+persist_struct!([] FixOutputs { frame, reference, nmea, uniqueness_every, tolerance, last_uniqueness });
+super::persist_json!(wire::Uniqueness);

@@ -29,6 +29,7 @@ use crate::observer;
 use crate::wire::{self, DropReason, ErrorCode, FieldError, Frame, Input, Model, SessionConfig};
 
 use super::SessionError;
+use crate::persist::persist_struct;
 
 /// At most this many remarks of one kind per reply (rejected messages on a corrupt stream
 /// could otherwise make a reply of thousands).
@@ -715,6 +716,16 @@ fn raw_epochs(batch: &wire::RawBatch) -> Result<(Vec<ObsEpoch>, std::collections
     }
     Ok((epochs, ignored))
 }
+
+// Snapshots (`crate::persist`).
+persist_struct!([] GnssInput {
+    options, reference, nav, observations, navigation, approximate, previous, epochs_reduced, epochs_dropped,
+    clock_dated, clock_said,
+});
+// What the service remembers of a reply under an idempotency key (`server/snapshot.rs`).
+persist_struct!([] ObservationOutcome { reply, ephemerides_accepted, ephemerides_rejected });
+super::persist_json!(wire::ObservationsReply);
+super::persist_json!(wire::NavigationReply);
 
 #[cfg(test)]
 mod tests {

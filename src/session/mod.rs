@@ -32,6 +32,9 @@ mod fix;
 pub mod gnss_input;
 mod model;
 mod position;
+mod snapshot;
+
+pub(crate) use snapshot::persist_json;
 
 pub use check::check;
 pub use fix::AUTO_ECEF_MIN_SOURCE_RADIUS_M;

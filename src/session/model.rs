@@ -69,7 +69,9 @@ impl From<ModelError> for Refusal {
 }
 
 /// One model of a session, whatever its dimension and state size.
-pub(crate) trait ModelSession: Send + Sync + std::fmt::Debug {
+/// Every model is also `Persist` ([`super::snapshot::ModelState`]): its state goes into the
+/// session's snapshot.
+pub(crate) trait ModelSession: super::snapshot::ModelState + Send + Sync + std::fmt::Debug {
     /// One epoch in, one fix out (NMEA is the session's to add). `epoch_count` epochs came
     /// before this one. On a refusal nothing of the epoch was applied.
     fn process(

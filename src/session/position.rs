@@ -10,6 +10,7 @@ use crate::observability::conditioning::conditioning;
 use crate::observability::excitation::{ExcitationReport, ExcitationTracker};
 use crate::observer::model::OutputModel;
 use crate::observer::position::{PositionFix, PositionObserver};
+use crate::persist::persist_struct;
 use crate::wire::{self, ErrorCode, FieldError, SessionConfig};
 
 /// A position-model session: the observer and its excitation tracker.
@@ -137,3 +138,6 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionSession<M, D,
         }
     }
 }
+
+// Snapshots (`crate::persist`).
+persist_struct!([M: OutputModel<D, N>, const D: usize, const N: usize] PositionSession<M, D, N> { observer, excitation });

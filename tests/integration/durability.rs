@@ -142,12 +142,30 @@ async fn all_fixes(http: &reqwest::Client, base: &str, id: &str, token: &str) ->
 
 #[tokio::test(flavor = "multi_thread")]
 async fn kill_9_while_batches_stream_in_loses_no_acknowledged_batch() {
-    let dir = TempDir::new("kill9");
+    let restarted = kill_9_while_batches_stream_in("kill9", &[]).await;
+    assert_eq!(restarted.restored("from_snapshots"), Some(0), "no session reached the default snapshot cadence");
+}
+
+/// The same with a snapshot every 6 epochs (every other batch): the restart rebuilds each
+/// session from its latest snapshot, replays only the log after it, and every check holds —
+/// tokens, acknowledged fixes, the retried batch's idempotency key, the next batch's bits.
+#[tokio::test(flavor = "multi_thread")]
+async fn kill_9_with_snapshots_rebuilds_from_them_and_loses_nothing() {
+    let restarted = kill_9_while_batches_stream_in("kill9-snapshots", &["--snapshot-every-epochs", "6"]).await;
+    assert_eq!(restarted.restored("from_snapshots"), Some(3), "every session from its snapshot");
+    let replayed = restarted.restored("epochs_replayed").unwrap();
+    assert!(replayed <= 3 * 8, "at most a snapshot's cadence and a batch per session replayed: {replayed}");
+}
+
+/// Three sessions fed 4-epoch batches under keys, the server `kill -9`ed mid-stream and
+/// restarted with `flags`; returns the restarted server.
+async fn kill_9_while_batches_stream_in(name: &str, flags: &[&str]) -> Process {
+    let dir = TempDir::new(name);
     let epochs = gps_epochs(239.0);
     let batches: Vec<Vec<Epoch>> = epochs.chunks(4).map(<[Epoch]>::to_vec).collect();
     let config = gnss_session(&epochs);
     let http = reqwest::Client::new();
-    let server = Process::start(&dir.0, &[]);
+    let server = Process::start(&dir.0, flags);
     let base = server.base.clone();
     let mut sessions = Vec::new();
     for _ in 0..3 {
@@ -184,7 +202,7 @@ async fn kill_9_while_batches_stream_in_loses_no_acknowledged_batch() {
     let acked = acked.lock().unwrap().clone();
     assert!(acked.iter().all(|a| !a.is_empty()), "every session had batches acknowledged");
 
-    let server = Process::start(&dir.0, &[]);
+    let server = Process::start(&dir.0, flags);
     let base = server.base.clone();
     for (s, (id, token)) in sessions.iter().enumerate() {
         // The token still works; the acknowledged batches are all there, fix for fix.
@@ -232,6 +250,7 @@ async fn kill_9_while_batches_stream_in_loses_no_acknowledged_batch() {
             within("wrong token", http.get(format!("{base}/v1/sessions/{id}")).bearer_auth("0").send()).await.unwrap();
         assert_eq!(response.status(), StatusCode::NOT_FOUND);
     }
+    server
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -512,7 +531,23 @@ fn gnss_reference(config: &Value, nav: &[u8], chunks: &[&[u8]]) -> Vec<Vec<Strin
 
 #[tokio::test(flavor = "multi_thread")]
 async fn kill_9_while_rtcm_streams_in_keeps_a_gnss_session_bit_for_bit() {
-    let dir = TempDir::new("kill9-gnss");
+    let restarted = kill_9_while_rtcm_streams_in("kill9-gnss", &[]).await;
+    assert_eq!(restarted.restored("from_snapshots"), Some(0));
+}
+
+/// The same with a snapshot every 7 epochs: the RTCM decoders' partial frame, the epoch being
+/// assembled, the navigation data and the estimator come back from the snapshot, and the
+/// navigation upload's idempotency key (logged long before it) too.
+#[tokio::test(flavor = "multi_thread")]
+async fn kill_9_with_snapshots_keeps_a_gnss_session_bit_for_bit() {
+    let restarted = kill_9_while_rtcm_streams_in("kill9-gnss-snapshots", &["--snapshot-every-epochs", "7"]).await;
+    assert_eq!(restarted.restored("from_snapshots"), Some(1));
+}
+
+/// A GNSS session fed the GMSD7 recording in 997-byte posts, `kill -9`ed mid-stream and
+/// restarted with `flags`; returns the restarted server.
+async fn kill_9_while_rtcm_streams_in(name: &str, flags: &[&str]) -> Process {
+    let dir = TempDir::new(name);
     let (rtcm, nav) = gmsd7();
     // 997 bytes: not a divisor of any frame length, so nearly every post ends mid-frame and the
     // decoder's partial frame must survive the restart.
@@ -521,7 +556,7 @@ async fn kill_9_while_rtcm_streams_in_keeps_a_gnss_session_bit_for_bit() {
     let reference = gnss_reference(&config, &nav, &chunks);
     assert!(reference.iter().map(Vec::len).sum::<usize>() > 200, "the recording gives fixes");
     let http = reqwest::Client::new();
-    let server = Process::start(&dir.0, &[]);
+    let server = Process::start(&dir.0, flags);
     let base = server.base.clone();
     let (id, token) = create(&http, &base, &config).await;
     let session = (id.as_str(), token.as_str());
@@ -564,7 +599,7 @@ async fn kill_9_while_rtcm_streams_in_keeps_a_gnss_session_bit_for_bit() {
         assert_eq!(raw_fixes(body), reference[k], "chunk {k} as acknowledged: the reference's fixes");
     }
 
-    let server = Process::start(&dir.0, &[]);
+    let server = Process::start(&dir.0, flags);
     let base = server.base.clone();
     let info: Value =
         http.get(format!("{base}/v1/sessions/{id}")).bearer_auth(&token).send().await.unwrap().json().await.unwrap();
@@ -609,6 +644,7 @@ async fn kill_9_while_rtcm_streams_in_keeps_a_gnss_session_bit_for_bit() {
     let (status, _, body) =
         post_gnss(&http, &base, session, "observations", "application/rtcm3", vec![0xd3], Some(&last)).await.unwrap();
     assert_eq!(status.as_u16(), 409, "{body}");
+    server
 }
 
 #[tokio::test(flavor = "multi_thread")]

@@ -43,10 +43,21 @@ fn digest(fixes: &[Fix]) -> u64 {
     hash
 }
 
+/// How a case runs its session.
+#[derive(Clone, Copy, PartialEq)]
+enum Mode {
+    /// One session from start to end.
+    Continuous,
+    /// After every batch, the session is replaced by a fresh one of the same session object
+    /// restored from the old one's snapshot (what a restarted service does).
+    RestartedEveryBatch,
+}
+
 /// The fixes of `epochs` through a session of `config`, in batches of `batch` epochs, up to
 /// the first refused batch; the refusal (code and path) is part of the stream.
-fn run(config: &str, epochs: &[Epoch], batch: usize) -> Stream {
-    let mut session = Session::new(wire::decode(config).unwrap()).unwrap();
+fn run(config: &str, epochs: &[Epoch], batch: usize, mode: Mode) -> Stream {
+    let config: wire::SessionConfig = wire::decode(config).unwrap();
+    let mut session = Session::new(config.clone()).unwrap();
     let mut stream = Stream::default();
     for chunk in epochs.chunks(batch) {
         match session.process_batch(chunk) {
@@ -55,6 +66,12 @@ fn run(config: &str, epochs: &[Epoch], batch: usize) -> Stream {
                 stream.refusal = Some(format!("{} at {}", e.code(), e.path()));
                 break;
             }
+        }
+        if mode == Mode::RestartedEveryBatch {
+            let restored = Session::new(config.clone()).unwrap().restored(&session.snapshot()).unwrap();
+            // Every field, every bit (`f64`'s Debug is exact): nothing was left out.
+            assert_eq!(format!("{restored:?}"), format!("{session:?}"), "{config:?}");
+            session = restored;
         }
     }
     stream
@@ -113,7 +130,7 @@ fn session_fixture(name: &str) -> String {
 }
 
 /// (case name, fixes) of every case.
-fn cases() -> Vec<(String, Stream)> {
+fn cases(mode: Mode) -> Vec<(String, Stream)> {
     let default3 = r#"{"model": "clock_bias", "dimension": 3}"#.to_string();
     let default2 = r#"{"model": "clock_bias", "dimension": 2}"#.to_string();
     let pure = r#"{"model": "clock_bias", "dimension": 3, "refinement": {"enabled": false}}"#.to_string();
@@ -130,18 +147,18 @@ fn cases() -> Vec<(String, Stream)> {
             ("pure", pure.clone()),
             ("hold", hold.clone()),
         ] {
-            out.push((format!("{dir}/epochs/{label}"), run(&config, &epochs, epochs.len())));
+            out.push((format!("{dir}/epochs/{label}"), run(&config, &epochs, epochs.len(), mode)));
         }
-        out.push((format!("{dir}/epochs/default/batches-of-7"), run(&default3, &epochs, 7)));
+        out.push((format!("{dir}/epochs/default/batches-of-7"), run(&default3, &epochs, 7, mode)));
     }
     let nya1 = rinex_epochs(
         "real/nya1_2024124/NYA100NOR_S_20241240000_01H_30S_MO_first1h.rnx",
         "real/nya1_2024124/NYA100NOR_S_20241240000_01D_GN.rnx",
     );
-    out.push(("nya1/rinex/outputs".into(), run(&session_fixture("gnss-nya1-outputs.json"), &nya1, 10)));
-    out.push(("nya1/rinex/default".into(), run(&default3, &nya1, nya1.len())));
+    out.push(("nya1/rinex/outputs".into(), run(&session_fixture("gnss-nya1-outputs.json"), &nya1, 10, mode)));
+    out.push(("nya1/rinex/default".into(), run(&default3, &nya1, nya1.len(), mode)));
     let gsi = rinex_epochs("real/gsi0759_2005092/07590920.05o", "real/gsi0759_2005092/07590920.05n");
-    out.push(("0759/rinex/default".into(), run(&default3, &gsi, gsi.len())));
+    out.push(("0759/rinex/default".into(), run(&default3, &gsi, gsi.len(), mode)));
     for name in scenario_names() {
         let epochs = scenario_epochs(name);
         let configs: Vec<(&str, String)> = match riccati_pnt::sim::dimension_of(name) {
@@ -160,7 +177,7 @@ fn cases() -> Vec<(String, Stream)> {
             ],
         };
         for (label, config) in configs {
-            out.push((format!("sim/{name}/{label}"), run(&config, &epochs, 50)));
+            out.push((format!("sim/{name}/{label}"), run(&config, &epochs, 50, mode)));
         }
     }
     let paper_tuning = r#""tuning": {"paper": {"k": 1, "p0": 100, "q": 1.5, "v": 0.1}}"#;
@@ -171,7 +188,7 @@ fn cases() -> Vec<(String, Stream)> {
             let config = format!(
                 r#"{{"model": "{model}", "dimension": 3, "initial": {{"position": [4, 6, 12]}}, {paper_tuning}}}"#
             );
-            out.push((format!("paper/{name}/{model}"), run(&config, &epochs, 100)));
+            out.push((format!("paper/{name}/{model}"), run(&config, &epochs, 100, mode)));
         }
     }
     out
@@ -179,7 +196,20 @@ fn cases() -> Vec<(String, Stream)> {
 
 #[test]
 fn fixes_are_bit_identical_to_the_golden_streams() {
-    let computed: Vec<String> = cases()
+    compare_with_golden(Mode::Continuous);
+}
+
+/// A session restored from its snapshot is the session that was snapshotted: every model, every
+/// scenario and both stations, restarted after every batch, give the golden streams.
+#[test]
+fn sessions_restarted_from_snapshots_after_every_batch_give_the_golden_streams() {
+    if std::env::var_os(BLESS_ENV).is_none() {
+        compare_with_golden(Mode::RestartedEveryBatch);
+    }
+}
+
+fn compare_with_golden(mode: Mode) {
+    let computed: Vec<String> = cases(mode)
         .iter()
         .map(|(name, s)| {
             let refusal = s.refusal.as_deref().unwrap_or("-");

@@ -42,6 +42,8 @@ pub struct Process {
     child: Child,
     pub base: String,
     pub addr: String,
+    /// The start-up's "sessions restored" log line.
+    restored: String,
 }
 
 impl Drop for Process {
@@ -98,19 +100,31 @@ impl Process {
         let (found, wait) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
             let mut sent = false;
+            let mut restored = String::new();
             for line in BufReader::new(stderr).lines().map_while(Result::ok) {
                 let line = strip_ansi(&line);
+                if line.contains("sessions restored") {
+                    restored = line.clone();
+                }
                 if !sent
                     && line.contains("listening")
                     && let Some(at) = line.split("addr=").nth(1)
                 {
-                    let _ = found.send(at.split_whitespace().next().unwrap_or("").to_string());
+                    let addr = at.split_whitespace().next().unwrap_or("").to_string();
+                    let _ = found.send((addr, std::mem::take(&mut restored)));
                     sent = true;
                 }
             }
         });
-        let addr = wait.recv_timeout(STEP).expect("the server says where it listens");
-        Self { child, base: format!("http://{addr}"), addr }
+        let (addr, restored) = wait.recv_timeout(STEP).expect("the server says where it listens");
+        Self { child, base: format!("http://{addr}"), addr, restored }
+    }
+
+    /// A number of the start-up's "sessions restored" line (`sessions`, `epochs_replayed`,
+    /// `from_snapshots`, …); `None` when the line or the field is missing.
+    pub fn restored(&self, field: &str) -> Option<u64> {
+        let at = self.restored.split(&format!("{field}=")).nth(1)?;
+        at.split(|c: char| !c.is_ascii_digit()).next()?.parse().ok()
     }
 
     pub fn pid(&self) -> i32 {

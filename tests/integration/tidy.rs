@@ -46,12 +46,23 @@ const fn layer(module: &'static str, may_use: &'static [&'static str], kind: Kin
 }
 
 /// Every module of the library, and of the library and the binary together.
-const LIBRARY: &[&str] =
-    &["geodesy", "observer", "observability", "sim", "wire", "gnss", "reproduce", "session", "store", "server"];
+const LIBRARY: &[&str] = &[
+    "persist",
+    "geodesy",
+    "observer",
+    "observability",
+    "sim",
+    "wire",
+    "gnss",
+    "reproduce",
+    "session",
+    "store",
+    "server",
+];
 #[rustfmt::skip]
 const EVERYTHING: &[&str] = &[
-    "geodesy", "observer", "observability", "sim", "wire", "gnss", "reproduce", "session", "store",
-    "server", "lib", "main", "cli",
+    "persist", "geodesy", "observer", "observability", "sim", "wire", "gnss", "reproduce", "session",
+    "store", "server", "lib", "main", "cli",
 ];
 /// The binary's modules: no library module may use them.
 const BINARY: &[&str] = &["main", "cli"];
@@ -61,20 +72,22 @@ const BINARY: &[&str] = &["main", "cli"];
 const LAYERS: &[Layer] = &[
     //     module           may use, besides itself                                           kind
     // The math core, innermost first: each uses only the core modules before it.
-    layer("geodesy",       &[],                                                              Core),
-    layer("observer",      &["geodesy"],                                                     Core),
-    layer("observability", &["geodesy", "observer"],                                         Core),
-    layer("sim",           &["geodesy", "observer", "observability"],                        Core),
+    // Bit-exact snapshots of state (bytes in memory; every layer that keeps state may use it).
+    layer("persist",       &[],                                                              Core),
+    layer("geodesy",       &["persist"],                                                     Core),
+    layer("observer",      &["persist", "geodesy"],                                          Core),
+    layer("observability", &["persist", "geodesy", "observer"],                              Core),
+    layer("sim",           &["persist", "geodesy", "observer", "observability"],             Core),
     // The JSON contract: types and decoding only.
     layer("wire",          &[],                                                              Contract),
     // Around the core.
-    layer("gnss",          &["geodesy", "observer", "observability", "sim", "wire"],         Plain),
+    layer("gnss",          &["persist", "geodesy", "observer", "observability", "sim", "wire"], Plain),
     layer("reproduce",     &["geodesy", "observer", "observability", "sim"],                 Plain),
-    layer("session",       &["geodesy", "observer", "observability", "sim", "wire", "gnss"], Plain),
+    layer("session",       &["persist", "geodesy", "observer", "observability", "sim", "wire", "gnss"], Plain),
     // Durable sessions: strings and numbers in a database, knowing nothing of the crate.
     layer("store",         &[],                                                              Plain),
     // The service: no linear algebra of its own, so not the core directly.
-    layer("server",        &["session", "wire", "gnss", "store"],                            Async),
+    layer("server",        &["persist", "session", "wire", "gnss", "store"],                 Async),
     // The crate root only declares the modules; the binary may use everything.
     layer("lib",           LIBRARY,                                                          Plain),
     layer("main",          EVERYTHING,                                                       Async),
@@ -979,8 +992,8 @@ fn every_rule_reports_every_violation_with_file_line_and_reference() {
         .map(|v| format!("{:?} {}:{} {}", v.rule, v.file, v.line, v.message))
         .collect();
     let expected = [
-        "Layering src/observer/mod.rs:1 `crate::wire` — `observer` may not use `wire` (it may use: geodesy)",
-        "Layering src/observer/mod.rs:1 `crate::sim` — `observer` may not use `sim` (it may use: geodesy)",
+        "Layering src/observer/mod.rs:1 `crate::wire` — `observer` may not use `wire` (it may use: persist, geodesy)",
+        "Layering src/observer/mod.rs:1 `crate::sim` — `observer` may not use `sim` (it may use: persist, geodesy)",
         "Layering src/sim/mod.rs:1 `crate::cli::Args` — the library may not use the binary (`cli`, `main`)",
         "CorePurity src/observer/io.rs:1 `std::fs` — the core does no I/O, threads or processes",
         "CorePurity src/observer/io.rs:1 `std::io::Read` — the core does no I/O, threads or processes",

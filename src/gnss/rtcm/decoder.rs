@@ -10,6 +10,7 @@ use super::super::nav::{Ephemeris, Navigation};
 use super::super::time::{GpsTime, SECONDS_PER_WEEK, gps_minus_utc_s};
 use super::epoch::{EpochAssembler, EpochPart, RtcmEpoch, SignalObservation, time_ms};
 use super::{Constellation, Framer, FramerStats, Message, MsmHeader, RtcmError, StationArp, decode_message};
+use crate::persist::{persist_enum, persist_struct};
 
 /// The time scale of the BeiDou MSM epoch time (DF427).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -351,3 +352,14 @@ impl StreamDecoder {
         events.push(Event::Ephemeris(Box::new(eph)));
     }
 }
+
+// Snapshots (`crate::persist`): what a decoder keeps between chunks. `scratch` is emptied by
+// every call that fills it.
+persist_enum!([] BeiDouMsmTime { 0 => Bdt, 1 => Gps });
+persist_struct!([] DecoderOptions { reference_time, beidou_msm_time });
+persist_struct!([] DecoderStats {
+    framer, unsupported_by_type, decoded_by_type, rejected_by_type, epochs, stale_messages, undated_messages,
+    ephemerides, repeated_ephemerides,
+});
+persist_struct!([] StreamDecoder { options, framer, assembler, reference, ephemerides, station, frames, stats }
+    scratch { scratch });

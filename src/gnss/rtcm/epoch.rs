@@ -17,6 +17,7 @@
 use super::super::obs::{ObsEpoch, Pseudorange, code_preference};
 use super::super::time::GpsTime;
 use super::{Constellation, RtcmSat};
+use crate::persist::{Layout, Persist, PersistError, Reader, Writer, persist_struct};
 
 /// One signal of one satellite at one epoch, in physical units (from an MSM cell or a
 /// 1002/1004 satellite block).
@@ -221,4 +222,75 @@ pub fn first_frequency(time: GpsTime, line: usize, signals: &[SignalObservation]
     }
     pseudoranges.sort_by_key(|p| p.sat);
     ObsEpoch { time, line, flag: 0, pseudoranges }
+}
+
+// Snapshots (`crate::persist`): an epoch still being assembled.
+persist_struct!([] Pending { time_ms, time, station_id, first_frame, signals, message_types });
+persist_struct!([] EpochAssembler { pending, last_emitted_ms, stale_messages });
+
+/// By hand for `code`, a `&'static str` of the signal tables: written as its text and read back
+/// as the table's own string.
+impl Persist for SignalObservation {
+    fn save(&self, w: &mut Writer) {
+        let Self {
+            sat,
+            signal_id,
+            code,
+            pseudorange_m,
+            phase_range_m,
+            doppler_m_per_s,
+            cnr_dbhz,
+            lock_time_indicator,
+            min_lock_time_ms,
+            half_cycle_ambiguity,
+            carrier_frequency_hz,
+        } = self;
+        sat.save(w);
+        signal_id.save(w);
+        code.map(str::to_string).save(w);
+        pseudorange_m.save(w);
+        phase_range_m.save(w);
+        doppler_m_per_s.save(w);
+        cnr_dbhz.save(w);
+        lock_time_indicator.save(w);
+        min_lock_time_ms.save(w);
+        half_cycle_ambiguity.save(w);
+        carrier_frequency_hz.save(w);
+    }
+
+    fn load(r: &mut Reader<'_>) -> Result<Self, PersistError> {
+        let sat = RtcmSat::load(r)?;
+        let signal_id = u8::load(r)?;
+        let code = match Option::<String>::load(r)? {
+            None => None,
+            Some(text) => {
+                Some(super::msm::signal_code(&text).ok_or_else(|| r.error(format!("{text:?} is not a signal code")))?)
+            }
+        };
+        Ok(Self {
+            sat,
+            signal_id,
+            code,
+            pseudorange_m: Persist::load(r)?,
+            phase_range_m: Persist::load(r)?,
+            doppler_m_per_s: Persist::load(r)?,
+            cnr_dbhz: Persist::load(r)?,
+            lock_time_indicator: Persist::load(r)?,
+            min_lock_time_ms: Persist::load(r)?,
+            half_cycle_ambiguity: Persist::load(r)?,
+            carrier_frequency_hz: Persist::load(r)?,
+        })
+    }
+
+    fn layout(l: &mut Layout) {
+        l.name("SignalObservation");
+        RtcmSat::layout(l);
+        for field in ["signal_id u8", "code Option<String>", "pseudorange_m", "phase_range_m", "doppler_m_per_s"] {
+            l.name(field);
+        }
+        for field in ["cnr_dbhz", "lock_time_indicator u16", "min_lock_time_ms Option<u32>", "half_cycle_ambiguity"] {
+            l.name(field);
+        }
+        l.name("carrier_frequency_hz");
+    }
 }

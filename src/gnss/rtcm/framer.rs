@@ -10,6 +10,7 @@
 use std::collections::BTreeMap;
 
 use super::crc::crc24q;
+use crate::persist::persist_struct;
 
 /// The frame preamble (RTCM 10403.3 Table 4-1).
 pub const PREAMBLE: u8 = 0xD3;
@@ -197,6 +198,10 @@ impl Framer {
         self.settle_pending(true, &mut sink);
     }
 }
+
+// Snapshots (`crate::persist`): the partial frame kept across chunks, and the counters.
+persist_struct!([] FramerStats { bytes_in, frames_ok, crc_errors, bytes_skipped, frames_by_type });
+persist_struct!([] Framer { pending, stats });
 
 #[cfg(test)]
 mod tests {

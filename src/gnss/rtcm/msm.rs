@@ -211,6 +211,17 @@ pub fn rinex_code(constellation: Constellation, signal_id: u8) -> Option<&'stati
     (!code.is_empty()).then_some(*code)
 }
 
+/// The `&'static str` of an observation code the decoder writes (an MSM table's, or one of
+/// 1002/1004's), found from its text: how a snapshot (`crate::persist`) reads a code back.
+pub fn signal_code(text: &str) -> Option<&'static str> {
+    const LEGACY: [&str; 6] = ["1C", "1P", "2X", "2P", "2D", "2W"];
+    [Constellation::Gps, Constellation::Galileo, Constellation::Qzss, Constellation::BeiDou]
+        .into_iter()
+        .flat_map(|c| (1..=32).filter_map(move |id| rinex_code(c, id)))
+        .chain(LEGACY)
+        .find(|code| *code == text)
+}
+
 /// The carrier frequency (Hz) of a RINEX band of a system (IS-GPS-200/705/800, Galileo OS
 /// SIS ICD, IS-QZSS, BeiDou ICDs), for phase in cycles and Doppler in Hz.
 pub fn carrier_frequency_hz(constellation: Constellation, code: &str) -> Option<f64> {

@@ -9,6 +9,7 @@
 
 use super::RtcmError;
 use super::bits::Bits;
+use crate::persist::persist_struct;
 
 /// A decoded 1005/1006.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -65,3 +66,9 @@ pub fn decode(payload: &[u8]) -> Result<StationArp, RtcmError> {
         antenna_height_m,
     })
 }
+
+// Snapshots (`crate::persist`).
+persist_struct!([] StationArp {
+    message_type, station_id, itrf_year, systems, virtual_station, single_oscillator, quarter_cycle, arp_ecef_m,
+    antenna_height_m,
+});
