@@ -31,7 +31,7 @@ use nalgebra::SVector;
 
 use super::engine::{EngineError, Information, RiccatiEngine};
 use super::epoch::{Epoch, MAX_CLOCK_GROUPS, Satellite};
-use super::linalg::{Matrix, Vector, psd_factor, symmetrize};
+use super::linalg::{Matrix, Vector, mul_sparse, mul_vec_sparse, posterior_sparse, psd_factor, symmetrize};
 
 /// Gauss–Newton iterations of the measurement update at most.
 const MAX_ITERATIONS: usize = 8;
@@ -177,7 +177,18 @@ pub fn predict<const D: usize, const M: usize>(
         }
         q[(bg, bg)] += clocks.inter_system_random_walk_m2_per_s * dt;
     }
-    engine.predict(&phi, &offset, &q)
+    // `RiccatiEngine::predict` (`X ← Φ X + o`, `P ← Φ P Φᵀ + Q`) with the products skipping
+    // the zeros of this sparse `Φ`: the same numbers.
+    let x = mul_vec_sparse(&phi, engine.state()) + offset;
+    let p = symmetrize(&(mul_sparse(&mul_sparse(&phi, engine.covariance()), &phi.transpose()) + q));
+    match RiccatiEngine::new_semidefinite(x, p) {
+        Ok(predicted) => {
+            *engine = predicted;
+            Ok(())
+        }
+        // Whatever the engine makes of it (a non-finite estimate is its error to report).
+        Err(_) => engine.predict(&phi, &offset, &q),
+    }
 }
 
 /// Open clock group `g` from the opened group `from`: `b_g = b_from` with the same covariance
@@ -298,7 +309,10 @@ pub fn fit<const D: usize, const M: usize>(
     let mut nis = f64::NAN;
     let mut log_det_ratio = 0.0;
     let mut linearisation = *prior.state();
-    let mut posterior = prior.clone();
+    // The prior's factor, for every iterate's update and the likelihood: the prior stays.
+    let factor = psd_factor(prior.covariance());
+    let mut estimate = (*prior.state(), *prior.covariance());
+    let mut last = Information::<M>::zero();
     let in_use = || epoch.satellites.iter().zip(used).enumerate().filter(|(_, (_, u))| **u).map(|(i, (s, _))| (i, s));
     for iteration in 0..MAX_ITERATIONS {
         let mut info = Information::<M>::zero();
@@ -321,24 +335,33 @@ pub fn fit<const D: usize, const M: usize>(
                 add(&mut info, &row, rate - predicted, noise.range_rate_sigma(s));
             }
         }
-        let mut trial = prior.clone();
-        trial.update(&info)?;
+        let trial = update(prior, &factor, &info)?;
         if iteration == 0 {
-            nis = (sum_nu2 - g.dot(&(trial.covariance() * g))).max(0.0);
-            log_det_ratio = log_det_capacitance(prior.covariance(), &info.matrix);
+            nis = (sum_nu2 - g.dot(&mul_vec_sparse(&trial.1, &g))).max(0.0);
+            log_det_ratio = log_det_capacitance(&factor, &info.matrix);
         }
-        let step = (trial.state() - linearisation).amax();
-        linearisation = *trial.state();
-        posterior = trial;
+        let step = (trial.0 - linearisation).amax();
+        linearisation = trial.0;
+        estimate = trial;
+        last = info;
         if step < ITERATION_TOLERANCE {
             break;
         }
     }
+    let posterior = match RiccatiEngine::new_semidefinite(estimate.0, estimate.1) {
+        Ok(posterior) => posterior,
+        // What the engine's own update of the last iterate makes of it.
+        Err(_) => {
+            let mut posterior = prior.clone();
+            posterior.update(&last)?;
+            posterior
+        }
+    };
     let (mut chi2, mut measurements, mut ranges, mut range_sum) = (0.0, 0usize, 0usize, 0.0);
     let (mut worst, mut worst_score) = (None, 0.0);
     let p = posterior.covariance();
     let mut score = |i: usize, row: &Vector<M>, r: f64, sigma: f64| {
-        let variance = (sigma * sigma - row.dot(&(p * row))).max(1e-3 * sigma * sigma);
+        let variance = (sigma * sigma - row.dot(&mul_vec_sparse(p, row))).max(1e-3 * sigma * sigma);
         let standardised = r * r / variance;
         if standardised > worst_score {
             (worst, worst_score) = (Some(i), standardised);
@@ -363,10 +386,34 @@ pub fn fit<const D: usize, const M: usize>(
     Ok(Fit { posterior, nis, log_det_ratio, post_fit_chi2: chi2, measurements, ranges, residual_rms_m, worst })
 }
 
-/// `ln det(I + Lᵀ H L)` with `P = L Lᵀ`.
-fn log_det_capacitance<const M: usize>(p: &Matrix<M>, information: &Matrix<M>) -> f64 {
-    let l = psd_factor(p);
-    let capacitance = symmetrize(&(Matrix::<M>::identity() + l.transpose() * information * l));
+/// The engine's measurement update of `prior` by `information` (`RiccatiEngine::update` with
+/// `k = 1`: `IntervalMap::measurement`, whose transition is the identity, then `apply`) from the
+/// prior's factor `factor` computed once per fit, the products skipping zeros: the same numbers.
+/// Anything non-finite, or a gain factor other than 1, goes through the engine itself.
+fn update<const M: usize>(
+    prior: &RiccatiEngine<M>,
+    factor: &Matrix<M>,
+    information: &Information<M>,
+) -> Result<(Vector<M>, Matrix<M>), EngineError> {
+    let finite = |m: &Matrix<M>, v: &Vector<M>| m.iter().chain(v.iter()).all(|x| x.is_finite());
+    if prior.gain_factor() == 1.0 && finite(&information.matrix, &information.vector) {
+        let gamma = symmetrize(&information.matrix);
+        let x0 = prior.state();
+        let p = posterior_sparse(factor, &gamma).unwrap_or(*prior.covariance());
+        let x = x0 + mul_vec_sparse(&p, &(information.vector - mul_vec_sparse(&gamma, x0)));
+        if finite(&p, &x) {
+            return Ok((x, p));
+        }
+    }
+    let mut posterior = prior.clone();
+    posterior.update(information)?;
+    Ok((*posterior.state(), *posterior.covariance()))
+}
+
+/// `ln det(I + Lᵀ H L)` for the factor `L` of `P = L Lᵀ`.
+fn log_det_capacitance<const M: usize>(l: &Matrix<M>, information: &Matrix<M>) -> f64 {
+    let product = mul_sparse(&mul_sparse(&l.transpose(), information), l);
+    let capacitance = symmetrize(&(Matrix::<M>::identity() + product));
     match nalgebra::Cholesky::new(capacitance) {
         Some(c) => 2.0 * c.l().diagonal().iter().map(|d| d.ln()).sum::<f64>(),
         None => f64::INFINITY,

@@ -125,6 +125,55 @@ pub fn inverse<const N: usize>(m: &Matrix<N>) -> Option<Matrix<N>> {
     Some(inv)
 }
 
+/// `a b` summed exactly as nalgebra sums it — column `j` accumulates `b[(k, j)] · a[:, k]` for
+/// ascending `k` — but skipping the terms where `b[(k, j)]` is zero or column `k` of `a` is: a
+/// skipped term adds an exact zero, so for finite operands the product has the numbers of
+/// `a * b` (up to the sign of an exact zero), at a fraction of the work when either factor is
+/// sparse, as the second stage's are (`observer/kinematic.rs`: the clock groups not opened, a
+/// static mode's velocity, transitions that are the identity but for a few entries).
+pub fn mul_sparse<const N: usize>(a: &Matrix<N>, b: &Matrix<N>) -> Matrix<N> {
+    let (a, b) = (a.as_slice(), b.as_slice());
+    let used: [bool; N] = std::array::from_fn(|k| a[k * N..(k + 1) * N].iter().any(|v| *v != 0.0));
+    let mut c = Matrix::<N>::zeros();
+    let out = c.as_mut_slice();
+    for j in 0..N {
+        for k in 0..N {
+            let bkj = b[j * N + k];
+            if bkj == 0.0 || !used[k] {
+                continue;
+            }
+            let column = &a[k * N..(k + 1) * N];
+            for (y, x) in out[j * N..(j + 1) * N].iter_mut().zip(column) {
+                *y += x * bkj;
+            }
+        }
+    }
+    c
+}
+
+/// `a x` as [`mul_sparse`] computes a product: nalgebra's order, the zero terms skipped.
+pub fn mul_vec_sparse<const N: usize>(a: &Matrix<N>, x: &Vector<N>) -> Vector<N> {
+    let a = a.as_slice();
+    let mut y = Vector::<N>::zeros();
+    for (k, xk) in x.iter().enumerate() {
+        if *xk == 0.0 {
+            continue;
+        }
+        for (yi, aik) in y.iter_mut().zip(&a[k * N..(k + 1) * N]) {
+            *yi += aik * xk;
+        }
+    }
+    y
+}
+
+/// [`posterior`] with its four products by [`mul_sparse`]: the same numbers.
+pub fn posterior_sparse<const N: usize>(factor: &Matrix<N>, information: &Matrix<N>) -> Option<Matrix<N>> {
+    let transposed = factor.transpose();
+    let capacitance = Matrix::<N>::identity() + mul_sparse(&mul_sparse(&transposed, information), factor);
+    let inverse = spd_inverse(&capacitance)?;
+    Some(symmetrize(&mul_sparse(&mul_sparse(factor, &inverse), &transposed)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -168,6 +217,30 @@ mod tests {
         let expected = a * (nalgebra::Matrix3::identity() + m * a).try_inverse().unwrap();
         let got = posterior(&psd_factor(&a), &m).unwrap();
         assert_relative_eq!(got, expected, epsilon = TIGHT);
+    }
+
+    /// A matrix with whole zero rows and columns and scattered zeros, like the second stage's.
+    fn sparse(seed: u64) -> Matrix<7> {
+        let mut state = seed;
+        Matrix::<7>::from_fn(|i, j| {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            let value = ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 10f64.powi((state % 7) as i32 - 3);
+            if i == 2 || j == 5 || (state >> 3).is_multiple_of(3) { 0.0 } else { value }
+        })
+    }
+
+    #[test]
+    fn sparse_products_are_nalgebras_to_the_bit() {
+        for seed in 0..50 {
+            let (a, b) = (sparse(seed), sparse(seed + 1000));
+            assert_eq!(mul_sparse(&a, &b), a * b, "seed {seed}");
+            assert_eq!(mul_sparse(&a.transpose(), &b), a.transpose() * b, "seed {seed}");
+            let x = b.column(seed as usize % 7).into_owned();
+            assert_eq!(mul_vec_sparse(&a, &x), a * x, "seed {seed}");
+            let factor = psd_factor(&(a * a.transpose()));
+            let information = b * b.transpose();
+            assert_eq!(posterior_sparse(&factor, &information), posterior(&factor, &information), "seed {seed}");
+        }
     }
 
     #[test]
