@@ -27,19 +27,32 @@ pub struct Conditioning {
 /// on the graded matrices `P` becomes at GNSS scale (eigenvalues spanning 20 orders of
 /// magnitude), where a plain solver returns negative round-off for the small ones.
 pub fn symmetric_eigenvalues<const N: usize>(m: &Matrix<N>) -> [f64; N] {
+    let all: [usize; N] = std::array::from_fn(|i| i);
+    let mut eig = jacobi_diagonal(m, &all);
+    eig.sort_by(|x, y| x.total_cmp(y));
+    eig
+}
+
+/// The Jacobi rotations of [`symmetric_eigenvalues`] on the rows and columns `states` of `m`
+/// (ascending), the others left as they are; `m`'s diagonal at the end (the eigenvalues of
+/// that block where `states` holds them, unsorted). On a matrix whose other rows and columns
+/// are zero this is the whole matrix's computation less its terms in exact zeros, which
+/// changes no number: the rotations of a zero row pair are skipped, and a zero entry rotates to
+/// zero.
+fn jacobi_diagonal<const N: usize>(m: &Matrix<N>, states: &[usize]) -> [f64; N] {
     let mut a = (m + m.transpose()) * 0.5;
     for _sweep in 0..60 {
         let mut off = 0.0;
-        for p in 0..N {
-            for q in (p + 1)..N {
+        for (i, &p) in states.iter().enumerate() {
+            for &q in &states[i + 1..] {
                 off += a[(p, q)] * a[(p, q)];
             }
         }
         if off == 0.0 || !off.is_finite() {
             break;
         }
-        for p in 0..N {
-            for q in (p + 1)..N {
+        for (i, &p) in states.iter().enumerate() {
+            for &q in &states[i + 1..] {
                 let apq = a[(p, q)];
                 if apq == 0.0 {
                     continue;
@@ -56,12 +69,12 @@ pub fn symmetric_eigenvalues<const N: usize>(m: &Matrix<N>) -> [f64; N] {
                 let t = if theta == 0.0 { 1.0 } else { t };
                 let c = 1.0 / (t * t + 1.0).sqrt();
                 let s = t * c;
-                for k in 0..N {
+                for &k in states {
                     let (akp, akq) = (a[(k, p)], a[(k, q)]);
                     a[(k, p)] = c * akp - s * akq;
                     a[(k, q)] = s * akp + c * akq;
                 }
-                for k in 0..N {
+                for &k in states {
                     let (apk, aqk) = (a[(p, k)], a[(q, k)]);
                     a[(p, k)] = c * apk - s * aqk;
                     a[(q, k)] = s * apk + c * aqk;
@@ -69,12 +82,7 @@ pub fn symmetric_eigenvalues<const N: usize>(m: &Matrix<N>) -> [f64; N] {
             }
         }
     }
-    let mut eig = [0.0; N];
-    for (i, e) in eig.iter_mut().enumerate() {
-        *e = a[(i, i)];
-    }
-    eig.sort_by(|x, y| x.total_cmp(y));
-    eig
+    std::array::from_fn(|i| a[(i, i)])
 }
 
 /// Conditioning of `p` with process weight `v`.
@@ -101,12 +109,24 @@ fn spectrum(p_min: f64, p_max: f64, v_min: f64, n: usize) -> Conditioning {
 /// [`conditioning`] of the states where `active` is true: the others' rows and columns are
 /// zeroed (their eigenvalues are then exactly 0) and left out of the spectrum.
 pub fn conditioning_masked<const N: usize>(p: &Matrix<N>, v: &Matrix<N>, active: &[bool; N]) -> Conditioning {
-    let mask = |m: &Matrix<N>| Matrix::<N>::from_fn(|i, j| if active[i] && active[j] { m[(i, j)] } else { 0.0 });
     let inactive = active.iter().filter(|a| !**a).count();
     if inactive == N {
         return conditioning(p, v);
     }
-    let (ep, ev) = (symmetric_eigenvalues(&mask(p)), symmetric_eigenvalues(&mask(v)));
+    // The spectrum of the matrix with the inactive rows and columns zeroed: Jacobi on the
+    // active block alone (the same numbers, `jacobi_diagonal`), and exact zeros for the rest.
+    let mut states = [0; N];
+    for (slot, i) in states.iter_mut().zip((0..N).filter(|i| active[*i])) {
+        *slot = i;
+    }
+    let states = &states[..N - inactive];
+    let spectrum_of = |m: &Matrix<N>| {
+        let diagonal = jacobi_diagonal(m, states);
+        let mut eig: [f64; N] = std::array::from_fn(|i| if active[i] { diagonal[i] } else { 0.0 });
+        eig.sort_by(|x, y| x.total_cmp(y));
+        eig
+    };
+    let (ep, ev) = (spectrum_of(p), spectrum_of(v));
     // The inactive states' eigenvalues are exact zeros, the smallest of a positive semi-definite
     // spectrum: drop that many from the bottom.
     // The active states' eigenvalues sit above them but for round-off, which may put a tiny
