@@ -12,12 +12,34 @@ use serde_json::ser::Formatter;
 
 use crate::wire;
 
-/// serde_json's compact formatting, but a `null` is an error.
+/// serde_json's compact formatting, but a `null` is an error; the text goes nowhere, so the
+/// numbers are not formatted at all (serde_json hands a formatter only finite floats: NaN and
+/// ±∞ are written by `write_null`).
 struct RefuseNull;
 
 impl Formatter for RefuseNull {
     fn write_null<W: ?Sized + io::Write>(&mut self, _writer: &mut W) -> io::Result<()> {
         Err(io::Error::other("non-finite"))
+    }
+
+    fn write_f64<W: ?Sized + io::Write>(&mut self, _writer: &mut W, _value: f64) -> io::Result<()> {
+        Ok(())
+    }
+
+    fn write_f32<W: ?Sized + io::Write>(&mut self, _writer: &mut W, _value: f32) -> io::Result<()> {
+        Ok(())
+    }
+
+    fn write_u64<W: ?Sized + io::Write>(&mut self, _writer: &mut W, _value: u64) -> io::Result<()> {
+        Ok(())
+    }
+
+    fn write_i64<W: ?Sized + io::Write>(&mut self, _writer: &mut W, _value: i64) -> io::Result<()> {
+        Ok(())
+    }
+
+    fn write_u32<W: ?Sized + io::Write>(&mut self, _writer: &mut W, _value: u32) -> io::Result<()> {
+        Ok(())
     }
 }
 
