@@ -116,9 +116,12 @@ pub fn has_range_rate<const D: usize>(s: &Satellite<D>) -> bool {
 }
 
 /// Propagate over `dt_s` with `motion` (or the measured velocity `u`, which overrides it) and the
-/// clock noise, on the groups opened.
+/// clock noise, on the groups opened: `engine` becomes the prediction from `start` (the IMM's
+/// mixed estimate of the mode, `RiccatiEngine::new_semidefinite` would take it) or, without
+/// one, from its own estimate.
 pub fn predict<const D: usize, const M: usize>(
     engine: &mut RiccatiEngine<M>,
+    start: Option<&(Vector<M>, Matrix<M>)>,
     dt_s: f64,
     motion: Motion,
     measured_velocity: Option<&SVector<f64, D>>,
@@ -179,16 +182,40 @@ pub fn predict<const D: usize, const M: usize>(
     }
     // `RiccatiEngine::predict` (`X ← Φ X + o`, `P ← Φ P Φᵀ + Q`) with the products skipping
     // the zeros of this sparse `Φ`: the same numbers.
-    let x = mul_vec_sparse(&phi, engine.state()) + offset;
-    let p = symmetrize(&(mul_sparse(&mul_sparse(&phi, engine.covariance()), &phi.transpose()) + q));
+    let (x0, p0) = start.map_or((engine.state(), engine.covariance()), |(x, p)| (x, p));
+    let x = mul_vec_sparse(&phi, x0) + offset;
+    let p = symmetrize(&(mul_sparse(&mul_sparse(&phi, p0), &phi.transpose()) + q));
     match RiccatiEngine::new_semidefinite(x, p) {
         Ok(predicted) => {
             *engine = predicted;
             Ok(())
         }
         // Whatever the engine makes of it (a non-finite estimate is its error to report).
-        Err(_) => engine.predict(&phi, &offset, &q),
+        Err(_) => {
+            if let Some((x0, p0)) = start {
+                *engine = RiccatiEngine::new_semidefinite(*x0, *p0)?;
+            }
+            engine.predict(&phi, &offset, &q)
+        }
     }
+}
+
+/// Whether `RiccatiEngine::new_semidefinite` (`observer/engine.rs`) takes `(x, p)` — finite,
+/// symmetric to 10⁻⁹ of its largest entry, no negative variance — checked without building an
+/// engine.
+pub fn is_semidefinite_estimate<const M: usize>(x: &Vector<M>, p: &Matrix<M>) -> bool {
+    let (x, p) = (x.as_slice(), p.as_slice());
+    if !x.iter().chain(p).all(|v| v.is_finite()) {
+        return false;
+    }
+    let largest = p.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    let mut asymmetry = 0.0_f64;
+    for j in 0..M {
+        for i in j + 1..M {
+            asymmetry = asymmetry.max((p[j * M + i] - p[i * M + j]).abs());
+        }
+    }
+    asymmetry <= 1e-9 * largest && (0..M).all(|i| p[i * M + i] >= 0.0)
 }
 
 /// Open clock group `g` from the opened group `from`: `b_g = b_from` with the same covariance
@@ -420,9 +447,9 @@ fn log_det_capacitance<const M: usize>(l: &Matrix<M>, information: &Matrix<M>) -
     }
 }
 
-/// Post-fit pseudorange and range-rate residuals of every satellite at `engine`'s state.
+/// Post-fit pseudorange and range-rate residuals of every satellite at the state `z`.
 pub fn residuals<const D: usize, const M: usize>(
-    engine: &RiccatiEngine<M>,
+    z: &Vector<M>,
     origin: &SVector<f64, D>,
     epoch: &Epoch<D>,
 ) -> Vec<(f64, Option<f64>)> {
@@ -431,9 +458,9 @@ pub fn residuals<const D: usize, const M: usize>(
         .iter()
         .map(|s| {
             let zi = s.position - origin;
-            let range = s.range_m - range_row::<D, M>(engine.state(), &zi, s.clock).1;
+            let range = s.range_m - range_row::<D, M>(z, &zi, s.clock).1;
             let rate = match (s.range_rate_m_per_s, s.velocity.as_ref()) {
-                (Some(rate), Some(velocity)) => Some(rate - range_rate_row::<D, M>(engine.state(), &zi, velocity).1),
+                (Some(rate), Some(velocity)) => Some(rate - range_rate_row::<D, M>(z, &zi, velocity).1),
                 _ => None,
             };
             (range, rate)

@@ -43,7 +43,7 @@ use nalgebra::{SMatrix, SVector};
 use super::engine::{EngineError, RiccatiEngine};
 use super::epoch::{Epoch, MAX_CLOCK_GROUPS};
 use super::kinematic::{self, ClockNoise, Fit, Groups, Layout, Motion, Noise};
-use super::linalg::{Matrix, Vector};
+use super::linalg::{Matrix, Vector, symmetrize};
 
 /// Probability of the NIS gate: an epoch whose NIS exceeds the χ² quantile at this probability
 /// is a strike. At 1 − 10⁻⁴ a consistent filter strikes once in 10 000 epochs.
@@ -294,6 +294,8 @@ struct Engaged<const D: usize, const M: usize> {
 
 /// An accepted attempt: each mode's fit.
 type Fits<const M: usize> = Vec<Fit<M>>;
+/// A mode's start of the interval: its mixed estimate, or none (it keeps its own).
+type Start<const M: usize> = Option<(Vector<M>, Matrix<M>)>;
 
 /// The second stage, `M = 2D + 1 + G` states.
 #[derive(Clone, Debug)]
@@ -416,10 +418,11 @@ impl<const D: usize, const M: usize> LocalFilter<D, M> {
         }
         let dt = epoch.t_s - engaged.last_t_s;
         engaged.last_t_s = epoch.t_s;
-        let predicted = mix::<D, M>(&mut engaged.modes, dt);
-        for mode in &mut engaged.modes {
+        let (predicted, starts) = mix::<D, M>(&engaged.modes, dt);
+        for (mode, start) in engaged.modes.iter_mut().zip(&starts) {
             kinematic::predict::<D, M>(
                 &mut mode.engine,
+                start.as_ref(),
                 dt,
                 mode.motion,
                 epoch.velocity.as_ref(),
@@ -621,7 +624,8 @@ impl<const D: usize, const M: usize> LocalFilter<D, M> {
         coasting: bool,
     ) -> RefinedFix<D> {
         let (z, p) = combine(&engaged.modes);
-        let combined = RiccatiEngine::new_semidefinite(z, p).unwrap_or_else(|_| engaged.modes[0].engine.clone());
+        // The residuals at the combined state (the first mode's if it is no estimate).
+        let at = if kinematic::is_semidefinite_estimate(&z, &p) { z } else { *engaged.modes[0].engine.state() };
         let position = engaged.origin + SVector::<f64, D>::from_fn(|j, _| z[j]);
         let velocity = SVector::<f64, D>::from_fn(|j, _| z[Layout::<D, M>::velocity(j)]);
         let sigma = |i: usize| p[(i, i)].max(0.0).sqrt();
@@ -630,7 +634,7 @@ impl<const D: usize, const M: usize> LocalFilter<D, M> {
             let b = Layout::<D, M>::bias(g);
             clock_biases_m[g] = Some((z[b], sigma(b)));
         }
-        let residuals = kinematic::residuals(&combined, &engaged.origin, epoch);
+        let residuals = kinematic::residuals(&at, &engaged.origin, epoch);
         let mut clock_covariance_m2 = SMatrix::<f64, MAX_CLOCK_GROUPS, MAX_CLOCK_GROUPS>::zeros();
         for g in (0..Layout::<D, M>::GROUPS).filter(|g| engaged.groups[*g]) {
             for h in (0..Layout::<D, M>::GROUPS).filter(|h| engaged.groups[*h]) {
@@ -667,12 +671,13 @@ impl<const D: usize, const M: usize> LocalFilter<D, M> {
 /// The IMM's mixing step (Blom & Bar-Shalom): each mode starts the interval from the mixture of
 /// all modes' estimates weighted by the switching prior over `dt_s` — `x₀ⱼ = Σᵢ μᵢ|ⱼ xᵢ`,
 /// `P₀ⱼ = Σᵢ μᵢ|ⱼ (Pᵢ + (xᵢ − x₀ⱼ)(xᵢ − x₀ⱼ)ᵀ)`, `μᵢ|ⱼ = πᵢⱼ μᵢ / cⱼ` — the static mode with its
-/// velocity pinned back at zero; returns the predicted probabilities `cⱼ = Σᵢ πᵢⱼ μᵢ`. One
-/// mode: nothing to mix.
-fn mix<const D: usize, const M: usize>(modes: &mut [Mode<M>], dt_s: f64) -> Vec<f64> {
+/// velocity pinned back at zero; returns the predicted probabilities `cⱼ = Σᵢ πᵢⱼ μᵢ` and each
+/// mode's start (none: it keeps its own estimate, as when the mixture is no estimate). One mode:
+/// nothing to mix.
+fn mix<const D: usize, const M: usize>(modes: &[Mode<M>], dt_s: f64) -> (Vec<f64>, Vec<Start<M>>) {
     let n = modes.len();
     if n < 2 {
-        return vec![1.0; n];
+        return (vec![1.0; n], vec![None; n]);
     }
     let switch = (1.0 - (-dt_s / MODE_DWELL_S).exp()).clamp(0.0, 0.5) / (n - 1) as f64;
     let pi = |i: usize, j: usize| if i == j { 1.0 - switch * (n - 1) as f64 } else { switch };
@@ -680,27 +685,30 @@ fn mix<const D: usize, const M: usize>(modes: &mut [Mode<M>], dt_s: f64) -> Vec<
     let predicted: Vec<f64> = (0..n).map(|j| (0..n).map(|i| pi(i, j) * probabilities[i]).sum()).collect();
     let estimates: Vec<(Vector<M>, Matrix<M>)> =
         modes.iter().map(|m| (*m.engine.state(), *m.engine.covariance())).collect();
-    for (j, mode) in modes.iter_mut().enumerate() {
-        let conditional: Vec<f64> = (0..n).map(|i| pi(i, j) * probabilities[i] / predicted[j]).collect();
-        let mut x0: Vector<M> = (0..n).map(|i| estimates[i].0 * conditional[i]).sum();
-        let mut p0 = Matrix::<M>::zeros();
-        for (i, (x, p)) in estimates.iter().enumerate() {
-            let d = x - x0;
-            p0 += (p + d * d.transpose()) * conditional[i];
-        }
-        if let Motion::Static { .. } = mode.motion {
-            for j in 0..D {
-                let v = Layout::<D, M>::velocity(j);
-                x0[v] = 0.0;
-                p0.row_mut(v).fill(0.0);
-                p0.column_mut(v).fill(0.0);
+    let starts = modes
+        .iter()
+        .enumerate()
+        .map(|(j, mode)| {
+            let conditional: Vec<f64> = (0..n).map(|i| pi(i, j) * probabilities[i] / predicted[j]).collect();
+            let mut x0: Vector<M> = (0..n).map(|i| estimates[i].0 * conditional[i]).sum();
+            let mut p0 = Matrix::<M>::zeros();
+            for (i, (x, p)) in estimates.iter().enumerate() {
+                let d = x - x0;
+                p0 += (p + d * d.transpose()) * conditional[i];
             }
-        }
-        if let Ok(engine) = RiccatiEngine::new_semidefinite(x0, p0) {
-            mode.engine = engine;
-        }
-    }
-    predicted
+            if let Motion::Static { .. } = mode.motion {
+                for j in 0..D {
+                    let v = Layout::<D, M>::velocity(j);
+                    x0[v] = 0.0;
+                    p0.row_mut(v).fill(0.0);
+                    p0.column_mut(v).fill(0.0);
+                }
+            }
+            // As the engine would store it (`RiccatiEngine::new_semidefinite` symmetrises).
+            kinematic::is_semidefinite_estimate(&x0, &p0).then(|| (x0, symmetrize(&p0)))
+        })
+        .collect();
+    (predicted, starts)
 }
 
 /// Moment-matched combination of the modes: `x = Σ μⱼ xⱼ`, `P = Σ μⱼ (Pⱼ + (xⱼ − x)(xⱼ − x)ᵀ)`.
