@@ -309,8 +309,13 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         };
         // Paper: the reference point is Σαz of the first epoch; until then c = 0.
         let reference = SVector::<f64, D>::zeros();
-        let x0 =
-            Self::augmented(&(initial.position - origin), &[initial.clock_bias_m; MAX_CLOCK_GROUPS], &reference, 1.0);
+        let x0 = Self::augmented(
+            &(initial.position - origin),
+            &[initial.clock_bias_m; MAX_CLOCK_GROUPS],
+            &reference,
+            1.0,
+            &std::array::from_fn(|g| g == 0),
+        );
         let engine = RiccatiEngine::new(x0, p0, k)?;
         Ok(Self {
             engine,
@@ -330,13 +335,20 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
     }
 
     /// `X = [x/L, (s_g/L², b_g/L) per group]` with `s_g = ½|x|² − cᵀx − ½b_g²` — the augmented
-    /// components start consistent with the position and clock biases.
-    fn augmented(x: &SVector<f64, D>, b: &[f64; MAX_CLOCK_GROUPS], c: &SVector<f64, D>, scale: f64) -> Vector<N> {
+    /// components start consistent with the position and clock biases — for the groups `open`;
+    /// the others hold 0 (inert until opened, see [`Self::physical_prior`]).
+    fn augmented(
+        x: &SVector<f64, D>,
+        b: &[f64; MAX_CLOCK_GROUPS],
+        c: &SVector<f64, D>,
+        scale: f64,
+        open: &[bool; MAX_CLOCK_GROUPS],
+    ) -> Vector<N> {
         let mut v = Vector::<N>::zeros();
         for j in 0..D {
             v[j] = x[j] / scale;
         }
-        for g in 0..Self::GROUPS {
+        for g in (0..Self::GROUPS).filter(|g| open[*g]) {
             v[Self::s(g)] = (0.5 * x.norm_squared() - c.dot(x) - 0.5 * b[g] * b[g]) / (scale * scale);
             v[Self::b(g)] = b[g] / scale;
         }
@@ -345,6 +357,30 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
 
     fn scale(&self) -> f64 {
         self.scale_m.unwrap_or(1.0)
+    }
+
+    /// This observer with room for `(W − D)/2` clock groups (`W ≥ N`): the groups added are not
+    /// opened, inert as [`Self::physical_prior`] holds them, so the wider observer runs from
+    /// here as one built wide from the start would have, to the last bit.
+    pub fn widen<const W: usize>(&self) -> ClockBiasObserver<D, W> {
+        let mut last_v = Matrix::<W>::zeros();
+        last_v.fixed_view_mut::<N, N>(0, 0).copy_from(&self.last_v);
+        ClockBiasObserver {
+            engine: self.engine.widen(1.0),
+            parameterisation: std::sync::Arc::clone(&self.parameterisation),
+            origin: self.origin,
+            reference: self.reference,
+            scale_m: self.scale_m,
+            last_t_s: self.last_t_s,
+            paper: self.paper.clone(),
+            // Scratch, refilled at every epoch.
+            rows: Vec::new(),
+            outputs: Vec::new(),
+            last_v,
+            groups: self.groups,
+            doppler_velocity: self.doppler_velocity,
+            clock_steps: self.clock_steps,
+        }
     }
 
     /// Position estimate (absolute, metres).
@@ -522,7 +558,7 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             Parameterisation::Paper(_) => {
                 self.scale_m = Some(1.0);
                 let c = self.paper_reference(epoch);
-                let x0 = Self::augmented(&position, &[bias; MAX_CLOCK_GROUPS], &c, 1.0);
+                let x0 = Self::augmented(&position, &[bias; MAX_CLOCK_GROUPS], &c, 1.0, &self.groups);
                 let p0 = *self.engine.covariance();
                 self.reference = c;
                 self.engine.reset(x0, p0)?;
@@ -532,7 +568,13 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
                 let far = epoch.satellites.iter().map(|s| (s.position - self.origin).norm()).fold(0.0_f64, f64::max);
                 let scale = far.max(t.range_sigma_m).max(1e-3);
                 self.scale_m = Some(scale);
-                let x0 = Self::augmented(&(position - self.origin), &[bias; MAX_CLOCK_GROUPS], &self.reference, scale);
+                let x0 = Self::augmented(
+                    &(position - self.origin),
+                    &[bias; MAX_CLOCK_GROUPS],
+                    &self.reference,
+                    scale,
+                    &self.groups,
+                );
                 let p0 = self.physical_prior(t, &x0);
                 self.engine.reset(x0, p0)?;
             }
@@ -695,19 +737,28 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         let sx2 = (t.initial_position_sigma_m / l).powi(2);
         let sb2 = (t.initial_clock_sigma_m / l).powi(2);
         // Each group's bias independently uncertain at the start (the inter-system biases are
-        // not known either); groups not seen yet get a placeholder they are opened over.
+        // not known either). A group not seen yet is inert — estimate 0, unit variance, no
+        // correlation, no dynamics (`Self::dynamics`), no process noise (`Self::spread`) — until
+        // `Self::open_groups` opens it over a seen one: every sum the engine forms then adds
+        // exact zeros for it, so this observer runs as the one with room for the seen groups
+        // only would, to the last bit (`linalg::spd_inverse`), and a one-clock session can be
+        // promoted to this one when a second group appears (`Self::widen`).
         let mut p0 = Matrix::<N>::zeros();
+        for i in (D..N).filter(|i| !self.groups[(i - D) / 2]) {
+            p0[(i, i)] = 1.0;
+        }
         for j in 0..D {
             p0[(j, j)] = sx2;
         }
         let sigma_s = 0.5 * ((D as f64).sqrt() * sx2 + sb2);
-        for g in 0..Self::GROUPS {
+        let open: Vec<usize> = (0..Self::GROUPS).filter(|g| self.groups[*g]).collect();
+        for &g in &open {
             let b = x0[Self::b(g)];
             for j in 0..D {
                 p0[(Self::s(g), j)] = sx2 * x0[j];
                 p0[(j, Self::s(g))] = sx2 * x0[j];
             }
-            for h in 0..Self::GROUPS {
+            for &h in &open {
                 p0[(Self::s(g), Self::s(h))] += sx2 * (0..D).map(|j| x0[j] * x0[j]).sum::<f64>();
             }
             p0[(Self::s(g), Self::s(g))] += sb2 * b * b + sigma_s * sigma_s;
@@ -740,7 +791,8 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         }
     }
 
-    /// `A` and `ū` for the held velocity `u` (normalised): `ẋ = u`, `ṡ_g = (x − c)ᵀ u`.
+    /// `A` and `ū` for the held velocity `u` (normalised): `ẋ = u`, `ṡ_g = (x − c)ᵀ u` for the
+    /// groups opened (the others are inert: [`Self::physical_prior`]).
     fn dynamics(&self, velocity: Option<&SVector<f64, D>>, v: Matrix<N>) -> Dynamics<N> {
         let mut dynamics = Dynamics::still(v);
         if let Some(u) = velocity {
@@ -748,7 +800,7 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             for j in 0..D {
                 dynamics.u_bar[j] = u[j] / l;
             }
-            for g in 0..Self::GROUPS {
+            for g in (0..Self::GROUPS).filter(|g| self.groups[*g]) {
                 for j in 0..D {
                     dynamics.a[(Self::s(g), j)] = u[j] / l;
                 }

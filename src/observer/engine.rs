@@ -420,6 +420,18 @@ impl<const N: usize> RiccatiEngine<N> {
         Ok(())
     }
 
+    /// This engine with `W − N` states appended (`W ≥ N`), each at estimate 0 with variance
+    /// `appended_variance` and uncorrelated: the same observer in a larger model whose extra
+    /// states are not in use yet (a clock group not opened).
+    pub fn widen<const W: usize>(&self, appended_variance: f64) -> RiccatiEngine<W> {
+        const { assert!(W >= N, "widening cannot drop states") };
+        let mut x = Vector::<W>::zeros();
+        let mut p = Matrix::<W>::identity() * appended_variance;
+        x.fixed_rows_mut::<N>(0).copy_from(&self.x);
+        p.fixed_view_mut::<N, N>(0, 0).copy_from(&self.p);
+        RiccatiEngine { x, p, k: self.k }
+    }
+
     fn commit(&mut self, x: Vector<N>, p: Matrix<N>) -> Result<(), EngineError> {
         if !x.iter().chain(p.iter()).all(|v| v.is_finite()) {
             return Err(EngineError::NonFinite { what: "propagated estimate" });

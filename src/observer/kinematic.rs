@@ -31,7 +31,7 @@ use nalgebra::SVector;
 
 use super::engine::{EngineError, Information, RiccatiEngine};
 use super::epoch::{Epoch, MAX_CLOCK_GROUPS, Satellite};
-use super::linalg::{Matrix, Vector, psd_factor, symmetrize};
+use super::linalg::{Matrix, Vector, psd_factor, spd_log_det, symmetrize};
 
 /// Gauss–Newton iterations of the measurement update at most.
 const MAX_ITERATIONS: usize = 8;
@@ -367,10 +367,7 @@ pub fn fit<const D: usize, const M: usize>(
 fn log_det_capacitance<const M: usize>(p: &Matrix<M>, information: &Matrix<M>) -> f64 {
     let l = psd_factor(p);
     let capacitance = symmetrize(&(Matrix::<M>::identity() + l.transpose() * information * l));
-    match nalgebra::Cholesky::new(capacitance) {
-        Some(c) => 2.0 * c.l().diagonal().iter().map(|d| d.ln()).sum::<f64>(),
-        None => f64::INFINITY,
-    }
+    spd_log_det(&capacitance).unwrap_or(f64::INFINITY)
 }
 
 /// Post-fit pseudorange and range-rate residuals of every satellite at `engine`'s state.

@@ -1,5 +1,6 @@
 //! Small fixed-size linear-algebra helpers the engine needs and nalgebra does not offer:
-//! a square-root factor of a symmetric positive *semi*-definite matrix, and symmetrisation.
+//! a square-root factor of a symmetric positive *semi*-definite matrix, symmetrisation, and a
+//! Cholesky inverse whose sums run in one fixed order whatever the size.
 //!
 //! Everything here is allocation-free and works on `SMatrix<f64, N, N>`.
 
@@ -75,11 +76,72 @@ pub fn psd_factor<const N: usize>(m: &Matrix<N>) -> Matrix<N> {
     factor
 }
 
-/// Solve `S x = b` for a symmetric positive-definite `S ≥ I` (the capacitance matrices of the
+/// The inverse of a symmetric positive-definite `S ≥ I` (the capacitance matrices of the
 /// engine, `I + Lᵀ Γ L`, are always at least the identity, so Cholesky cannot fail on them
-/// except through non-finite input).
+/// except through non-finite input): `S = R Rᵀ` ([`cholesky`]), then `R Y = I` by forward and
+/// `Rᵀ X = Y` by back substitution, column by column — nalgebra's `Cholesky::inverse`, step for
+/// step, except that every sum runs in index order, one term after the other, whatever `N`.
+/// nalgebra sums dot products of eight terms or more in another order than shorter ones (so an
+/// 8-state second stage differed from the 12-state one by ~1e-9 m); here a matrix that is
+/// another one with identity rows and columns inserted (a clock group not opened yet) gives
+/// that one's inverse to the last bit, with the identity in the inserted places — and for
+/// `N ≤ 8` the result is nalgebra's, bit for bit.
 pub fn spd_inverse<const N: usize>(s: &Matrix<N>) -> Option<Matrix<N>> {
-    nalgebra::Cholesky::new(symmetrize(s)).map(|c| c.inverse())
+    let r = cholesky(s)?;
+    let mut x = Matrix::<N>::identity();
+    for j in 0..N {
+        // Forward: R y = e_j.
+        for i in 0..N {
+            let coeff = x[(i, j)] / r[(i, i)];
+            x[(i, j)] = coeff;
+            for k in i + 1..N {
+                x[(k, j)] -= coeff * r[(k, i)];
+            }
+        }
+        // Back: Rᵀ x = y.
+        for i in (0..N).rev() {
+            let mut dot = 0.0;
+            for k in i + 1..N {
+                dot += r[(k, i)] * x[(k, j)];
+            }
+            x[(i, j)] = (x[(i, j)] - dot) / r[(i, i)];
+        }
+    }
+    Some(x)
+}
+
+/// `ln det S` of a symmetric positive-definite `S`, `2 Σ ln Rᵢᵢ` from [`cholesky`] (as
+/// [`spd_inverse`]: inserted identity rows and columns add exactly nothing).
+pub fn spd_log_det<const N: usize>(s: &Matrix<N>) -> Option<f64> {
+    let r = cholesky(s)?;
+    Some(2.0 * (0..N).map(|i| r[(i, i)].ln()).sum::<f64>())
+}
+
+/// The lower-triangular `R` with `S = R Rᵀ` of the symmetric part of `S` (positive definite):
+/// nalgebra's `Cholesky::new`, column by column, every sum in index order; `None` when a pivot
+/// is not positive or not finite.
+pub fn cholesky<const N: usize>(s: &Matrix<N>) -> Option<Matrix<N>> {
+    let s = symmetrize(s);
+    let mut r = Matrix::<N>::zeros();
+    for j in 0..N {
+        let mut d = s[(j, j)];
+        for k in 0..j {
+            d -= r[(j, k)] * r[(j, k)];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return None;
+        }
+        let pivot = d.sqrt();
+        r[(j, j)] = pivot;
+        for i in j + 1..N {
+            let mut v = s[(i, j)];
+            for k in 0..j {
+                v -= r[(i, k)] * r[(j, k)];
+            }
+            r[(i, j)] = v / pivot;
+        }
+    }
+    r.iter().all(|v| v.is_finite()).then_some(r)
 }
 
 /// `L (I + Lᵀ M L)⁻¹ Lᵀ` for a PSD `M` and a factor `L` of a PSD matrix `A = L Lᵀ`:
@@ -168,6 +230,72 @@ mod tests {
         let expected = a * (nalgebra::Matrix3::identity() + m * a).try_inverse().unwrap();
         let got = posterior(&psd_factor(&a), &m).unwrap();
         assert_relative_eq!(got, expected, epsilon = TIGHT);
+    }
+
+    #[test]
+    fn spd_inverse_and_log_det_match_nalgebra() {
+        let a = nalgebra::Matrix3::new(4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0);
+        let expected = a.try_inverse().unwrap();
+        assert_relative_eq!(spd_inverse(&a).unwrap(), expected, epsilon = TIGHT);
+        assert_relative_eq!(spd_log_det(&a).unwrap(), a.determinant().ln(), epsilon = TIGHT);
+        assert!(spd_inverse(&-a).is_none());
+        assert!(spd_log_det(&nalgebra::Matrix3::<f64>::zeros()).is_none());
+    }
+
+    /// Up to eight states the fixed order is nalgebra's: `spd_inverse` and `spd_log_det` are
+    /// `Cholesky::inverse` and its log-determinant to the last bit (the one-clock first and
+    /// second stages, 5 and 8 states in 3-D, keep the fixes they had).
+    #[test]
+    fn up_to_eight_states_spd_inverse_is_nalgebras_bit_for_bit() {
+        fn check<const N: usize>() {
+            let m = Matrix::<N>::from_fn(|i, j| ((i * 7 + j * 3) as f64).sin() + if i == j { N as f64 } else { 0.0 });
+            let s = symmetrize(&(m * m.transpose() + Matrix::<N>::identity()));
+            let theirs = nalgebra::Cholesky::new(s).unwrap();
+            let ours = spd_inverse(&s).unwrap();
+            for (a, b) in ours.iter().zip(theirs.inverse().iter()) {
+                assert_eq!(a.to_bits(), b.to_bits(), "N = {N}");
+            }
+            let log_det = 2.0 * theirs.l().diagonal().iter().map(|d| d.ln()).sum::<f64>();
+            assert_eq!(spd_log_det(&s).unwrap().to_bits(), log_det.to_bits(), "N = {N}");
+        }
+        check::<2>();
+        check::<4>();
+        check::<5>();
+        check::<8>();
+    }
+
+    /// A matrix with identity rows and columns inserted (the unopened clock groups of the
+    /// several-clock first stage) inverts to the smaller one's inverse bit for bit, the
+    /// identity in the inserted places: the property the one-clock session's promotion to the
+    /// several-clock one rests on.
+    #[test]
+    fn spd_inverse_of_a_matrix_with_inserted_identity_is_bit_identical() {
+        let small = Matrix::<9>::from_fn(|i, j| {
+            let (a, b) = (i as f64 + 1.0, j as f64 + 1.0);
+            if i == j { 10.0 + a.sqrt() } else { 1.0 / (a + b) + 0.01 * (a * b).sin() }
+        });
+        let small = symmetrize(&small);
+        // Insert unit rows/columns at 2, 7 and 10..13 of a 13 × 13 (the rest keeps its order).
+        let inserted = [2, 7, 10, 11];
+        let keep: Vec<usize> = (0..13).filter(|i| !inserted.contains(i)).collect();
+        let mut big = Matrix::<13>::identity();
+        for (a, &i) in keep.iter().enumerate() {
+            for (b, &j) in keep.iter().enumerate() {
+                big[(i, j)] = small[(a, b)];
+            }
+        }
+        let (si, bi) = (spd_inverse(&small).unwrap(), spd_inverse(&big).unwrap());
+        for (a, &i) in keep.iter().enumerate() {
+            for (b, &j) in keep.iter().enumerate() {
+                assert_eq!(bi[(i, j)].to_bits(), si[(a, b)].to_bits(), "({i}, {j})");
+            }
+        }
+        for &i in &inserted {
+            for j in 0..13 {
+                assert_eq!(bi[(i, j)], if i == j { 1.0 } else { 0.0 });
+            }
+        }
+        assert_eq!(spd_log_det(&big).unwrap().to_bits(), spd_log_det(&small).unwrap().to_bits());
     }
 
     #[test]

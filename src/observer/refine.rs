@@ -315,6 +315,31 @@ impl<const D: usize, const M: usize> LocalFilter<D, M> {
         Self { tuning, engaged: None, strikes: 0, resets: 0, clock_reacquisitions: 0, exclusions: 0, used: Vec::new() }
     }
 
+    /// This stage with room for more clock groups (`W ≥ M` states): the groups added are not
+    /// opened and hold what [`Self::engage`] gives a group not seen (estimate and variance 0),
+    /// so the wider stage gives, from here, what one built wide would have, bit for bit.
+    pub fn widen<const W: usize>(&self) -> LocalFilter<D, W> {
+        let engaged = self.engaged.as_ref().map(|e| Engaged {
+            modes: e
+                .modes
+                .iter()
+                .map(|m| Mode { motion: m.motion, engine: m.engine.widen(0.0), probability: m.probability })
+                .collect(),
+            origin: e.origin,
+            last_t_s: e.last_t_s,
+            groups: e.groups,
+        });
+        LocalFilter {
+            tuning: self.tuning,
+            engaged,
+            strikes: self.strikes,
+            resets: self.resets,
+            clock_reacquisitions: self.clock_reacquisitions,
+            exclusions: self.exclusions,
+            used: self.used.clone(),
+        }
+    }
+
     /// Whether the stage currently produces the output.
     pub fn is_engaged(&self) -> bool {
         self.engaged.is_some()

@@ -35,6 +35,17 @@ impl<const D: usize, const N: usize, const M: usize> SupervisedClockBias<D, N, M
         Ok(Self { first, second })
     }
 
+    /// This estimator with room for more clock groups (`W = D + 2G'`, `V = 2D + 1 + G'` states,
+    /// `G' ≥ G`): both stages widened with the groups added not opened
+    /// (`ClockBiasObserver::widen`, `LocalFilter::widen`), so that it gives, from here, the
+    /// fixes of the estimator built with `G'` groups from the start, bit for bit.
+    pub fn widen<const W: usize, const V: usize>(&self) -> SupervisedClockBias<D, W, V> {
+        SupervisedClockBias {
+            first: self.first.widen(),
+            second: self.second.as_ref().map(|(second, before)| (second.widen(), before.widen())),
+        }
+    }
+
     /// The first stage.
     pub fn first_stage(&self) -> &ClockBiasObserver<D, N> {
         &self.first

@@ -19,7 +19,7 @@ use crate::observer::epoch::MAX_CLOCK_GROUPS;
 use crate::observer::linalg::{Matrix, Vector};
 use crate::observer::refine::RefinedFix;
 use crate::observer::supervised::SupervisedClockBias;
-use crate::observer::{ClockBiasFix, Epoch};
+use crate::observer::{ClockBiasFix, ClockBiasObserver, Epoch};
 use crate::wire::{self, FieldError, Frame, SessionConfig};
 
 /// Which receiver clock a range is biased by: clock groups in order of appearance, each labelled
@@ -100,11 +100,83 @@ impl ClockMap {
     }
 }
 
-/// A clock-bias session of dimension `D`: first stage `N = D + 2G`, second `M = 2D + 1 + G`
-/// states, the excitation tracker on the one-clock embedding (`E = D + 2`).
+/// The estimator of a clock-bias session: the one-clock instance (first stage `N1 = D + 2`,
+/// second `M1 = 2D + 2` states) until an epoch brings a second clock group, then the one with
+/// room for every group (`N = D + 2G`, `M = 2D + 1 + G`) it is promoted to. The promotion
+/// (`SupervisedClockBias::widen`) is exact: the groups not seen are inert in the wider
+/// instance, so its fixes are, bit for bit, those of a session that ran it from the start —
+/// at about half the cost per epoch while one clock is in use (GPS-only data).
+/// The small instance is held inline (the session itself is boxed, and a copy per batch should
+/// not cost a second allocation), the large one boxed.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
-struct ClockBiasSession<const D: usize, const N: usize, const M: usize, const E: usize> {
-    observer: SupervisedClockBias<D, N, M>,
+enum Estimator<const D: usize, const N1: usize, const M1: usize, const N: usize, const M: usize> {
+    One(SupervisedClockBias<D, N1, M1>),
+    /// Boxed: a session on one clock carries only the small instance.
+    Several(Box<SupervisedClockBias<D, N, M>>),
+}
+
+/// `$body` with `$s` bound to the estimator's instance, whichever it is.
+macro_rules! each {
+    ($estimator:expr, $s:ident => $body:expr) => {
+        match $estimator {
+            Estimator::One($s) => $body,
+            Estimator::Several($s) => $body,
+        }
+    };
+}
+
+/// What a fix reads off the stages besides their fixes.
+struct StageFacts {
+    conditioning: crate::observability::conditioning::Conditioning,
+    scale_m: f64,
+    clock_steps: u64,
+    /// The second stage's resets, clock re-acquisitions and exclusions, when configured.
+    second: Option<(u64, u64, u64)>,
+}
+
+impl<const D: usize, const N1: usize, const M1: usize, const N: usize, const M: usize> Estimator<D, N1, M1, N, M> {
+    /// Promote to the several-group instance when `epoch` names a group the one-clock
+    /// instance has no room for.
+    fn make_room(&mut self, epoch: &Epoch<D>) {
+        if let Self::One(one) = self
+            && epoch.satellites.iter().any(|s| s.clock >= ClockBiasObserver::<D, N1>::GROUPS)
+        {
+            *self = Self::Several(Box::new(one.widen::<N, M>()));
+        }
+    }
+
+    fn facts(&self) -> StageFacts {
+        each!(self, s => {
+            let first = s.first_stage();
+            StageFacts {
+                conditioning: conditioning_of_active(
+                    first.engine().covariance(),
+                    first.last_process_weight(),
+                    &first.active_states(),
+                ),
+                scale_m: first.scale_m(),
+                clock_steps: first.clock_steps(),
+                second: s.second_stage().map(|second| {
+                    (second.resets(), second.clock_reacquisitions(), second.exclusions())
+                }),
+            }
+        })
+    }
+}
+
+/// A clock-bias session of dimension `D` ([`Estimator`]), the excitation tracker on the
+/// one-clock embedding (`E = D + 2`).
+#[derive(Clone, Debug)]
+struct ClockBiasSession<
+    const D: usize,
+    const N1: usize,
+    const M1: usize,
+    const N: usize,
+    const M: usize,
+    const E: usize,
+> {
+    observer: Estimator<D, N1, M1, N, M>,
     /// On when the session gives `diagnostics.excitation_window_s`.
     excitation: Option<ClockTracker<D, E>>,
     clocks: ClockMap,
@@ -112,9 +184,33 @@ struct ClockBiasSession<const D: usize, const N: usize, const M: usize, const E:
     range_sigma_m: f64,
 }
 
-/// Build the clock-bias model of a session object.
-pub(crate) fn build<const D: usize, const N: usize, const M: usize, const E: usize>(
+/// Build the clock-bias model of a session object: one clock (`N1`, `M1`) until a second
+/// group appears, then `N`, `M` (the same sizes for a one-clock session, which never promotes).
+pub(crate) fn build<
+    const D: usize,
+    const N1: usize,
+    const M1: usize,
+    const N: usize,
+    const M: usize,
+    const E: usize,
+>(
     config: &SessionConfig,
+) -> Result<Box<dyn ModelSession>, FieldError> {
+    build_starting::<D, N1, M1, N, M, E>(config, false)
+}
+
+/// [`build`], on the several-group instance from the start when `several` (tests: what the
+/// promotion must reproduce).
+pub(super) fn build_starting<
+    const D: usize,
+    const N1: usize,
+    const M1: usize,
+    const N: usize,
+    const M: usize,
+    const E: usize,
+>(
+    config: &SessionConfig,
+    several: bool,
 ) -> Result<Box<dyn ModelSession>, FieldError> {
     let parameterisation = super::config::parameterisation(config);
     // The first stage's tuning is checked first: the second stage's defaults derive from it.
@@ -135,16 +231,33 @@ pub(crate) fn build<const D: usize, const N: usize, const M: usize, const E: usi
         crate::observer::Parameterisation::Physical(t) => t.range_sigma_m,
         crate::observer::Parameterisation::Paper(_) => crate::observer::PhysicalTuning::DEFAULT.range_sigma_m,
     };
-    let observer = SupervisedClockBias::<D, N, M>::new(super::config::initial::<D>(config)?, parameterisation, refine)
-        .map_err(super::config::setup_error)?;
+    let initial = super::config::initial::<D>(config)?;
+    let observer = if several {
+        Estimator::Several(Box::new(
+            SupervisedClockBias::<D, N, M>::new(initial, parameterisation, refine)
+                .map_err(super::config::setup_error)?,
+        ))
+    } else {
+        Estimator::One(
+            SupervisedClockBias::<D, N1, M1>::new(initial, parameterisation, refine)
+                .map_err(super::config::setup_error)?,
+        )
+    };
     // A bad window is refused with the other diagnostics settings (`FixOutputs::new`).
     let window_s = super::config::excitation_window(config).ok();
     let excitation =
         window_s.filter(|_| config.diagnostics.excitation_window_s.is_some()).map(ClockTracker::<D, E>::new);
-    Ok(Box::new(ClockBiasSession::<D, N, M, E> { observer, excitation, clocks: ClockMap::new(config), range_sigma_m }))
+    Ok(Box::new(ClockBiasSession::<D, N1, M1, N, M, E> {
+        observer,
+        excitation,
+        clocks: ClockMap::new(config),
+        range_sigma_m,
+    }))
 }
 
-impl<const D: usize, const N: usize, const M: usize, const E: usize> ModelSession for ClockBiasSession<D, N, M, E> {
+impl<const D: usize, const N1: usize, const M1: usize, const N: usize, const M: usize, const E: usize> ModelSession
+    for ClockBiasSession<D, N1, M1, N, M, E>
+{
     fn process(
         &mut self,
         epoch: EpochInput<'_>,
@@ -166,15 +279,17 @@ impl<const D: usize, const N: usize, const M: usize, const E: usize> ModelSessio
             s.clock = self.clocks.group(&s.id, *system).map_err(|e| e.within(&format!("satellites[{i}]")))?;
         }
         let frame = outputs.decide_frame(core.satellites.iter().map(|s| &s.position))?;
-        let (first, refined) = self.observer.process(&core)?;
-        let mut fix = self.assemble(&core, first, refined, frame, outputs, epoch_count);
-        let scale_m = self.observer.first_stage().scale_m();
+        self.observer.make_room(&core);
+        let (first, refined) = each!(&mut self.observer, s => s.process(&core))?;
+        let facts = self.observer.facts();
+        let scale_m = facts.scale_m;
+        let mut fix = self.assemble(&core, first, refined, &facts, frame, outputs, epoch_count);
         fix.diagnostics.excitation = self.excitation.as_mut().map(|t| t.observe(&core, scale_m));
         Ok(fix)
     }
 
     fn last_t(&self) -> Option<f64> {
-        self.observer.first_stage().last_t_s()
+        each!(&self.observer, s => s.first_stage().last_t_s())
     }
 
     fn clone_box(&self) -> Box<dyn ModelSession> {
@@ -182,20 +297,22 @@ impl<const D: usize, const N: usize, const M: usize, const E: usize> ModelSessio
     }
 }
 
-impl<const D: usize, const N: usize, const M: usize, const E: usize> ClockBiasSession<D, N, M, E> {
+impl<const D: usize, const N1: usize, const M1: usize, const N: usize, const M: usize, const E: usize>
+    ClockBiasSession<D, N1, M1, N, M, E>
+{
     /// The wire fix of an epoch with its diagnostics.
+    #[allow(clippy::too_many_arguments)]
     fn assemble(
         &self,
         epoch: &Epoch<D>,
         fix: ClockBiasFix<D>,
         refined: Option<RefinedFix<D>>,
+        facts: &StageFacts,
         frame: Frame,
         outputs: &mut FixOutputs,
         epoch_count: u64,
     ) -> wire::Fix {
-        let first = self.observer.first_stage();
-        let cond =
-            conditioning_of_active(first.engine().covariance(), first.last_process_weight(), &first.active_states());
+        let cond = &facts.conditioning;
         let positions: Vec<SVector<f64, D>> = epoch.satellites.iter().map(|s| s.position).collect();
         let clocks: Vec<usize> = epoch.satellites.iter().map(|s| s.clock).collect();
         let (biases, covariance) = match &refined {
@@ -263,18 +380,18 @@ impl<const D: usize, const N: usize, const M: usize, const E: usize> ClockBiasSe
                 Some((label.to_string(), wire::InterSystemBias { bias: bg - clock.0, sigma: variance.max(0.0).sqrt() }))
             })
             .collect();
-        let refinement = self.observer.second_stage().map(|second| wire::RefinementDiagnostics {
+        let refinement = facts.second.map(|(resets, clock_reacquisitions, exclusions)| wire::RefinementDiagnostics {
             engaged: refined.is_some(),
             nis: refined.as_ref().map(|r| r.nis).filter(|v| v.is_finite()),
             nis_gate: refined.as_ref().map(|r| r.nis_gate).filter(|v| v.is_finite()),
             applied: refined.as_ref().is_some_and(|r| r.applied),
             disagreement_m: refined.as_ref().map(|r| r.disagreement_m),
-            resets: second.resets(),
-            clock_reacquisitions: second.clock_reacquisitions(),
-            exclusions: second.exclusions(),
+            resets,
+            clock_reacquisitions,
+            exclusions,
             riccati_position: fix.position.as_slice().to_vec(),
             riccati_clock_bias: fix.clock_bias_m,
-            riccati_clock_steps: first.clock_steps(),
+            riccati_clock_steps: facts.clock_steps,
             static_probability: refined.as_ref().and_then(|r| r.static_probability),
         });
         let (quality, applied) = match &refined {
@@ -332,7 +449,7 @@ impl<const D: usize, const N: usize, const M: usize, const E: usize> ClockBiasSe
                 dop,
                 uniqueness,
                 refinement,
-                ..fix::conditioning_diagnostics(&cond, innovation_rms, first.scale_m())
+                ..fix::conditioning_diagnostics(cond, innovation_rms, facts.scale_m)
             },
         }
     }
@@ -388,5 +505,88 @@ impl<const D: usize, const N: usize> ClockTracker<D, N> {
         let ranges: Vec<(String, f64)> = epoch.satellites.iter().map(|s| (s.id.clone(), s.range_m)).collect();
         let sample = Sample { t_s: epoch.t_s, velocity: u, positions: &positions, directions: &[], ranges: &ranges };
         fix::excitation_to_wire(&self.tracker.observe_sample(&sample, &a, &information))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::session::Session;
+    use crate::session::convert::wire_epoch;
+    use crate::sim::{ScenarioConfig, generate_3d};
+    use crate::wire;
+
+    /// gnss-multi (GPS, Galileo, BeiDou with their inter-system biases), each epoch filtered by
+    /// `keep(epoch index, system letter)`.
+    fn multi(keep: impl Fn(usize, char) -> bool) -> Vec<wire::Epoch> {
+        let cfg = ScenarioConfig { duration_s: 90.0, ..ScenarioConfig::default_for("gnss-multi").unwrap() };
+        generate_3d("gnss-multi", &cfg)
+            .unwrap()
+            .iter()
+            .enumerate()
+            .map(|(i, e)| {
+                let mut epoch = e.epoch.clone();
+                epoch.satellites.retain(|s| keep(i, s.id.chars().next().unwrap()));
+                wire_epoch(&epoch, None)
+            })
+            .collect()
+    }
+
+    /// Every fix as JSON text (every bit of every number), in batches of 7 epochs (a copy per
+    /// batch, as the service runs it).
+    fn fixes(mut session: Session, epochs: &[wire::Epoch]) -> (Vec<String>, Session) {
+        let mut out = Vec::new();
+        for batch in epochs.chunks(7) {
+            out.extend(session.process_batch(batch).unwrap().iter().map(|f| serde_json::to_string(f).unwrap()));
+        }
+        (out, session)
+    }
+
+    /// The default (by-system) session against the same session on the several-clock instance
+    /// from the start: the same fixes, bit for bit; and whether the default one was promoted.
+    fn promoted_matches_several(config: &str, epochs: &[wire::Epoch]) -> bool {
+        let config: wire::SessionConfig = wire::decode(config).unwrap();
+        let (promoted, session) = fixes(Session::new(config.clone()).unwrap(), epochs);
+        let (several, _) = fixes(Session::with_several_clocks_from_the_start(config).unwrap(), epochs);
+        assert_eq!(promoted.len(), epochs.len());
+        for (i, (a, b)) in promoted.iter().zip(&several).enumerate() {
+            assert_eq!(a, b, "fix {i}");
+        }
+        format!("{:?}", session.model).contains("Several(")
+    }
+
+    const DEFAULT: &str = r#"{"model": "clock_bias", "dimension": 3}"#;
+    /// Started near the receiver: the first stage's prior couples position and every opened `s_g`.
+    const NEAR: &str = r#"{"model": "clock_bias", "dimension": 3, "frame": "ecef",
+        "initial": {"position": [4.0e6, 3.0e5, 4.9e6], "clock_bias": 50}}"#;
+
+    /// GPS alone for 20 epochs, then Galileo, then BeiDou at 45: each appearance promotes (the
+    /// first) or opens a group, and every fix is the several-clock instance's.
+    #[test]
+    fn systems_appearing_later_give_the_fixes_of_the_several_clock_instance() {
+        let epochs = multi(|i, system| system == 'G' || (system == 'E' && i >= 20) || (system == 'C' && i >= 45));
+        assert!(promoted_matches_several(DEFAULT, &epochs));
+        assert!(promoted_matches_several(NEAR, &epochs));
+    }
+
+    /// Galileo gone for epochs 30–49 and back, BeiDou only from 60: the group stays open while
+    /// unseen, the fixes are still the several-clock instance's.
+    #[test]
+    fn a_system_disappearing_and_reappearing_gives_the_fixes_of_the_several_clock_instance() {
+        let epochs = multi(|i, system| match system {
+            'E' => !(30..50).contains(&i),
+            'C' => i >= 60,
+            _ => true,
+        });
+        assert!(promoted_matches_several(DEFAULT, &epochs));
+        let late = multi(|i, system| system == 'G' || (system == 'E' && (10..30).contains(&i)) || i >= 70);
+        assert!(promoted_matches_several(DEFAULT, &late));
+    }
+
+    /// Every system from the first epoch (promoted before it), and GPS alone (never promoted).
+    #[test]
+    fn all_systems_at_once_and_gps_alone_match_too() {
+        assert!(promoted_matches_several(DEFAULT, &multi(|_, _| true)));
+        assert!(!promoted_matches_several(DEFAULT, &multi(|_, system| system == 'G')));
+        assert!(!promoted_matches_several(NEAR, &multi(|_, system| system == 'G')));
     }
 }

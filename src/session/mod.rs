@@ -180,6 +180,16 @@ impl Session {
         Ok(Self { config, model, outputs, counters: Counters::default(), last_fix: None, t_floor: None, gnss })
     }
 
+    /// [`Self::new`] for a by-system clock-bias session, with its estimator on the
+    /// several-clock instance from the start instead of promoted to it when a second clock group
+    /// appears (tests: the fixes the promotion must reproduce bit for bit).
+    #[cfg(test)]
+    pub(crate) fn with_several_clocks_from_the_start(config: SessionConfig) -> Result<Self, SessionError> {
+        let mut session = Self::new(config)?;
+        session.model = model::build_several(&session.config).map_err(SessionError::InvalidConfig)?;
+        Ok(session)
+    }
+
     /// What the session takes.
     pub fn input(&self) -> wire::Input {
         self.config.input

@@ -101,11 +101,12 @@ fn single_clock(config: &SessionConfig) -> bool {
 pub(crate) fn build(config: &SessionConfig) -> Result<Box<dyn ModelSession>, FieldError> {
     super::config::check_numbers(config)?;
     match (config.model, config.dimension) {
-        // One clock (the paper's tuning, or `clock_groups: single`), or one per satellite system.
-        (Model::ClockBias, 2) if single_clock(config) => clock_bias::build::<2, 4, 6, 4>(config),
-        (Model::ClockBias, 2) => clock_bias::build::<2, 12, 10, 4>(config),
-        (Model::ClockBias, 3) if single_clock(config) => clock_bias::build::<3, 5, 8, 5>(config),
-        (Model::ClockBias, 3) => clock_bias::build::<3, 13, 12, 5>(config),
+        // One clock (the paper's tuning, or `clock_groups: single`), or one per satellite system:
+        // the one-clock instance promoted to the five-group one when a second system appears.
+        (Model::ClockBias, 2) if single_clock(config) => clock_bias::build::<2, 4, 6, 4, 6, 4>(config),
+        (Model::ClockBias, 2) => clock_bias::build::<2, 4, 6, 12, 10, 4>(config),
+        (Model::ClockBias, 3) if single_clock(config) => clock_bias::build::<3, 5, 8, 5, 8, 5>(config),
+        (Model::ClockBias, 3) => clock_bias::build::<3, 5, 8, 13, 12, 5>(config),
         (Model::Direction, 2) => position::build::<Direction, 2, 2>(config),
         (Model::Direction, 3) => position::build::<Direction, 3, 3>(config),
         (Model::DirectionVelocityBias, 2) => position::build::<DirectionVelocityBias, 2, 4>(config),
@@ -119,5 +120,14 @@ pub(crate) fn build(config: &SessionConfig) -> Result<Box<dyn ModelSession>, Fie
             "dimension",
             format!("dimension must be 2 or 3, got {n}"),
         )),
+    }
+}
+
+/// [`build`] for a by-system clock-bias session, on the several-clock instance from the start.
+#[cfg(test)]
+pub(crate) fn build_several(config: &SessionConfig) -> Result<Box<dyn ModelSession>, FieldError> {
+    match config.dimension {
+        2 => clock_bias::build_starting::<2, 4, 6, 12, 10, 4>(config, true),
+        _ => clock_bias::build_starting::<3, 5, 8, 13, 12, 5>(config, true),
     }
 }
