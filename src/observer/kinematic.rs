@@ -31,7 +31,9 @@ use nalgebra::SVector;
 
 use super::engine::{EngineError, Information, RiccatiEngine};
 use super::epoch::{Epoch, MAX_CLOCK_GROUPS, Satellite};
-use super::linalg::{Matrix, Vector, mul_sparse, mul_vec_sparse, posterior_sparse, psd_factor, symmetrize};
+use super::linalg::{
+    Matrix, Vector, mul_sparse, mul_vec_sparse, posterior_sparse, psd_factor, spd_log_det, symmetrize,
+};
 use crate::persist::persist_enum;
 
 /// Gauss–Newton iterations of the measurement update at most.
@@ -442,10 +444,7 @@ fn update<const M: usize>(
 fn log_det_capacitance<const M: usize>(l: &Matrix<M>, information: &Matrix<M>) -> f64 {
     let product = mul_sparse(&mul_sparse(&l.transpose(), information), l);
     let capacitance = symmetrize(&(Matrix::<M>::identity() + product));
-    match nalgebra::Cholesky::new(capacitance) {
-        Some(c) => 2.0 * c.l().diagonal().iter().map(|d| d.ln()).sum::<f64>(),
-        None => f64::INFINITY,
-    }
+    spd_log_det(&capacitance).unwrap_or(f64::INFINITY)
 }
 
 /// Post-fit pseudorange and range-rate residuals of every satellite at the state `z`.
