@@ -654,11 +654,21 @@ fn health_fails_when_nothing_listens() {
 }
 
 /// `rust-version` in Cargo.toml is what the locked dependency set needs: the highest of theirs.
+/// On this platform's dependency set (`--filter-platform`): the build downloaded only those, and
+/// the test runs offline (another platform's crates, `windows-sys` and the like, are not there
+/// on a fresh machine).
 #[test]
 fn rust_version_is_what_the_locked_dependencies_need() {
+    let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".to_string());
+    let version = Command::new(rustc).arg("-vV").output().unwrap();
+    let host = String::from_utf8(version.stdout)
+        .unwrap()
+        .lines()
+        .find_map(|l| l.strip_prefix("host: ").map(str::to_string))
+        .expect("rustc -vV names the host");
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_string());
     let output = Command::new(cargo)
-        .args(["metadata", "--format-version", "1", "--locked", "--offline"])
+        .args(["metadata", "--format-version", "1", "--locked", "--offline", "--filter-platform", &host])
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .stderr(Stdio::inherit())
         .output()
