@@ -56,7 +56,7 @@ fn solve(obs: &str, nav: &str) -> Vec<wire::Fix> {
 fn solve_epochs(epochs: &[ReducedEpoch]) -> Vec<wire::Fix> {
     let config: wire::SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
     let mut session = Session::new(config).unwrap();
-    epochs.iter().map(|e| session.process_earth_epoch(&e.epoch).unwrap()).collect()
+    epochs.iter().map(|e| session.process_earth_epoch(&e.epoch).unwrap().clone()).collect()
 }
 
 fn bench(c: &mut Criterion) {

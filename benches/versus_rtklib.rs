@@ -105,7 +105,7 @@ fn riccati_in_process(obs: &str, nav: &str) -> (usize, Duration, Duration) {
         let mut bytes = 0;
         for e in &reduced {
             let fix = session.process_earth_epoch(&e.epoch).unwrap();
-            bytes += serde_json::to_string(&fix).unwrap().len();
+            bytes += serde_json::to_string(fix).unwrap().len();
         }
         (reduced, bytes)
     };

@@ -572,7 +572,7 @@ fn open_session(run: &RunArgs) -> Result<(SessionConfig, Session)> {
 
 /// Run the session over the input of `run`, handing each fix to `emit` as it is made; the
 /// first refused or unreadable epoch ends the run with an error naming its line.
-fn drive(run: &RunArgs, session: &mut Session, emit: &mut dyn FnMut(wire::Fix) -> Result<()>) -> Result<()> {
+fn drive(run: &RunArgs, session: &mut Session, emit: &mut dyn FnMut(&wire::Fix) -> Result<()>) -> Result<()> {
     // One epoch's refusal, named by `place` (its line) and its path within the epoch.
     let refused = |place: &str, e: SessionError| anyhow::anyhow!("{place}: {} ({})", e.field(), e.code());
     if let Some(stream) = &run.rtcm {
@@ -659,7 +659,7 @@ fn report(run: &RunArgs, out: &Path, title: Option<String>) -> Result<()> {
         Box::new(file)
     };
     let mut writer = ReportWriter::start(BufWriter::new(sink), &title, &source, &config)?;
-    let outcome = drive(run, &mut session, &mut |fix| Ok(writer.push(&fix)?));
+    let outcome = drive(run, &mut session, &mut |fix| Ok(writer.push(fix)?));
     let refusal = outcome.as_ref().err().map(|e| format!("{e:#}"));
     let fixes = writer.fixes();
     writer.finish(refusal.as_deref()).context("cannot write the report")?;
@@ -700,7 +700,7 @@ fn solve_rtcm(
     session: &mut Session,
     stream: &PathBuf,
     nav: Option<&PathBuf>,
-    emit: &mut dyn FnMut(wire::Fix) -> Result<()>,
+    emit: &mut dyn FnMut(&wire::Fix) -> Result<()>,
 ) -> Result<()> {
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -739,7 +739,7 @@ fn solve_rtcm(
                 tracing::warn!("{w}");
             }
         }
-        for fix in outcome.reply.fixes {
+        for fix in &outcome.reply.fixes {
             emit(fix)?;
         }
         if n == 0 {

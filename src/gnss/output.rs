@@ -541,23 +541,26 @@ impl FixWriter {
         }
     }
 
-    /// The text of one fix.
-    pub fn push(&mut self, fix: wire::Fix) -> String {
-        let text = match self.format {
-            Format::Json => serde_json::to_string(&fix).map(|s| s + "\n").unwrap_or_default(),
+    /// The text of one fix. Only NMEA made here keeps the fix (RMC's speed and course of the
+    /// next one), only GeoJSON collects it: the other formats copy nothing.
+    pub fn push(&mut self, fix: &wire::Fix) -> String {
+        match self.format {
+            Format::Json => serde_json::to_string(fix).map(|s| s + "\n").unwrap_or_default(),
             // The session's own sentences when it made them (`output.nmea`), else from here.
             Format::Nmea => match &fix.nmea {
                 Some(sentences) => sentences.iter().map(|s| format!("{s}\r\n")).collect(),
-                None => nmea(&fix, self.previous.as_ref()),
+                None => {
+                    let text = nmea(fix, self.previous.as_ref());
+                    self.previous = Some(fix.clone());
+                    text
+                }
             },
-            Format::Csv => csv_row(&fix) + "\n",
+            Format::Csv => csv_row(fix) + "\n",
             Format::GeoJson => {
                 self.collected.push(fix.clone());
                 String::new()
             }
-        };
-        self.previous = Some(fix);
-        text
+        }
     }
 
     /// Text after the last fix (the GeoJSON document).

@@ -12,7 +12,7 @@ use crate::wire::{CheckQuery, ErrorCode, FieldError, Uniqueness};
 /// Run the uniqueness test of a check query; a bad query names its field.
 pub fn check(query: &CheckQuery) -> Result<Uniqueness, FieldError> {
     fn run<const D: usize>(query: &CheckQuery) -> Result<Uniqueness, FieldError> {
-        let x = vector::<D>(&query.position, "position")?;
+        let x = vector::<D>(&query.position, || "position".to_string())?;
         if !x.iter().all(|v| v.is_finite()) {
             return Err(FieldError::new("position", "not finite"));
         }
@@ -25,10 +25,10 @@ pub fn check(query: &CheckQuery) -> Result<Uniqueness, FieldError> {
             .enumerate()
             .map(|(i, s)| {
                 if let Some(id) = &s.id {
-                    check_id(id, &format!("satellites[{i}].id"))?;
+                    check_id(id, || format!("satellites[{i}].id"))?;
                 }
                 let at = format!("satellites[{i}].position");
-                let z = vector::<D>(&s.position, &at)?;
+                let z = vector::<D>(&s.position, || at.clone())?;
                 if !z.iter().all(|v| v.is_finite()) {
                     return Err(FieldError::new(at, "not finite"));
                 }

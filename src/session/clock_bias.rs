@@ -178,8 +178,9 @@ struct ClockBiasSession<
     const E: usize,
 > {
     observer: Estimator<D, N1, M1, N, M>,
-    /// On when the session gives `diagnostics.excitation_window_s`.
-    excitation: Option<ClockTracker<D, E>>,
+    /// On when the session gives `diagnostics.excitation_window_s` (boxed: off, it costs a
+    /// pointer, not its room).
+    excitation: Option<Box<ClockTracker<D, E>>>,
     clocks: ClockMap,
     /// σ of a range without its own (m), for the standardised residuals.
     range_sigma_m: f64,
@@ -246,8 +247,9 @@ pub(super) fn build_starting<
     };
     // A bad window is refused with the other diagnostics settings (`FixOutputs::new`).
     let window_s = super::config::excitation_window(config).ok();
-    let excitation =
-        window_s.filter(|_| config.diagnostics.excitation_window_s.is_some()).map(ClockTracker::<D, E>::new);
+    let excitation = window_s
+        .filter(|_| config.diagnostics.excitation_window_s.is_some())
+        .map(|w| Box::new(ClockTracker::<D, E>::new(w)));
     Ok(Box::new(ClockBiasSession::<D, N1, M1, N, M, E> {
         observer,
         excitation,

@@ -14,36 +14,37 @@ use crate::wire::{self, FieldError};
 /// history and every subscriber's stream.
 pub const MAX_ID_BYTES: usize = 64;
 
-/// A source id within [`MAX_ID_BYTES`].
-pub fn check_id(id: &str, path: &str) -> Result<(), FieldError> {
+/// A source id within [`MAX_ID_BYTES`]. The path is built only for an error (an epoch has a
+/// dozen satellites, each checked at every epoch).
+pub fn check_id(id: &str, path: impl FnOnce() -> String) -> Result<(), FieldError> {
     if id.len() > MAX_ID_BYTES {
-        return Err(FieldError::new(path, format!("an id has at most {MAX_ID_BYTES} bytes, got {}", id.len())));
+        return Err(FieldError::new(path(), format!("an id has at most {MAX_ID_BYTES} bytes, got {}", id.len())));
     }
     Ok(())
 }
 
-/// A vector of exactly `D` components.
-pub fn vector<const D: usize>(values: &[f64], path: &str) -> Result<SVector<f64, D>, FieldError> {
+/// A vector of exactly `D` components (the path, as for [`check_id`], built only for an error).
+pub fn vector<const D: usize>(values: &[f64], path: impl FnOnce() -> String) -> Result<SVector<f64, D>, FieldError> {
     if values.len() != D {
-        return Err(FieldError::wrong_length(path, D, values.len()));
+        return Err(FieldError::wrong_length(path(), D, values.len()));
     }
     Ok(SVector::<f64, D>::from_column_slice(values))
 }
 
 /// The clock-bias model's epoch of dimension `D`: every satellite needs a `range`.
 pub fn clock_epoch<const D: usize>(epoch: &wire::Epoch) -> Result<observer::Epoch<D>, FieldError> {
-    let velocity = epoch.velocity.as_deref().map(|v| vector::<D>(v, "velocity")).transpose()?;
+    let velocity = epoch.velocity.as_deref().map(|v| vector::<D>(v, || "velocity".to_string())).transpose()?;
     let satellites = epoch
         .satellites
         .iter()
         .enumerate()
         .map(|(i, s)| {
             let at = |field: &str| format!("satellites[{i}].{field}");
-            check_id(&s.id, &at("id"))?;
+            check_id(&s.id, || at("id"))?;
             Ok(observer::Satellite {
                 id: s.id.clone(),
-                position: vector::<D>(&s.position, &at("position"))?,
-                velocity: s.velocity.as_deref().map(|v| vector::<D>(v, &at("velocity"))).transpose()?,
+                position: vector::<D>(&s.position, || at("position"))?,
+                velocity: s.velocity.as_deref().map(|v| vector::<D>(v, || at("velocity"))).transpose()?,
                 range_m: s.range.ok_or_else(|| {
                     FieldError::new(at("range"), "missing: the clock_bias model needs a range per satellite")
                 })?,
@@ -60,19 +61,19 @@ pub fn clock_epoch<const D: usize>(epoch: &wire::Epoch) -> Result<observer::Epoc
 /// The position models' epoch of dimension `D` (sources with whichever of `range` and
 /// `direction` they carry; the model says which one it needs).
 pub fn source_epoch<const D: usize>(epoch: &wire::Epoch) -> Result<SourceEpoch<D>, FieldError> {
-    let velocity = epoch.velocity.as_deref().map(|v| vector::<D>(v, "velocity")).transpose()?;
+    let velocity = epoch.velocity.as_deref().map(|v| vector::<D>(v, || "velocity".to_string())).transpose()?;
     let sources = epoch
         .satellites
         .iter()
         .enumerate()
         .map(|(i, s)| {
             let at = |field: &str| format!("satellites[{i}].{field}");
-            check_id(&s.id, &at("id"))?;
+            check_id(&s.id, || at("id"))?;
             Ok(Source {
                 id: s.id.clone(),
-                position: vector::<D>(&s.position, &at("position"))?,
+                position: vector::<D>(&s.position, || at("position"))?,
                 range_m: s.range,
-                direction: s.direction.as_deref().map(|v| vector::<D>(v, &at("direction"))).transpose()?,
+                direction: s.direction.as_deref().map(|v| vector::<D>(v, || at("direction"))).transpose()?,
             })
         })
         .collect::<Result<Vec<_>, FieldError>>()?;

@@ -53,8 +53,9 @@ pub(crate) struct FixOutputs {
     /// `diagnostics.uniqueness_every`.
     uniqueness_every: u32,
     tolerance: UniquenessTolerance,
-    /// The last uniqueness report and the geometry it was computed for.
-    last_uniqueness: Option<UniquenessCache>,
+    /// The last uniqueness report and the geometry it was computed for (boxed: an idle session
+    /// does not carry its room).
+    last_uniqueness: Option<Box<UniquenessCache>>,
 }
 
 /// A uniqueness report and what it depends on: the offsets `zᵢ − x` (flattened, `D` per
@@ -214,12 +215,12 @@ impl FixOutputs {
             self.tolerance,
         ));
         report.computed_t = Some(t);
-        self.last_uniqueness = Some(UniquenessCache {
+        self.last_uniqueness = Some(Box::new(UniquenessCache {
             report: report.clone(),
             offsets: satellites.iter().flat_map(|z| (z - position).iter().copied().collect::<Vec<_>>()).collect(),
             clocks: clocks.to_vec(),
             clock_bias_m,
-        });
+        }));
         Some(report)
     }
 

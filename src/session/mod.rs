@@ -164,7 +164,8 @@ pub struct Session {
     model: Box<dyn model::ModelSession>,
     outputs: fix::FixOutputs,
     counters: Counters,
-    last_fix: Option<wire::Fix>,
+    /// Boxed: a fix is ~0.9 KiB inline, which an idle session would carry for nothing.
+    last_fix: Option<Box<wire::Fix>>,
     /// After a [`Self::reset`], the last epoch's time before it: later epochs must still come
     /// after it (the fix history stays ordered by `t`).
     t_floor: Option<f64>,
@@ -210,7 +211,7 @@ impl Session {
 
     /// What a reset keeps, to record it (the store logs it) and rebuild it ([`Self::after_reset`]).
     pub fn reset_state(&self) -> ResetState {
-        ResetState { t_floor: self.last_t(), counters: self.counters, last_fix: self.last_fix.clone() }
+        ResetState { t_floor: self.last_t(), counters: self.counters, last_fix: self.last_fix.as_deref().cloned() }
     }
 
     /// A fresh session from `config`, continuing after a reset that kept `state`.
@@ -218,7 +219,7 @@ impl Session {
         let mut session = Self::new(config)?;
         session.t_floor = state.t_floor;
         session.counters = state.counters;
-        session.last_fix = state.last_fix;
+        session.last_fix = state.last_fix.map(Box::new);
         Ok(session)
     }
 
@@ -241,7 +242,7 @@ impl Session {
 
     /// The latest fix.
     pub fn last_fix(&self) -> Option<&wire::Fix> {
-        self.last_fix.as_ref()
+        self.last_fix.as_deref()
     }
 
     /// Time of the last accepted epoch.
@@ -267,13 +268,13 @@ impl Session {
 
     /// One epoch in place, without a copy: on an error the session may have taken part of the
     /// epoch (the CLI stops there; a service must use [`Self::apply`]).
-    pub fn process_epoch(&mut self, epoch: &wire::Epoch) -> Result<wire::Fix, SessionError> {
+    pub fn process_epoch(&mut self, epoch: &wire::Epoch) -> Result<&wire::Fix, SessionError> {
         self.process_in_place(EpochInput::Wire(epoch))
     }
 
     /// One epoch already in core types, in an Earth-fixed frame (the RINEX reduction's), in
     /// place like [`Self::process_epoch`]: no round trip through the JSON types.
-    pub fn process_earth_epoch(&mut self, epoch: &observer::Epoch<3>) -> Result<wire::Fix, SessionError> {
+    pub fn process_earth_epoch(&mut self, epoch: &observer::Epoch<3>) -> Result<&wire::Fix, SessionError> {
         self.process_in_place(EpochInput::Earth(epoch))
     }
 
@@ -379,7 +380,7 @@ impl Session {
         }
         self.counters.batches += 1;
         if let Some(last) = fixes.last() {
-            self.last_fix = Some(last.clone());
+            self.keep_last(last.clone());
         }
         Ok(ObservationOutcome {
             reply: wire::ObservationsReply { fixes, dropped, rtcm: prepared.rtcm, warnings: prepared.warnings },
@@ -388,14 +389,26 @@ impl Session {
         })
     }
 
-    fn process_in_place(&mut self, epoch: EpochInput<'_>) -> Result<wire::Fix, SessionError> {
+    fn process_in_place(&mut self, epoch: EpochInput<'_>) -> Result<&wire::Fix, SessionError> {
         if let EpochInput::Wire(_) = epoch {
             self.takes_epochs()?;
         }
         let fix = self.process_one(epoch, 0, None)?;
         self.counters.batches += 1;
-        self.last_fix = Some(fix.clone());
-        Ok(fix)
+        Ok(self.keep_last(fix))
+    }
+
+    /// Keep `fix` as the last one, in the box the previous one had (no allocation per epoch in
+    /// place).
+    fn keep_last(&mut self, fix: wire::Fix) -> &wire::Fix {
+        let kept = match self.last_fix.take() {
+            Some(mut kept) => {
+                *kept = fix;
+                kept
+            }
+            None => Box::new(fix),
+        };
+        self.last_fix.insert(kept)
     }
 
     /// Refuse epochs to a GNSS session (it takes raw observations).
@@ -420,7 +433,7 @@ impl Session {
         }
         self.counters.batches += 1;
         if let Some(last) = fixes.last() {
-            self.last_fix = Some(last.clone());
+            self.keep_last(last.clone());
         }
         Ok(fixes)
     }
@@ -449,7 +462,7 @@ impl Session {
             }
         }
         let mut fix = self.model.process(epoch, &mut self.outputs, self.counters.epochs).map_err(|r| r.at(index))?;
-        self.outputs.attach_nmea(&mut fix, previous.or(self.last_fix.as_ref()));
+        self.outputs.attach_nmea(&mut fix, previous.or(self.last_fix.as_deref()));
         if let Some(at) = finite::non_finite_path(&fix) {
             let message = format!(
                 "the observer produced a non-finite number ({at}) for this epoch (degenerate geometry or \
