@@ -40,6 +40,10 @@ use crate::persist::persist_enum;
 const MAX_ITERATIONS: usize = 8;
 /// Iteration stops when the state moves less than this (m, m/s).
 const ITERATION_TOLERANCE: f64 = 1e-7;
+/// A Gauss–Newton step whose position moved by less than this fraction of every used
+/// satellite's distance leaves the rows, and so the posterior, unchanged to that fraction: the
+/// next iterate's step is then predicted instead of computed ([`next_gradient`]).
+const FROZEN_ROWS_FRACTION: f64 = 1e-6;
 
 /// How the receiver moves between epochs.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -370,11 +374,23 @@ pub fn fit<const D: usize, const M: usize>(
             nis = (sum_nu2 - g.dot(&mul_vec_sparse(&trial.1, &g))).max(0.0);
             log_det_ratio = log_det_capacitance(&factor, &info.matrix);
         }
-        let step = (trial.0 - linearisation).amax();
+        let moved = trial.0 - linearisation;
+        let step = moved.amax();
         linearisation = trial.0;
         estimate = trial;
-        last = info;
         if step < ITERATION_TOLERANCE {
+            last = info;
+            break;
+        }
+        // The next iterate's step, predicted from this one's posterior ([`next_gradient`]):
+        // when it is below the tolerance, it is taken and the iteration stops — the confirming
+        // iterate (its rows' outer products and its posterior) is not computed.
+        let position_step = SVector::<f64, D>::from_fn(|j, _| moved[j]).norm();
+        let next = next_gradient(&linearisation, position_step, origin, epoch, used, noise, &info)
+            .map(|g| mul_vec_sparse(&estimate.1, &g));
+        last = info;
+        if let Some(next) = next.filter(|n| n.amax() < ITERATION_TOLERANCE) {
+            estimate.0 += next;
             break;
         }
     }
@@ -414,6 +430,47 @@ pub fn fit<const D: usize, const M: usize>(
     }
     let residual_rms_m = if ranges == 0 { 0.0 } else { (range_sum / ranges as f64).sqrt() };
     Ok(Fit { posterior, nis, log_det_ratio, post_fit_chi2: chi2, measurements, ranges, residual_rms_m, worst })
+}
+
+/// The gradient `g` whose step `P⁺ g` the next Gauss–Newton iterate takes from `z₁`, the
+/// update of `information` (linearised at the previous iterate `z₀`: `Γ₀`, `v₀`). The iterate
+/// from `z₁` is `z₂ = x⁻ + P⁺₁(v₁ − Γ₁x⁻)`, and `z₁` solves `(P⁻¹ + Γ₀)(z₁ − x⁻) = v₀ − Γ₀x⁻`, so
+/// `z₂ − z₁ = P⁺₁ g` with `g = (v₁ − Γ₁z₁) − (v₀ − Γ₀z₁) = Σ qᵢ hᵢ(z₁)(ȳᵢ − pᵢ(z₁)) − (v₀ − Γ₀z₁)`
+/// (a singular `P⁻` by continuity): the rows and predictions at `z₁` only, no outer product.
+/// [`fit`] takes `P⁺₀ g` for the step, whose distance from `P⁺₁ g` is `(P⁺₁ − P⁺₀) g`: `P⁺` moves
+/// with the rows, by about the position step `|z₁ − z₀|` over the satellites' distance. So only
+/// when that ratio is below [`FROZEN_ROWS_FRACTION`] for every satellite (a GNSS epoch: a metre
+/// against 2·10⁷ m) is there a gradient (else `None`, and the iterate is computed): the step
+/// taken is then the iterate's to ~10⁻¹⁴ m, and the posterior covariance the previous
+/// iterate's, relatively within that fraction of the next one's (real stations' fixes moved by
+/// ≤ 6·10⁻⁹ m; an anchor room's, metres away, keep every iterate).
+fn next_gradient<const D: usize, const M: usize>(
+    z1: &Vector<M>,
+    position_step_m: f64,
+    origin: &SVector<f64, D>,
+    epoch: &Epoch<D>,
+    used: &[bool],
+    noise: &Noise,
+    information: &Information<M>,
+) -> Option<Vector<M>> {
+    let mut g = mul_vec_sparse(&symmetrize(&information.matrix), z1) - information.vector;
+    for (s, _) in epoch.satellites.iter().zip(used).filter(|(_, u)| **u) {
+        let zi = s.position - origin;
+        let (row, predicted) = range_row::<D, M>(z1, &zi, s.clock);
+        // A NaN distance or step is not frozen either.
+        let frozen = position_step_m < FROZEN_ROWS_FRACTION * (predicted - z1[Layout::<D, M>::bias(s.clock)]);
+        if !frozen {
+            return None;
+        }
+        let sigma = noise.range_sigma(s);
+        g += row * ((s.range_m - predicted) / (sigma * sigma));
+        if let (Some(rate), Some(velocity)) = (s.range_rate_m_per_s, s.velocity.as_ref()) {
+            let (row, predicted) = range_rate_row::<D, M>(z1, &zi, velocity);
+            let sigma = noise.range_rate_sigma(s);
+            g += row * ((rate - predicted) / (sigma * sigma));
+        }
+    }
+    Some(g)
 }
 
 /// The engine's measurement update of `prior` by `information` (`RiccatiEngine::update` with
@@ -473,3 +530,111 @@ persist_enum!([] Motion {
     0 => Static { position_random_walk_m2_per_s: f64 },
     1 => ConstantVelocity { acceleration_psd_m2_per_s3: f64 },
 });
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::Vector3;
+
+    use super::*;
+
+    /// `D = 3`, one clock group: `[x, v, d, b]`.
+    const M: usize = 8;
+
+    /// Eight satellites at GPS distances around a receiver at the origin, ranges with a 30 m
+    /// clock bias and a few metres of error each; a prior 4 m off.
+    fn setup() -> (RiccatiEngine<M>, Epoch<3>) {
+        let directions = [
+            (0.3, 0.2, 0.93),
+            (-0.6, 0.1, 0.79),
+            (0.1, -0.7, 0.7),
+            (0.8, 0.4, 0.44),
+            (-0.3, -0.5, 0.81),
+            (0.5, -0.2, 0.84),
+            (-0.8, 0.5, 0.33),
+            (0.05, 0.9, 0.43),
+        ];
+        let satellites = directions
+            .iter()
+            .enumerate()
+            .map(|(i, (x, y, z))| {
+                let position = Vector3::new(*x, *y, *z).normalize() * 2.2e7;
+                Satellite::new(format!("G{i:02}"), position, None, position.norm() + 30.0 + (i as f64 - 3.5) * 0.7)
+            })
+            .collect();
+        let mut x0 = Vector::<M>::zeros();
+        (x0[0], x0[1], x0[2], x0[Layout::<3, M>::bias(0)]) = (4.0, -3.0, 2.0, 25.0);
+        let mut p0 = Matrix::<M>::identity() * 25.0;
+        for j in 0..3 {
+            p0[(Layout::<3, M>::velocity(j), Layout::<3, M>::velocity(j))] = 0.0;
+        }
+        (RiccatiEngine::new_semidefinite(x0, p0).unwrap(), Epoch { t_s: 0.0, velocity: None, satellites })
+    }
+
+    /// The information of every satellite's range linearised at `z`, as `fit` builds it.
+    fn information(z: &Vector<M>, epoch: &Epoch<3>, noise: &Noise) -> Information<M> {
+        let mut info = Information::zero();
+        for s in &epoch.satellites {
+            let (row, predicted) = range_row::<3, M>(z, &s.position, s.clock);
+            let sigma = noise.range_sigma(s);
+            info.add_row(&row, s.range_m - predicted + row.dot(z), 1.0 / (sigma * sigma));
+        }
+        info
+    }
+
+    /// `P⁺₀ g` is the step the next Gauss–Newton iterate takes, to far below the tolerance.
+    #[test]
+    fn the_predicted_step_is_the_next_iterates() {
+        let (prior, epoch) = setup();
+        let noise = Noise { range_sigma_m: 1.0, range_rate_sigma_m_per_s: 0.1 };
+        let factor = psd_factor(prior.covariance());
+        let used = vec![true; epoch.satellites.len()];
+        let mut z = *prior.state();
+        for _ in 0..3 {
+            let info = information(&z, &epoch, &noise);
+            let (z1, p1) = update(&prior, &factor, &info).unwrap();
+            let step = SVector::<f64, 3>::from_fn(|j, _| z1[j] - z[j]).norm();
+            let predicted = next_gradient(&z1, step, &Vector3::zeros(), &epoch, &used, &noise, &info)
+                .map(|g| mul_vec_sparse(&p1, &g))
+                .expect("GNSS distances: the rows are frozen");
+            let (z2, _) = update(&prior, &factor, &information(&z1, &epoch, &noise)).unwrap();
+            let actual = z2 - z1;
+            assert!((predicted - actual).amax() < 1e-12 + 1e-6 * actual.amax(), "{predicted} against {actual}");
+            z = z1;
+        }
+    }
+
+    /// The fit (predicted last step) against iterating to convergence: the same estimate well
+    /// within the iteration's tolerance (10⁻⁸ m), the same covariance to 10⁻⁶ of itself.
+    #[test]
+    fn a_fit_equals_the_fully_iterated_update() {
+        let (prior, epoch) = setup();
+        let noise = Noise { range_sigma_m: 1.0, range_rate_sigma_m_per_s: 0.1 };
+        let used = vec![true; epoch.satellites.len()];
+        let fit = fit(&prior, &Vector3::zeros(), &epoch, &used, &noise).unwrap();
+        let factor = psd_factor(prior.covariance());
+        let mut z = *prior.state();
+        let mut p = *prior.covariance();
+        for _ in 0..20 {
+            (z, p) = update(&prior, &factor, &information(&z, &epoch, &noise)).unwrap();
+        }
+        assert!((fit.posterior.state() - z).amax() < 1e-8, "{} against {z}", fit.posterior.state());
+        assert!((fit.posterior.covariance() - p).amax() < 1e-6 * p.amax());
+    }
+
+    /// Metres from the sources (an anchor room), a step is not small against their distance:
+    /// no prediction, the iterate is computed.
+    #[test]
+    fn short_distances_are_iterated() {
+        let (prior, mut epoch) = setup();
+        for s in &mut epoch.satellites {
+            s.position = s.position.normalize() * 8.0;
+            s.range_m = s.position.norm() + 30.0;
+        }
+        let noise = Noise { range_sigma_m: 1.0, range_rate_sigma_m_per_s: 0.1 };
+        let used = vec![true; epoch.satellites.len()];
+        let info = information(prior.state(), &epoch, &noise);
+        let (z1, _) = update(&prior, &psd_factor(prior.covariance()), &info).unwrap();
+        let step = SVector::<f64, 3>::from_fn(|j, _| z1[j] - prior.state()[j]).norm();
+        assert!(next_gradient(&z1, step, &Vector3::zeros(), &epoch, &used, &noise, &info).is_none());
+    }
+}

@@ -8,6 +8,9 @@
 //! ```text
 //! RICCATI_PNT_BLESS_GOLDEN=1 cargo test --release golden
 //! ```
+//!
+//! To say by how much, dump every fix before and after the change and compare the numbers
+//! (`RICCATI_PNT_GOLDEN_DUMP=<file>`: one line per fix, the case's name, a tab, the fix's JSON).
 
 use riccati_pnt::gnss;
 use riccati_pnt::session::Session;
@@ -19,6 +22,7 @@ use crate::support::fixture;
 
 const GOLDEN: &str = "golden/fixes.tsv";
 const BLESS_ENV: &str = "RICCATI_PNT_BLESS_GOLDEN";
+const DUMP_ENV: &str = "RICCATI_PNT_GOLDEN_DUMP";
 
 /// FNV-1a, 64 bits: small, stable across platforms and releases, enough to tell streams apart.
 fn fnv1a(hash: &mut u64, bytes: &[u8]) {
@@ -209,7 +213,15 @@ fn sessions_restarted_from_snapshots_after_every_batch_give_the_golden_streams()
 }
 
 fn compare_with_golden(mode: Mode) {
-    let computed: Vec<String> = cases(mode)
+    let cases = cases(mode);
+    if let Some(path) = std::env::var_os(DUMP_ENV).filter(|_| mode == Mode::Continuous) {
+        let lines: Vec<String> = cases
+            .iter()
+            .flat_map(|(name, s)| s.fixes.iter().map(move |f| format!("{name}\t{}", serde_json::to_string(f).unwrap())))
+            .collect();
+        std::fs::write(path, lines.join("\n") + "\n").unwrap();
+    }
+    let computed: Vec<String> = cases
         .iter()
         .map(|(name, s)| {
             let refusal = s.refusal.as_deref().unwrap_or("-");
