@@ -100,14 +100,30 @@ async fn measure_memory_per_session_at_10000_sessions() {
         }
         let fed_in = started.elapsed();
         let fed = rss_kib(server.pid());
+        // What one history fix is as JSON, to set against what it costs held.
+        let (id, token) = &sessions[0];
+        let history: Value = http
+            .get(format!("{base}/v1/sessions/{id}/fixes"))
+            .bearer_auth(token)
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        let fixes = history["fixes"].as_array().map_or(&[][..], Vec::as_slice);
+        let json_bytes = fixes.iter().map(|f| serde_json::to_string(f).unwrap().len()).sum::<usize>() as f64
+            / fixes.len().max(1) as f64;
         println!(
             "{}: idle server {idle} KiB; 10 000 empty sessions {empty} KiB ({:.1} KiB each, created in {:.1} s); \
-             with 10 fixes each {fed} KiB ({:.1} KiB each, 100 000 epochs in {:.1} s)",
+             with 10 fixes each {fed} KiB ({:.1} KiB each, 100 000 epochs in {:.1} s); a fix is {json_bytes:.0} B \
+             of JSON, {:.0} B held (the growth per fix)",
             if durable { "durable (SQLite)" } else { "ephemeral" },
             (empty - idle) as f64 / 10_000.0,
             created_in.as_secs_f64(),
             (fed - idle) as f64 / 10_000.0,
             fed_in.as_secs_f64(),
+            (fed - empty) as f64 * 1024.0 / 100_000.0,
         );
         if durable {
             // Restart: how long the replay of 10 000 sessions × 10 epochs takes.

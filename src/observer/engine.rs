@@ -33,7 +33,9 @@
 //! hold length with the composition rule of [`IntervalMap::then`]. The stiffness that breaks
 //! explicit methods lives in `P₀ H`, which only enters through the well-conditioned
 //! capacitance `I + Lᵀ γ L` (`P₀ = L Lᵀ`); the Hamiltonian itself is only as fast as
-//! `max(‖A‖, √(‖V‖‖H‖))`, which sets the (usually tiny) number of doublings.
+//! `max(‖A‖, √(‖V‖‖H‖))`, which sets the (usually tiny) number of doublings. A hold without
+//! information whose `A² = 0` (the continuous–discrete prediction of every model here) is in
+//! closed form instead ([`IntervalMap::prediction`]).
 //!
 //! For `k ≠ 1` the covariance is still exact; the state is integrated over sub-intervals on
 //! which a fourth-order Magnus step uses the exact `P` at two Gauss points, on a grid
@@ -190,6 +192,9 @@ impl<const N: usize> IntervalMap<N> {
         if dt_s == 0.0 {
             return Self::identity();
         }
+        if let Some(map) = Self::prediction(dt_s, dynamics, rate) {
+            return map;
+        }
         // Effective speed of the Hamiltonian: paths through its blocks alternate V and H, so
         // powers grow like max(‖A‖, √(‖V‖‖H‖)), not like ‖H‖ (see the module docs).
         let speed = inf_norm(&dynamics.a).max((inf_norm(&dynamics.v) * inf_norm(&rate.matrix)).sqrt());
@@ -204,6 +209,36 @@ impl<const N: usize> IntervalMap<N> {
             map = map.then(&map);
         }
         map
+    }
+
+    /// The hold of a continuous–discrete prediction in closed form: no information during it
+    /// (`H = 0`, `h = 0`) and `A² = 0` (the clock-bias model's `A(u)`, which has `uᵀ/L` in one
+    /// row and a zero column there, and every `A = 0`). Then `e^{Aτ} = I + Aτ` and the flow is
+    /// the Lyapunov integral, exactly:
+    /// `β = I + A h`, `ζ = ū h + A ū h²/2`, `α = V h + (A V + V Aᵀ) h²/2 + A V Aᵀ h³/3`, `γ = 0`,
+    /// `η = 0` — the series of [`Self::taylor`] summed (it agrees to round-off; the tests hold
+    /// both), at the cost of a few `N × N` products instead of the series and its inverse.
+    /// `None` otherwise.
+    fn prediction(h_s: f64, dynamics: &Dynamics<N>, rate: &Information<N>) -> Option<Self> {
+        let zero = |v: &[f64]| v.iter().all(|x| *x == 0.0);
+        if !zero(rate.matrix.as_slice()) || !zero(rate.vector.as_slice()) {
+            return None;
+        }
+        let (a, v, u) = (&dynamics.a, &dynamics.v, &dynamics.u_bar);
+        if zero(a.as_slice()) {
+            return Some(Self { alpha: symmetrize(&(v * h_s)), zeta: u * h_s, ..Self::identity() });
+        }
+        if !zero((a * a).as_slice()) {
+            return None;
+        }
+        let av = a * v;
+        let alpha = v * h_s + (av + av.transpose()) * (h_s * h_s / 2.0) + av * a.transpose() * (h_s.powi(3) / 3.0);
+        Some(Self {
+            alpha: symmetrize(&alpha),
+            beta: Matrix::identity() + a * h_s,
+            zeta: u * h_s + a * u * (h_s * h_s / 2.0),
+            ..Self::identity()
+        })
     }
 
     /// Elements of a short interval from the Taylor series of the augmented Hamiltonian
@@ -274,12 +309,22 @@ impl<const N: usize> IntervalMap<N> {
 
     /// Apply the map to an estimate `(X̂₀, P₀)` with gain factor `k = 1`.
     pub fn apply(&self, x0: &Vector<N>, p0: &Matrix<N>) -> (Vector<N>, Matrix<N>) {
+        if self.carries_no_information() {
+            // `γ = 0`, `η = 0` (a prediction): `P₀ (I + γ P₀)⁻¹ = P₀`, no factor needed.
+            let x = self.beta * x0 + self.zeta;
+            return (x, symmetrize(&(self.alpha + self.beta * p0 * self.beta.transpose())));
+        }
         let l0 = psd_factor(p0);
         let p_post = posterior(&l0, &self.gamma).unwrap_or(*p0);
         let x_post = x0 + p_post * (self.eta - self.gamma * x0);
         let x = self.beta * x_post + self.zeta;
         let p = symmetrize(&(self.alpha + self.beta * p_post * self.beta.transpose()));
         (x, p)
+    }
+
+    /// `γ = 0` and `η = 0`: the interval's data say nothing about the state.
+    fn carries_no_information(&self) -> bool {
+        self.gamma.iter().chain(self.eta.iter()).all(|v| *v == 0.0)
     }
 
     /// Apply the map to the covariance only (any gain factor: the CRE does not involve `k`).
@@ -596,6 +641,34 @@ mod tests {
         let gp = relative_gap(engine.covariance(), &p_ref);
         assert!(gx < tolerance && gp < tolerance, "dt {dt_s} s, k {k}: state gap {gx:e}, covariance gap {gp:e}");
         assert!(nalgebra::Cholesky::new(*engine.covariance()).is_some(), "P lost positive definiteness");
+    }
+
+    /// The closed-form prediction (no information, `A² = 0`) is the Taylor series summed: the
+    /// same elements to round-off, still and moving, from a millisecond to a minute; and the
+    /// reference integration agrees with what the engine makes of it.
+    #[test]
+    fn the_closed_form_prediction_is_the_series() {
+        for &dt in &[1e-3, 0.1, 1.0, 60.0] {
+            for &moving in &[false, true] {
+                let (dynamics, _) = near_field_problem(6, moving, 3);
+                let none = Information::<5>::zero();
+                let closed = IntervalMap::prediction(dt, &dynamics, &none).expect("A² = 0 and no information");
+                let series = IntervalMap::taylor(dt, &dynamics, &none);
+                for (name, a, b) in [("alpha", closed.alpha, series.alpha), ("beta", closed.beta, series.beta)] {
+                    assert!(relative_gap(&a, &b) < 1e-14, "{name}, dt {dt}, moving {moving}: {a} against {b}");
+                }
+                assert!(relative_gap(&closed.zeta, &series.zeta) < 1e-14);
+                assert!(closed.gamma.amax() == 0.0 && closed.eta.amax() == 0.0);
+                let x0 = Vector::<5>::new(4.0, 6.0, 12.0, 3.0, -1.0);
+                check_against_reference(x0, Matrix::identity() * 100.0, 1.0, dt, &dynamics, &none, 1e-10);
+            }
+        }
+        // Information during the hold, or an `A` that is not nilpotent of order 2: the series.
+        let (dynamics, info) = near_field_problem(6, true, 3);
+        assert!(IntervalMap::prediction(1.0, &dynamics, &info).is_none());
+        let mut rotating = Dynamics::still(Matrix::<5>::identity());
+        (rotating.a[(0, 1)], rotating.a[(1, 0)]) = (1.0, -1.0);
+        assert!(IntervalMap::prediction(1.0, &rotating, &Information::zero()).is_none());
     }
 
     #[test]
