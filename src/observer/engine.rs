@@ -42,7 +42,7 @@
 //! refined where `P` moves fast. `k = 1` — the paper's choice in all its simulations, and the
 //! Kalman–Bucy gain — is exact.
 
-use super::linalg::{Matrix, Vector, inverse, posterior, psd_factor, symmetrize};
+use super::linalg::{Matrix, Vector, inverse, is_semidefinite_estimate, posterior, psd_factor, symmetrize};
 use crate::persist::persist_struct;
 
 /// Errors of the engine: each says what is wrong with the numbers it was given.
@@ -373,10 +373,10 @@ impl<const N: usize> RiccatiEngine<N> {
     /// exactly, e.g. a static receiver's velocity); `k = 1`. Updates work in square-root form,
     /// so a singular `P` stays well defined.
     pub fn new_semidefinite(x0: Vector<N>, p0: Matrix<N>) -> Result<Self, EngineError> {
-        if !x0.iter().chain(p0.iter()).all(|v| v.is_finite()) {
-            return Err(EngineError::NonFinite { what: "initial state" });
-        }
-        if (p0 - p0.transpose()).amax() > 1e-9 * p0.amax() || (0..N).any(|i| p0[(i, i)] < 0.0) {
+        if !is_semidefinite_estimate(&x0, &p0) {
+            if !x0.iter().chain(p0.iter()).all(|v| v.is_finite()) {
+                return Err(EngineError::NonFinite { what: "initial state" });
+            }
             return Err(EngineError::InitialCovarianceNotPositiveDefinite);
         }
         Ok(Self { x: x0, p: symmetrize(&p0), k: 1.0 })

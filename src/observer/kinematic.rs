@@ -207,23 +207,9 @@ pub fn predict<const D: usize, const M: usize>(
     }
 }
 
-/// Whether `RiccatiEngine::new_semidefinite` (`observer/engine.rs`) takes `(x, p)` — finite,
-/// symmetric to 10⁻⁹ of its largest entry, no negative variance — checked without building an
-/// engine.
-pub fn is_semidefinite_estimate<const M: usize>(x: &Vector<M>, p: &Matrix<M>) -> bool {
-    let (x, p) = (x.as_slice(), p.as_slice());
-    if !x.iter().chain(p).all(|v| v.is_finite()) {
-        return false;
-    }
-    let largest = p.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-    let mut asymmetry = 0.0_f64;
-    for j in 0..M {
-        for i in j + 1..M {
-            asymmetry = asymmetry.max((p[j * M + i] - p[i * M + j]).abs());
-        }
-    }
-    asymmetry <= 1e-9 * largest && (0..M).all(|i| p[i * M + i] >= 0.0)
-}
+/// Whether `RiccatiEngine::new_semidefinite` (`observer/engine.rs`) takes `(x, p)`, checked
+/// without building an engine.
+pub use super::linalg::is_semidefinite_estimate;
 
 /// Open clock group `g` from the opened group `from`: `b_g = b_from` with the same covariance
 /// plus `sigma_m²` of its own (an inter-system bias not known yet).

@@ -12,8 +12,35 @@ pub type Matrix<const N: usize> = SMatrix<f64, N, N>;
 pub type Vector<const N: usize> = SVector<f64, N>;
 
 /// `(M + Mᵀ)/2`: removes the round-off asymmetry every product of symmetric factors picks up.
+/// Entry by entry, `(mᵢⱼ + mⱼᵢ) · 0.5` — nalgebra's `(m + mᵀ) * 0.5` to the bit, without its
+/// two temporaries.
 pub fn symmetrize<const N: usize>(m: &Matrix<N>) -> Matrix<N> {
-    (m + m.transpose()) * 0.5
+    let a = m.as_slice();
+    let mut out = Matrix::<N>::zeros();
+    for (j, column) in out.as_mut_slice().chunks_exact_mut(N).enumerate() {
+        for (i, y) in column.iter_mut().enumerate() {
+            *y = (a[j * N + i] + a[i * N + j]) * 0.5;
+        }
+    }
+    out
+}
+
+/// Whether `(x, p)` is an estimate a semi-definite engine takes: every number finite, `p`
+/// symmetric to 10⁻⁹ of its largest entry (`|pᵢⱼ − pⱼᵢ| ≤ 10⁻⁹ max |p|`), no negative variance
+/// — in one pass over `p`.
+pub fn is_semidefinite_estimate<const N: usize>(x: &Vector<N>, p: &Matrix<N>) -> bool {
+    let (x, p) = (x.as_slice(), p.as_slice());
+    if !x.iter().chain(p).all(|v| v.is_finite()) {
+        return false;
+    }
+    let largest = p.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    let mut asymmetry = 0.0_f64;
+    for j in 0..N {
+        for i in j + 1..N {
+            asymmetry = asymmetry.max((p[j * N + i] - p[i * N + j]).abs());
+        }
+    }
+    asymmetry <= 1e-9 * largest && (0..N).all(|i| p[i * N + i] >= 0.0)
 }
 
 /// A remaining diagonal below this fraction of its original value is a direction the pivots
