@@ -103,14 +103,18 @@ const UNIX_COMPRESS_MAGIC: [u8; 2] = [0x1f, 0x9d];
 fn read(path: &Path) -> Result<String, GnssError> {
     let name = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| GnssError::Io { path: name.clone(), message: e.to_string() })?;
-    text_of(&bytes, &name, usize::MAX)
+    if !bytes.starts_with(&GZIP_MAGIC) && !bytes.starts_with(&UNIX_COMPRESS_MAGIC) {
+        // Plain text: the bytes read become the string, not a copy of them.
+        return Ok(String::from_utf8(bytes).unwrap_or_else(|e| String::from_utf8_lossy(e.as_bytes()).into_owned()));
+    }
+    text_of(&bytes, &name, usize::MAX).map(std::borrow::Cow::into_owned)
 }
 
 /// The text of a RINEX file's bytes (a file read, an uploaded body): gunzipped if it is gzip
 /// (every member, as `gunzip` does; recognised by its first two bytes), as is otherwise, and at
 /// most `max_len` bytes of it — a gzip stream that inflates beyond is refused, not inflated.
-/// `name` names the source in errors. Pure: no I/O.
-pub fn text_of(bytes: &[u8], name: &str, max_len: usize) -> Result<String, GnssError> {
+/// `name` names the source in errors; plain UTF-8 is borrowed, not copied. Pure: no I/O.
+pub fn text_of<'a>(bytes: &'a [u8], name: &str, max_len: usize) -> Result<std::borrow::Cow<'a, str>, GnssError> {
     if bytes.starts_with(&UNIX_COMPRESS_MAGIC) {
         return Err(GnssError::Io {
             path: name.to_string(),
@@ -119,24 +123,30 @@ pub fn text_of(bytes: &[u8], name: &str, max_len: usize) -> Result<String, GnssE
     }
     let too_long =
         || GnssError::Gzip { path: name.to_string(), message: format!("the text is longer than {max_len} bytes") };
-    let inflated;
-    let text = if bytes.starts_with(&GZIP_MAGIC) {
-        let mut out = Vec::new();
-        let limit = u64::try_from(max_len).unwrap_or(u64::MAX).saturating_add(1);
-        flate2::read::MultiGzDecoder::new(bytes)
-            .take(limit)
-            .read_to_end(&mut out)
-            .map_err(|e| GnssError::Gzip { path: name.to_string(), message: e.to_string() })?;
-        inflated = out;
-        inflated.as_slice()
-    } else {
-        bytes
-    };
-    if text.len() > max_len {
+    // RINEX is ASCII; a stray non-UTF-8 byte in a comment should not make the file unreadable.
+    // (`from_utf8` first, then `from_utf8_lossy`: the strict validation runs a word at a time
+    // over ASCII, the lossy one a byte at a time — 4% of a whole `solve` of NYA1.)
+    if !bytes.starts_with(&GZIP_MAGIC) {
+        if bytes.len() > max_len {
+            return Err(too_long());
+        }
+        return Ok(match std::str::from_utf8(bytes) {
+            Ok(valid) => std::borrow::Cow::Borrowed(valid),
+            Err(_) => String::from_utf8_lossy(bytes),
+        });
+    }
+    let mut out = Vec::new();
+    let limit = u64::try_from(max_len).unwrap_or(u64::MAX).saturating_add(1);
+    flate2::read::MultiGzDecoder::new(bytes)
+        .take(limit)
+        .read_to_end(&mut out)
+        .map_err(|e| GnssError::Gzip { path: name.to_string(), message: e.to_string() })?;
+    if out.len() > max_len {
         return Err(too_long());
     }
-    // RINEX is ASCII; a stray non-UTF-8 byte in a comment should not make the file unreadable.
-    Ok(String::from_utf8_lossy(text).into_owned())
+    Ok(std::borrow::Cow::Owned(
+        String::from_utf8(out).unwrap_or_else(|e| String::from_utf8_lossy(e.as_bytes()).into_owned()),
+    ))
 }
 
 impl Observations {

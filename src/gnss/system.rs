@@ -75,8 +75,21 @@ impl SatId {
 }
 
 impl fmt::Display for SatId {
+    /// `G05`, `E12`, `S120`: the letter and the PRN in two digits at least — written from a
+    /// stack buffer, not through `{:02}` (every satellite of every reduced epoch is named).
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}{:02}", self.system.letter(), self.prn)
+        let mut buf = [0u8; 4];
+        let letter = self.system.letter();
+        buf[0] = if letter.is_ascii() { letter as u8 } else { b'?' };
+        let (hundreds, tens, units) = (self.prn / 100, self.prn / 10 % 10, self.prn % 10);
+        let len = if hundreds > 0 {
+            buf[1..4].copy_from_slice(&[b'0' + hundreds, b'0' + tens, b'0' + units]);
+            4
+        } else {
+            buf[1..3].copy_from_slice(&[b'0' + tens, b'0' + units]);
+            3
+        };
+        f.write_str(std::str::from_utf8(&buf[..len]).unwrap_or("?"))
     }
 }
 
@@ -116,6 +129,9 @@ mod tests {
         assert!(SatId::parse("G0x").is_err());
         assert!(SatId::parse("G00").is_err());
         assert_eq!(g5.to_string(), "G05");
+        for (prn, text) in [(1, "E01"), (36, "E36"), (100, "E100"), (255, "E255")] {
+            assert_eq!(SatId { system: System::Galileo, prn }.to_string(), text);
+        }
         assert!(SatId { system: System::BeiDou, prn: 60 }.is_beidou_geo());
         assert!(!SatId { system: System::BeiDou, prn: 19 }.is_beidou_geo());
     }
