@@ -40,28 +40,39 @@ pub fn symmetric_eigenvalues<const N: usize>(m: &Matrix<N>) -> [f64; N] {
 /// changes no number: the rotations of a zero row pair are skipped, and a zero entry rotates to
 /// zero.
 fn jacobi_diagonal<const N: usize>(m: &Matrix<N>, states: &[usize]) -> [f64; N] {
-    let mut a = (m + m.transpose()) * 0.5;
+    // The rows and columns `states` of `(m + mᵀ)/2`, packed (`a[q][p]`: row `p`, column `q` of
+    // the block), so that the rotations index a small array directly; the arithmetic is the
+    // same, term for term, as on the whole matrix.
+    let n = states.len();
+    let mut a = [[0.0_f64; N]; N];
+    for (q, &sq) in states.iter().enumerate() {
+        for (p, &sp) in states.iter().enumerate() {
+            a[q][p] = (m[(sp, sq)] + m[(sq, sp)]) * 0.5;
+        }
+    }
     for _sweep in 0..60 {
         let mut off = 0.0;
-        for (i, &p) in states.iter().enumerate() {
-            for &q in &states[i + 1..] {
-                off += a[(p, q)] * a[(p, q)];
+        for (p, _) in states.iter().enumerate() {
+            for column in &a[p + 1..n] {
+                off += column[p] * column[p];
             }
         }
         if off == 0.0 || !off.is_finite() {
             break;
         }
-        for (i, &p) in states.iter().enumerate() {
-            for &q in &states[i + 1..] {
-                let apq = a[(p, q)];
+        // Indices into the packed block: rows and columns move together.
+        #[allow(clippy::needless_range_loop)]
+        for p in 0..n {
+            for q in p + 1..n {
+                let apq = a[q][p];
                 if apq == 0.0 {
                     continue;
                 }
-                let (app, aqq) = (a[(p, p)], a[(q, q)]);
+                let (app, aqq) = (a[p][p], a[q][q]);
                 // Skip rotations below relative precision of both diagonals.
                 if apq.abs() <= 1e-300 || apq.abs() < f64::EPSILON * 1e-2 * (app.abs() * aqq.abs()).sqrt() {
-                    a[(p, q)] = 0.0;
-                    a[(q, p)] = 0.0;
+                    a[q][p] = 0.0;
+                    a[p][q] = 0.0;
                     continue;
                 }
                 let theta = (aqq - app) / (2.0 * apq);
@@ -69,20 +80,25 @@ fn jacobi_diagonal<const N: usize>(m: &Matrix<N>, states: &[usize]) -> [f64; N] 
                 let t = if theta == 0.0 { 1.0 } else { t };
                 let c = 1.0 / (t * t + 1.0).sqrt();
                 let s = t * c;
-                for &k in states {
-                    let (akp, akq) = (a[(k, p)], a[(k, q)]);
-                    a[(k, p)] = c * akp - s * akq;
-                    a[(k, q)] = s * akp + c * akq;
+                // Columns p and q, then rows p and q.
+                let (column_p, column_q) = (a[p], a[q]);
+                for k in 0..n {
+                    a[p][k] = c * column_p[k] - s * column_q[k];
+                    a[q][k] = s * column_p[k] + c * column_q[k];
                 }
-                for &k in states {
-                    let (apk, aqk) = (a[(p, k)], a[(q, k)]);
-                    a[(p, k)] = c * apk - s * aqk;
-                    a[(q, k)] = s * apk + c * aqk;
+                for column in a.iter_mut().take(n) {
+                    let (apk, aqk) = (column[p], column[q]);
+                    column[p] = c * apk - s * aqk;
+                    column[q] = s * apk + c * aqk;
                 }
             }
         }
     }
-    std::array::from_fn(|i| a[(i, i)])
+    let mut diagonal: [f64; N] = std::array::from_fn(|i| (m[(i, i)] + m[(i, i)]) * 0.5);
+    for (p, &sp) in states.iter().enumerate() {
+        diagonal[sp] = a[p][p];
+    }
+    diagonal
 }
 
 /// Conditioning of `p` with process weight `v`.
