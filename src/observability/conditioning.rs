@@ -122,6 +122,43 @@ fn spectrum(p_min: f64, p_max: f64, v_min: f64, n: usize) -> Conditioning {
     }
 }
 
+/// [`conditioning_masked`] for a model that knows the smallest eigenvalue of its `V` on the
+/// states in use in closed form (`v_min`, e.g. `ClockBiasObserver::process_weight_eigen_min`):
+/// only `P`'s spectrum is computed.
+pub fn conditioning_with_v_min<const N: usize>(p: &Matrix<N>, v_min: f64, active: &[bool; N]) -> Conditioning {
+    let inactive = active.iter().filter(|a| !**a).count();
+    if inactive == 0 || inactive == N {
+        let ep = symmetric_eigenvalues(p);
+        return spectrum(ep[0], ep[N - 1], v_min, N);
+    }
+    let (p_min, p_max) = masked_extremes(p, active, inactive);
+    spectrum(p_min, p_max, v_min, N - inactive)
+}
+
+/// The smallest and largest eigenvalue of `p` on the states where `active` is true (`inactive`
+/// of them are not; `0 < inactive < N`), as [`conditioning_masked`] takes them.
+fn masked_extremes<const N: usize>(p: &Matrix<N>, active: &[bool; N], inactive: usize) -> (f64, f64) {
+    let ep = masked_spectrum(p, active, inactive);
+    // The inactive states' eigenvalues are exact zeros, the smallest of a positive semi-definite
+    // spectrum: drop that many from the bottom.
+    // The active states' eigenvalues sit above them but for round-off, which may put a tiny
+    // one below 0: take the smallest after the zeros' count, and the floor does the rest.
+    (if ep[0] < 0.0 { ep[0] } else { ep[inactive] }, ep[N - 1])
+}
+
+/// The spectrum of `m` with its inactive rows and columns zeroed, ascending: Jacobi on the
+/// active block alone (the same numbers, `jacobi_diagonal`), and exact zeros for the rest.
+fn masked_spectrum<const N: usize>(m: &Matrix<N>, active: &[bool; N], inactive: usize) -> [f64; N] {
+    let mut states = [0; N];
+    for (slot, i) in states.iter_mut().zip((0..N).filter(|i| active[*i])) {
+        *slot = i;
+    }
+    let diagonal = jacobi_diagonal(m, &states[..N - inactive]);
+    let mut eig: [f64; N] = std::array::from_fn(|i| if active[i] { diagonal[i] } else { 0.0 });
+    eig.sort_by(|x, y| x.total_cmp(y));
+    eig
+}
+
 /// [`conditioning`] of the states where `active` is true: the others' rows and columns are
 /// zeroed (their eigenvalues are then exactly 0) and left out of the spectrum.
 pub fn conditioning_masked<const N: usize>(p: &Matrix<N>, v: &Matrix<N>, active: &[bool; N]) -> Conditioning {
@@ -129,26 +166,9 @@ pub fn conditioning_masked<const N: usize>(p: &Matrix<N>, v: &Matrix<N>, active:
     if inactive == N {
         return conditioning(p, v);
     }
-    // The spectrum of the matrix with the inactive rows and columns zeroed: Jacobi on the
-    // active block alone (the same numbers, `jacobi_diagonal`), and exact zeros for the rest.
-    let mut states = [0; N];
-    for (slot, i) in states.iter_mut().zip((0..N).filter(|i| active[*i])) {
-        *slot = i;
-    }
-    let states = &states[..N - inactive];
-    let spectrum_of = |m: &Matrix<N>| {
-        let diagonal = jacobi_diagonal(m, states);
-        let mut eig: [f64; N] = std::array::from_fn(|i| if active[i] { diagonal[i] } else { 0.0 });
-        eig.sort_by(|x, y| x.total_cmp(y));
-        eig
-    };
-    let (ep, ev) = (spectrum_of(p), spectrum_of(v));
-    // The inactive states' eigenvalues are exact zeros, the smallest of a positive semi-definite
-    // spectrum: drop that many from the bottom.
-    // The active states' eigenvalues sit above them but for round-off, which may put a tiny
-    // one below 0: take the smallest after the zeros' count, and the floor does the rest.
-    let p_min = if ep[0] < 0.0 { ep[0] } else { ep[inactive] };
-    spectrum(p_min, ep[N - 1], ev[inactive], N - inactive)
+    let (p_min, p_max) = masked_extremes(p, active, inactive);
+    let ev = masked_spectrum(v, active, inactive);
+    spectrum(p_min, p_max, ev[inactive], N - inactive)
 }
 
 #[cfg(test)]
@@ -179,5 +199,64 @@ mod tests {
         let c = conditioning(&p, &v);
         assert_relative_eq!(c.rate_bound, 0.2 / 4.0);
         assert_relative_eq!(c.p_condition, 4.0);
+    }
+
+    mod closed_form_v_min {
+        use nalgebra::Vector3;
+
+        use super::*;
+        use crate::observer::clock_bias::{InitialEstimate, Parameterisation};
+        use crate::observer::epoch::{Epoch, Satellite};
+        use crate::observer::tuning::PhysicalTuning;
+
+        /// A static receiver and eight GNSS-like satellites, the first `gps` of them on clock 0 and
+        /// the others on clock 1, at epochs `t`.
+        fn epoch(t: f64, gps: usize) -> Epoch<3> {
+            let receiver = Vector3::new(0.6, 0.3, 0.74).normalize() * 6.371e6;
+            let directions = [(0.3, 0.2, 0.93), (-0.6, 0.1, 0.79), (0.1, -0.7, 0.7), (0.8, 0.4, 0.44)];
+            let satellites = directions
+                .iter()
+                .chain(&[(-0.3, -0.5, 0.81), (0.5, -0.2, 0.84), (-0.8, 0.5, 0.33), (0.05, 0.9, 0.43)])
+                .enumerate()
+                .map(|(i, (x, y, z))| {
+                    let position = receiver + Vector3::new(*x, *y, *z).normalize() * 2.2e7;
+                    let clock = usize::from(i >= gps);
+                    let range = (position - receiver).norm() + 1e4 + 30.0 * clock as f64;
+                    Satellite { clock, ..Satellite::new(format!("S{i}"), position, None, range) }
+                })
+                .collect();
+            Epoch { t_s: t, velocity: None, satellites }
+        }
+
+        /// The closed-form smallest eigenvalue of the physical `V` is Jacobi's to round-off, on one
+        /// clock (every state in use) and on two of five groups (the others not).
+        #[test]
+        fn the_process_weights_smallest_eigenvalue_is_the_floor() {
+            let start =
+                InitialEstimate { position: Vector3::new(0.6, 0.3, 0.74).normalize() * 6.371e6, clock_bias_m: 0.0 };
+            let mut one = crate::observer::clock_bias::ClockBias3::new(
+                start.clone(),
+                Parameterisation::Physical(PhysicalTuning::DEFAULT),
+            )
+            .unwrap();
+            let mut several = crate::observer::clock_bias::ClockBiasObserver::<3, 13>::new(
+                start,
+                Parameterisation::Physical(PhysicalTuning::DEFAULT),
+            )
+            .unwrap();
+            for k in 0..5 {
+                one.process(&epoch(k as f64, 8)).unwrap();
+                several.process(&epoch(k as f64, 5)).unwrap();
+                let v = one.last_process_weight();
+                let jacobi = conditioning(one.engine().covariance(), v);
+                let closed = one.process_weight_eigen_min().unwrap() / jacobi.p_eigen_max;
+                assert!((closed - jacobi.rate_bound).abs() <= 1e-6 * jacobi.rate_bound, "{closed} against {jacobi:?}");
+                let active = several.active_states();
+                assert_eq!(active.iter().filter(|a| **a).count(), 7);
+                let jacobi = conditioning_masked(several.engine().covariance(), several.last_process_weight(), &active);
+                let closed = several.process_weight_eigen_min().unwrap() / jacobi.p_eigen_max;
+                assert!((closed - jacobi.rate_bound).abs() <= 1e-6 * jacobi.rate_bound, "{closed} against {jacobi:?}");
+            }
+        }
     }
 }

@@ -427,6 +427,22 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         &self.last_v
     }
 
+    /// The smallest eigenvalue of [`Self::last_process_weight`] on the states in use, in closed
+    /// form where it has one: in the physical parameterisation `V = J W Jᵀ + c I` there, `J W Jᵀ`
+    /// of rank at most `D + G` (the position walk's `D`, one clock walk per group) on `D + 2G`
+    /// states, so its smallest eigenvalue is `c` = [`V_FLOOR_RELATIVE`] × the largest diagonal
+    /// of `J W Jᵀ` (the largest of `V`'s over `1 + V_FLOOR_RELATIVE`). `None` in the paper's
+    /// parameterisation (its `V` is the tuning's).
+    pub fn process_weight_eigen_min(&self) -> Option<f64> {
+        match *self.parameterisation {
+            Parameterisation::Physical(_) => {
+                let largest = (0..N).map(|i| self.last_v[(i, i)]).fold(0.0_f64, f64::max);
+                Some(V_FLOOR_RELATIVE * (largest / (1.0 + V_FLOOR_RELATIVE)))
+            }
+            Parameterisation::Paper(_) => None,
+        }
+    }
+
     /// Length scale `L` of the model coordinates (1 for the paper form, or before the first epoch).
     pub fn scale_m(&self) -> f64 {
         self.scale()

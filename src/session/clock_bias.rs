@@ -151,11 +151,18 @@ impl<const D: usize, const N1: usize, const M1: usize, const N: usize, const M: 
         each!(self, s => {
             let first = s.first_stage();
             StageFacts {
-                conditioning: conditioning_of_active(
-                    first.engine().covariance(),
-                    first.last_process_weight(),
-                    &first.active_states(),
-                ),
+                conditioning: match first.process_weight_eigen_min() {
+                    Some(v_min) => crate::observability::conditioning::conditioning_with_v_min(
+                        first.engine().covariance(),
+                        v_min,
+                        &first.active_states(),
+                    ),
+                    None => conditioning_of_active(
+                        first.engine().covariance(),
+                        first.last_process_weight(),
+                        &first.active_states(),
+                    ),
+                },
                 scale_m: first.scale_m(),
                 clock_steps: first.clock_steps(),
                 second: s.second_stage().map(|second| {
