@@ -1,44 +1,194 @@
 //! The last line of defence of the contract "no non-finite number ever leaves the service": a fix
-//! is checked as it would be written — by serialising it — so every field counts, including
-//! fields added later. serde_json writes NaN and ±∞ as `null`, and a fix has no other `null`
-//! (every optional field of [`wire::Fix`] is skipped when absent), so a `null` is a non-finite
-//! number; NMEA sentences are text and are checked for `NaN`/`inf` themselves. Only on a failure
-//! is the fix walked again to name the first offending field.
-
-use std::io;
+//! is checked as it would be written — by serialising it, through a serializer that only looks
+//! at the numbers (`FiniteCheck`) — so every field counts, including fields added later.
+//! serde_json writes NaN and ±∞ as `null`, and a fix has no other `null` (every optional field of
+//! [`wire::Fix`] is skipped when absent), so a `null` is a non-finite number; NMEA sentences are
+//! text and are checked for `NaN`/`inf` themselves. Only on a failure is the fix walked again to
+//! name the first offending field.
 
 use serde::Serialize;
-use serde_json::ser::Formatter;
+use serde::ser;
 
 use crate::wire;
 
-/// serde_json's compact formatting, but a `null` is an error; the text goes nowhere, so the
-/// numbers are not formatted at all (serde_json hands a formatter only finite floats: NaN and
-/// ±∞ are written by `write_null`).
-struct RefuseNull;
+/// A serializer that writes nothing and looks only at the numbers: `Err` at the first NaN or
+/// ±∞ (which serde_json would write as `null`). Every field of a type is visited as serialising
+/// it would visit it, so a field added later counts without being named here; the text is never
+/// made (the numbers are not formatted, the keys not escaped).
+#[derive(Clone, Copy)]
+struct FiniteCheck;
 
-impl Formatter for RefuseNull {
-    fn write_null<W: ?Sized + io::Write>(&mut self, _writer: &mut W) -> io::Result<()> {
-        Err(io::Error::other("non-finite"))
+/// The one error [`FiniteCheck`] gives (or whatever a type's own `Serialize` reports).
+#[derive(Debug)]
+struct NonFinite;
+
+impl std::fmt::Display for NonFinite {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("a non-finite number")
+    }
+}
+
+impl std::error::Error for NonFinite {}
+
+impl ser::Error for NonFinite {
+    fn custom<T: std::fmt::Display>(_message: T) -> Self {
+        NonFinite
+    }
+}
+
+/// A number's verdict.
+fn finite(value: f64) -> Result<(), NonFinite> {
+    if value.is_finite() { Ok(()) } else { Err(NonFinite) }
+}
+
+/// `Ok(())` for every scalar serialize method but the floats.
+macro_rules! accept {
+    ($($method:ident: $t:ty),*) => {
+        $(fn $method(self, _value: $t) -> Result<(), NonFinite> {
+            Ok(())
+        })*
+    };
+}
+
+impl ser::Serializer for FiniteCheck {
+    type Ok = ();
+    type Error = NonFinite;
+    type SerializeSeq = Self;
+    type SerializeTuple = Self;
+    type SerializeTupleStruct = Self;
+    type SerializeTupleVariant = Self;
+    type SerializeMap = Self;
+    type SerializeStruct = Self;
+    type SerializeStructVariant = Self;
+
+    accept!(serialize_bool: bool, serialize_i8: i8, serialize_i16: i16, serialize_i32: i32, serialize_i64: i64,
+        serialize_u8: u8, serialize_u16: u16, serialize_u32: u32, serialize_u64: u64, serialize_char: char,
+        serialize_str: &str, serialize_bytes: &[u8]);
+
+    fn serialize_f32(self, value: f32) -> Result<(), NonFinite> {
+        finite(f64::from(value))
     }
 
-    fn write_f64<W: ?Sized + io::Write>(&mut self, _writer: &mut W, _value: f64) -> io::Result<()> {
+    fn serialize_f64(self, value: f64) -> Result<(), NonFinite> {
+        finite(value)
+    }
+
+    fn serialize_none(self) -> Result<(), NonFinite> {
         Ok(())
     }
 
-    fn write_f32<W: ?Sized + io::Write>(&mut self, _writer: &mut W, _value: f32) -> io::Result<()> {
+    fn serialize_some<T: ?Sized + Serialize>(self, value: &T) -> Result<(), NonFinite> {
+        value.serialize(self)
+    }
+
+    fn serialize_unit(self) -> Result<(), NonFinite> {
         Ok(())
     }
 
-    fn write_u64<W: ?Sized + io::Write>(&mut self, _writer: &mut W, _value: u64) -> io::Result<()> {
+    fn serialize_unit_struct(self, _name: &'static str) -> Result<(), NonFinite> {
         Ok(())
     }
 
-    fn write_i64<W: ?Sized + io::Write>(&mut self, _writer: &mut W, _value: i64) -> io::Result<()> {
+    fn serialize_unit_variant(self, _name: &'static str, _index: u32, _variant: &'static str) -> Result<(), NonFinite> {
         Ok(())
     }
 
-    fn write_u32<W: ?Sized + io::Write>(&mut self, _writer: &mut W, _value: u32) -> io::Result<()> {
+    fn serialize_newtype_struct<T: ?Sized + Serialize>(self, _name: &'static str, value: &T) -> Result<(), NonFinite> {
+        value.serialize(self)
+    }
+
+    fn serialize_newtype_variant<T: ?Sized + Serialize>(
+        self,
+        _name: &'static str,
+        _index: u32,
+        _variant: &'static str,
+        value: &T,
+    ) -> Result<(), NonFinite> {
+        value.serialize(self)
+    }
+
+    fn serialize_seq(self, _len: Option<usize>) -> Result<Self, NonFinite> {
+        Ok(self)
+    }
+
+    fn serialize_tuple(self, _len: usize) -> Result<Self, NonFinite> {
+        Ok(self)
+    }
+
+    fn serialize_tuple_struct(self, _name: &'static str, _len: usize) -> Result<Self, NonFinite> {
+        Ok(self)
+    }
+
+    fn serialize_tuple_variant(
+        self,
+        _name: &'static str,
+        _index: u32,
+        _variant: &'static str,
+        _len: usize,
+    ) -> Result<Self, NonFinite> {
+        Ok(self)
+    }
+
+    fn serialize_map(self, _len: Option<usize>) -> Result<Self, NonFinite> {
+        Ok(self)
+    }
+
+    fn serialize_struct(self, _name: &'static str, _len: usize) -> Result<Self, NonFinite> {
+        Ok(self)
+    }
+
+    fn serialize_struct_variant(
+        self,
+        _name: &'static str,
+        _index: u32,
+        _variant: &'static str,
+        _len: usize,
+    ) -> Result<Self, NonFinite> {
+        Ok(self)
+    }
+}
+
+/// The compound parts of [`FiniteCheck`]: each element, field, key and value checked in turn.
+macro_rules! compound {
+    ($($trait:ident :: $method:ident $(($key:ident))?),*) => {
+        $(impl ser::$trait for FiniteCheck {
+            type Ok = ();
+            type Error = NonFinite;
+
+            fn $method<T: ?Sized + Serialize>(&mut self, $($key: &'static str,)? value: &T) -> Result<(), NonFinite> {
+                $(let _ = $key;)?
+                value.serialize(*self)
+            }
+
+            fn end(self) -> Result<(), NonFinite> {
+                Ok(())
+            }
+        })*
+    };
+}
+
+compound!(
+    SerializeSeq::serialize_element,
+    SerializeTuple::serialize_element,
+    SerializeTupleStruct::serialize_field,
+    SerializeTupleVariant::serialize_field,
+    SerializeStruct::serialize_field(key),
+    SerializeStructVariant::serialize_field(key)
+);
+
+impl ser::SerializeMap for FiniteCheck {
+    type Ok = ();
+    type Error = NonFinite;
+
+    fn serialize_key<T: ?Sized + Serialize>(&mut self, key: &T) -> Result<(), NonFinite> {
+        key.serialize(*self)
+    }
+
+    fn serialize_value<T: ?Sized + Serialize>(&mut self, value: &T) -> Result<(), NonFinite> {
+        value.serialize(*self)
+    }
+
+    fn end(self) -> Result<(), NonFinite> {
         Ok(())
     }
 }
@@ -56,8 +206,7 @@ pub(crate) fn non_finite_path(fix: &wire::Fix) -> Option<String> {
 /// The path of the first number of `value` that serialises as `null` (NaN, ±∞), for a type
 /// that never serialises a `null` otherwise; `None` when there is none.
 pub(crate) fn first_null<T: Serialize>(value: &T) -> Option<String> {
-    let mut serializer = serde_json::Serializer::with_formatter(io::sink(), RefuseNull);
-    if value.serialize(&mut serializer).is_ok() {
+    if value.serialize(FiniteCheck).is_ok() {
         return None;
     }
     fn walk(value: &serde_json::Value, at: &str) -> Option<String> {
@@ -74,4 +223,46 @@ pub(crate) fn first_null<T: Serialize>(value: &T) -> Option<String> {
         }
     }
     Some(serde_json::to_value(value).ok().and_then(|v| walk(&v, "")).unwrap_or_default())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::session::Session;
+
+    /// A fix of a small 2-D session, every number finite.
+    fn a_fix() -> wire::Fix {
+        let config = wire::decode(r#"{"model": "clock_bias", "dimension": 2, "frame": "local"}"#).unwrap();
+        let mut session = Session::new(config).unwrap();
+        let epoch: wire::Epoch = wire::decode(
+            r#"{"t": 0, "satellites": [{"id": "a", "position": [0, 0], "range": 3}, {"id": "b", "position": [5, 0], "range": 4}, {"id": "c", "position": [0, 5], "range": 4}, {"id": "d", "position": [5, 5], "range": 5}]}"#,
+        )
+        .unwrap();
+        session.process_epoch(&epoch).unwrap().clone()
+    }
+
+    /// Every non-finite number is found wherever it sits — a vector, a nested struct, an
+    /// option, an element of a list of structs — and named by its JSON path; a finite fix
+    /// passes.
+    #[test]
+    fn a_non_finite_number_anywhere_is_found_and_named() {
+        let fix = a_fix();
+        assert_eq!(non_finite_path(&fix), None);
+        type Spoil = fn(&mut wire::Fix);
+        let cases: [(&str, Spoil); 5] = [
+            ("position[1]", |f| f.position[1] = f64::NAN),
+            ("clock_bias", |f| f.clock_bias = f64::INFINITY),
+            ("diagnostics.p_condition", |f| f.diagnostics.p_condition = f64::NAN),
+            ("residuals[2].innovation", |f| f.residuals[2].innovation = f64::NEG_INFINITY),
+            ("clock_drift", |f| f.clock_drift = Some(f64::NAN)),
+        ];
+        for (path, spoil) in cases {
+            let mut bad = fix.clone();
+            spoil(&mut bad);
+            assert_eq!(non_finite_path(&bad).as_deref(), Some(path));
+        }
+        let mut bad = fix;
+        bad.nmea = Some(vec!["$GPGGA,ok".into(), "$GPGGA,NaN".into()]);
+        assert_eq!(non_finite_path(&bad).as_deref(), Some("nmea[1]"));
+    }
 }
