@@ -32,7 +32,7 @@ use nalgebra::SVector;
 use super::engine::{EngineError, Information, RiccatiEngine};
 use super::epoch::{Epoch, MAX_CLOCK_GROUPS, Satellite};
 use super::linalg::{
-    Matrix, Vector, mul_sparse, mul_vec_sparse, posterior_sparse, psd_factor, spd_log_det, symmetrize,
+    Matrix, Vector, mul_sparse, mul_vec_sparse, posterior_and_log_det, psd_factor, spd_log_det, symmetrize,
 };
 use crate::persist::persist_enum;
 
@@ -355,10 +355,10 @@ pub fn fit<const D: usize, const M: usize>(
                 add(&mut info, &row, rate - predicted, noise.range_rate_sigma(s));
             }
         }
-        let trial = update(prior, &factor, &info)?;
+        let (trial, capacitance_log_det) = update(prior, &factor, &info)?;
         if iteration == 0 {
             nis = (sum_nu2 - g.dot(&mul_vec_sparse(&trial.1, &g))).max(0.0);
-            log_det_ratio = log_det_capacitance(&factor, &info.matrix);
+            log_det_ratio = capacitance_log_det.unwrap_or_else(|| log_det_capacitance(&factor, &info.matrix));
         }
         let moved = trial.0 - linearisation;
         let step = moved.amax();
@@ -462,25 +462,31 @@ fn next_gradient<const D: usize, const M: usize>(
 /// The engine's measurement update of `prior` by `information` (`RiccatiEngine::update` with
 /// `k = 1`: `IntervalMap::measurement`, whose transition is the identity, then `apply`) from the
 /// prior's factor `factor` computed once per fit, the products skipping zeros: the same numbers.
-/// Anything non-finite, or a gain factor other than 1, goes through the engine itself.
+/// Anything non-finite, or a gain factor other than 1, goes through the engine itself. With the
+/// posterior comes `ln det(I + Lᵀ Γ L)` when the capacitance was factored here (the
+/// likelihood's `log_det_ratio`), `None` otherwise.
+#[allow(clippy::type_complexity)]
 fn update<const M: usize>(
     prior: &RiccatiEngine<M>,
     factor: &Matrix<M>,
     information: &Information<M>,
-) -> Result<(Vector<M>, Matrix<M>), EngineError> {
+) -> Result<((Vector<M>, Matrix<M>), Option<f64>), EngineError> {
     let finite = |m: &Matrix<M>, v: &Vector<M>| m.iter().chain(v.iter()).all(|x| x.is_finite());
     if prior.gain_factor() == 1.0 && finite(&information.matrix, &information.vector) {
         let gamma = symmetrize(&information.matrix);
         let x0 = prior.state();
-        let p = posterior_sparse(factor, &gamma).unwrap_or(*prior.covariance());
+        let (p, log_det) = match posterior_and_log_det(factor, &gamma) {
+            Some((p, log_det)) => (p, Some(log_det)),
+            None => (*prior.covariance(), None),
+        };
         let x = x0 + mul_vec_sparse(&p, &(information.vector - mul_vec_sparse(&gamma, x0)));
         if finite(&p, &x) {
-            return Ok((x, p));
+            return Ok(((x, p), log_det));
         }
     }
     let mut posterior = prior.clone();
     posterior.update(information)?;
-    Ok((*posterior.state(), *posterior.covariance()))
+    Ok(((*posterior.state(), *posterior.covariance()), None))
 }
 
 /// `ln det(I + Lᵀ H L)` for the factor `L` of `P = L Lᵀ`.
@@ -577,12 +583,12 @@ mod tests {
         let mut z = *prior.state();
         for _ in 0..3 {
             let info = information(&z, &epoch, &noise);
-            let (z1, p1) = update(&prior, &factor, &info).unwrap();
+            let ((z1, p1), _) = update(&prior, &factor, &info).unwrap();
             let step = SVector::<f64, 3>::from_fn(|j, _| z1[j] - z[j]).norm();
             let predicted = next_gradient(&z1, step, &Vector3::zeros(), &epoch, &used, &noise, &info)
                 .map(|g| mul_vec_sparse(&p1, &g))
                 .expect("GNSS distances: the rows are frozen");
-            let (z2, _) = update(&prior, &factor, &information(&z1, &epoch, &noise)).unwrap();
+            let ((z2, _), _) = update(&prior, &factor, &information(&z1, &epoch, &noise)).unwrap();
             let actual = z2 - z1;
             assert!((predicted - actual).amax() < 1e-12 + 1e-6 * actual.amax(), "{predicted} against {actual}");
             z = z1;
@@ -601,7 +607,7 @@ mod tests {
         let mut z = *prior.state();
         let mut p = *prior.covariance();
         for _ in 0..20 {
-            (z, p) = update(&prior, &factor, &information(&z, &epoch, &noise)).unwrap();
+            (z, p) = update(&prior, &factor, &information(&z, &epoch, &noise)).unwrap().0;
         }
         assert!((fit.posterior.state() - z).amax() < 1e-8, "{} against {z}", fit.posterior.state());
         assert!((fit.posterior.covariance() - p).amax() < 1e-6 * p.amax());
@@ -619,7 +625,7 @@ mod tests {
         let noise = Noise { range_sigma_m: 1.0, range_rate_sigma_m_per_s: 0.1 };
         let used = vec![true; epoch.satellites.len()];
         let info = information(prior.state(), &epoch, &noise);
-        let (z1, _) = update(&prior, &psd_factor(prior.covariance()), &info).unwrap();
+        let ((z1, _), _) = update(&prior, &psd_factor(prior.covariance()), &info).unwrap();
         let step = SVector::<f64, 3>::from_fn(|j, _| z1[j] - prior.state()[j]).norm();
         assert!(next_gradient(&z1, step, &Vector3::zeros(), &epoch, &used, &noise, &info).is_none());
     }

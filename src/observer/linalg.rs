@@ -114,7 +114,11 @@ pub fn psd_factor<const N: usize>(m: &Matrix<N>) -> Matrix<N> {
 /// that one's inverse to the last bit, with the identity in the inserted places — and for
 /// `N ≤ 8` the result is nalgebra's, bit for bit.
 pub fn spd_inverse<const N: usize>(s: &Matrix<N>) -> Option<Matrix<N>> {
-    let r = cholesky(s)?;
+    Some(inverse_from_cholesky(&cholesky(s)?))
+}
+
+/// `S⁻¹` from the factor `R` of `S = R Rᵀ` ([`cholesky`]): [`spd_inverse`]'s substitutions.
+fn inverse_from_cholesky<const N: usize>(r: &Matrix<N>) -> Matrix<N> {
     let mut x = Matrix::<N>::identity();
     for j in 0..N {
         // Forward: R y = e_j.
@@ -134,7 +138,7 @@ pub fn spd_inverse<const N: usize>(s: &Matrix<N>) -> Option<Matrix<N>> {
             x[(i, j)] = (x[(i, j)] - dot) / r[(i, i)];
         }
     }
-    Some(x)
+    x
 }
 
 /// `ln det S` of a symmetric positive-definite `S`, `2 Σ ln Rᵢᵢ` from [`cholesky`] (as
@@ -257,10 +261,19 @@ pub fn mul_vec_sparse<const N: usize>(a: &Matrix<N>, x: &Vector<N>) -> Vector<N>
 
 /// [`posterior`] with its four products by [`mul_sparse`]: the same numbers.
 pub fn posterior_sparse<const N: usize>(factor: &Matrix<N>, information: &Matrix<N>) -> Option<Matrix<N>> {
+    posterior_and_log_det(factor, information).map(|(p, _)| p)
+}
+
+/// [`posterior_sparse`] and `ln det(I + Lᵀ M L)` (`2 Σ ln Rᵢᵢ` of the capacitance's factor,
+/// as [`spd_log_det`] takes it): one capacitance and one factorisation for both — the
+/// posterior covariance and the likelihood of the information (`observer/kinematic.rs`).
+pub fn posterior_and_log_det<const N: usize>(factor: &Matrix<N>, information: &Matrix<N>) -> Option<(Matrix<N>, f64)> {
     let transposed = factor.transpose();
     let capacitance = Matrix::<N>::identity() + mul_sparse(&mul_sparse(&transposed, information), factor);
-    let inverse = spd_inverse(&capacitance)?;
-    Some(symmetrize(&mul_sparse(&mul_sparse(factor, &inverse), &transposed)))
+    let r = cholesky(&capacitance)?;
+    let inverse = inverse_from_cholesky(&r);
+    let log_det = 2.0 * (0..N).map(|i| r[(i, i)].ln()).sum::<f64>();
+    Some((symmetrize(&mul_sparse(&mul_sparse(factor, &inverse), &transposed)), log_det))
 }
 
 #[cfg(test)]
@@ -329,6 +342,10 @@ mod tests {
             let factor = psd_factor(&(a * a.transpose()));
             let information = b * b.transpose();
             assert_eq!(posterior_sparse(&factor, &information), posterior(&factor, &information), "seed {seed}");
+            // The log-determinant that comes with it is the capacitance's.
+            let (_, log_det) = posterior_and_log_det(&factor, &information).unwrap();
+            let capacitance = Matrix::<7>::identity() + factor.transpose() * information * factor;
+            assert_relative_eq!(log_det, capacitance.determinant().ln(), max_relative = 1e-10);
         }
     }
 
