@@ -346,6 +346,24 @@ impl Persist for String {
     const MIN_SIZE: usize = 8;
 }
 
+/// A shared string (`observer::SourceId`): the bytes of a [`String`], the same layout.
+impl Persist for std::sync::Arc<str> {
+    fn save(&self, w: &mut Writer) {
+        w.u64(self.len() as u64);
+        w.raw(self.as_bytes());
+    }
+
+    fn load(r: &mut Reader<'_>) -> Result<Self, PersistError> {
+        String::load(r).map(Self::from)
+    }
+
+    fn layout(l: &mut Layout) {
+        String::layout(l);
+    }
+
+    const MIN_SIZE: usize = 8;
+}
+
 impl<T: Persist> Persist for Option<T> {
     fn save(&self, w: &mut Writer) {
         match self {

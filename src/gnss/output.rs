@@ -93,7 +93,7 @@ fn nmea_satellite(id: &str) -> Option<(u8, u32)> {
 /// The talker of a fix: the one system's (`GP`, `GL`, `GA`, `GB`) when every satellite used
 /// is of it, `GN` otherwise.
 fn talker(fix: &wire::Fix) -> &'static str {
-    let system = |id: &String| match id.chars().next() {
+    let system = |id: &std::sync::Arc<str>| match id.chars().next() {
         Some('G' | 'S') => "GP",
         Some('R') => "GL",
         Some('E') => "GA",
@@ -421,7 +421,7 @@ mod tests {
     fn gsa_numbers_satellites_the_nmea_way_twelve_to_a_sentence() {
         let mut f = fix(1_398_729_600.0, 78.9, 11.9);
         // 14 GPS satellites: two GSA sentences, 12 + 2; GGA counts all 14.
-        f.satellites_used = (1..=14).map(|p| format!("G{p:02}")).collect();
+        f.satellites_used = (1..=14).map(|p| format!("G{p:02}").into()).collect();
         let gsa = gsa(&f);
         assert_eq!(gsa.len(), 2, "{gsa:?}");
         assert!(gsa[0].starts_with("$GPGSA,A,3,01,02,03,04,05,06,07,08,09,10,11,12,1.67,"), "{}", gsa[0]);

@@ -113,7 +113,7 @@ pub const INTER_SYSTEM_RANDOM_WALK_M2_PER_S: f64 = 1.0e-4;
 #[derive(Clone, Debug, PartialEq)]
 pub struct SatelliteResidual {
     /// Satellite id.
-    pub id: String,
+    pub id: super::epoch::SourceId,
     /// Innovation: measured range minus the range predicted by the estimate before the
     /// epoch, `ȳᵢ − (|x̂⁻ − zᵢ| + b̂⁻_g)` (metres).
     pub innovation_m: f64,
@@ -153,7 +153,7 @@ pub struct ClockBiasFix<const D: usize> {
 /// Satellite ids seen at the previous epoch, for the paper form's fixed-set bookkeeping.
 #[derive(Clone, Debug, PartialEq, Default)]
 struct PaperBookkeeping {
-    ids: Vec<String>,
+    ids: Vec<super::epoch::SourceId>,
 }
 
 /// The clock-bias Riccati observer for dimension `D` (2 or 3) with state size `N = D + 2G`
@@ -510,7 +510,7 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
                 return bad("system", "a clock group beyond the session's (more systems than it tells apart)");
             }
             if let Some(first) = epoch.satellites[..index].iter().position(|o| o.id == sat.id) {
-                return Err(ModelError::DuplicateSatellite { index, first, id: sat.id.clone() });
+                return Err(ModelError::DuplicateSatellite { index, first, id: sat.id.to_string() });
             }
         }
         if let Parameterisation::Paper(t) = &*self.parameterisation {
@@ -1050,7 +1050,7 @@ pub fn doppler_velocity<const D: usize>(epoch: &Epoch<D>, position: &SVector<f64
     (v.iter().all(|c| c.is_finite()) && v.norm() <= MAX_SPEED_M_PER_S).then_some(v)
 }
 
-fn same_ids<const D: usize>(ids: &[String], epoch: &Epoch<D>) -> bool {
+fn same_ids<const D: usize>(ids: &[super::epoch::SourceId], epoch: &Epoch<D>) -> bool {
     ids.len() == epoch.satellites.len() && ids.iter().zip(&epoch.satellites).all(|(a, s)| *a == s.id)
 }
 

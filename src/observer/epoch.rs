@@ -31,11 +31,15 @@ pub const MAX_RANGE_RATE_M_PER_S: f64 = 1.0e5;
 /// SBAS, GLONASS, Galileo, BeiDou, NavIC).
 pub const MAX_CLOCK_GROUPS: usize = 5;
 
+/// A source's identifier (`"G05"`, `"A3"`), shared: every copy an epoch's results make of it
+/// (residuals, the fix's lists) is a reference count, not an allocation.
+pub type SourceId = std::sync::Arc<str>;
+
 /// One source (satellite, anchor, beacon) seen at an epoch.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Satellite<const D: usize> {
     /// Stable identifier of the source, e.g. `"G05"` or `"A3"`.
-    pub id: String,
+    pub id: SourceId,
     /// Source position zᵢ in the session frame (metres).
     pub position: SVector<f64, D>,
     /// Source velocity żᵢ (m/s), when known.
@@ -57,7 +61,7 @@ pub struct Satellite<const D: usize> {
 impl<const D: usize> Satellite<D> {
     /// A source with a range and nothing else: the session's σ_ρ, no range rate, clock 0.
     pub fn new(
-        id: impl Into<String>,
+        id: impl Into<SourceId>,
         position: SVector<f64, D>,
         velocity: Option<SVector<f64, D>>,
         range_m: f64,

@@ -355,8 +355,8 @@ impl<const D: usize, const N1: usize, const M1: usize, const N: usize, const M: 
             let satellite = epoch
                 .satellites
                 .get(i)
-                .filter(|s| s.id == id)
-                .or_else(|| epoch.satellites.iter().find(|s| s.id == id))?;
+                .filter(|s| &*s.id == id)
+                .or_else(|| epoch.satellites.iter().find(|s| &*s.id == id))?;
             let line_of_sight = at(&satellite.position) - at(&position);
             let (elevation, azimuth) = geodesy::elevation_azimuth_of_enu_deg(&(rotation * line_of_sight));
             // A thousandth of a degree is far finer than any plot; the fix stays small.
@@ -410,7 +410,7 @@ impl<const D: usize, const N1: usize, const M1: usize, const N: usize, const M: 
             Some(_) => (wire::Quality::Refined, true),
             None => (wire::Quality::Riccati, true),
         };
-        let ids = |keep: bool| -> Vec<String> {
+        let ids = |keep: bool| -> Vec<std::sync::Arc<str>> {
             fix.satellites.iter().enumerate().filter(|(i, _)| excluded(*i) != keep).map(|(_, s)| s.id.clone()).collect()
         };
         wire::Fix {
@@ -512,7 +512,7 @@ impl<const D: usize, const N: usize> ClockTracker<D, N> {
         for j in 0..D {
             a[(D, j)] = u[j] / l;
         }
-        let ranges: Vec<(String, f64)> = epoch.satellites.iter().map(|s| (s.id.clone(), s.range_m)).collect();
+        let ranges: Vec<(String, f64)> = epoch.satellites.iter().map(|s| (s.id.to_string(), s.range_m)).collect();
         let sample = Sample { t_s: epoch.t_s, velocity: u, positions: &positions, directions: &[], ranges: &ranges };
         fix::excitation_to_wire(&self.tracker.observe_sample(&sample, &a, &information))
     }

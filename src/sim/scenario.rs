@@ -1006,13 +1006,13 @@ mod tests {
             };
             for e in generate_3d("gps-moving", &cfg).unwrap() {
                 let horizon = LocalHorizon::at(&e.truth.position);
-                let seen: HashSet<&str> = e.epoch.satellites.iter().map(|s| s.id.as_str()).collect();
+                let seen: HashSet<&str> = e.epoch.satellites.iter().map(|s| &*s.id).collect();
                 for i in 0..constellation.len() {
                     let (z, v) = constellation.position_velocity_ecef(i, e.epoch.t_s);
                     let id = constellation.id(i);
                     let above = horizon.elevation_deg(&z) >= mask_deg;
                     assert_eq!(seen.contains(id.as_str()), above, "{id} at {}", e.epoch.t_s);
-                    if let Some(s) = e.epoch.satellites.iter().find(|s| s.id == id) {
+                    if let Some(s) = e.epoch.satellites.iter().find(|s| *s.id == *id) {
                         assert_eq!(s.position, z);
                         assert_eq!(s.velocity, Some(v));
                     }
@@ -1041,8 +1041,8 @@ mod tests {
         assert_eq!(epochs.len(), 361);
         let (mut rises, mut sets) = (0, 0);
         for pair in epochs.windows(2) {
-            let before: HashSet<&str> = pair[0].epoch.satellites.iter().map(|s| s.id.as_str()).collect();
-            let after: HashSet<&str> = pair[1].epoch.satellites.iter().map(|s| s.id.as_str()).collect();
+            let before: HashSet<&str> = pair[0].epoch.satellites.iter().map(|s| &*s.id).collect();
+            let after: HashSet<&str> = pair[1].epoch.satellites.iter().map(|s| &*s.id).collect();
             rises += after.difference(&before).count();
             sets += before.difference(&after).count();
         }
@@ -1135,7 +1135,7 @@ mod tests {
         assert_eq!(run.len(), 11);
         for e in run {
             assert_eq!(e.epoch.satellites.len(), 6);
-            assert_eq!(e.epoch.satellites[0].id, "A1");
+            assert_eq!(&*e.epoch.satellites[0].id, "A1");
             assert_eq!(e.epoch.velocity, None);
         }
         // At GNSS scale the geometric range recomputed by a caller agrees to round-off.

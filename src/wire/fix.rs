@@ -2,6 +2,8 @@
 //! carries besides: [`Diagnostics`] (conditioning of `P`, DOPs, the uniqueness report, the
 //! second stage, excitation), geodetic coordinates, the error to a reference point, NMEA.
 
+use std::sync::Arc;
+
 use serde::{Deserialize, Serialize};
 
 /// The static uniqueness report (paper Lemma "proposition", item 1).
@@ -167,8 +169,8 @@ pub enum Stage {
 /// Per-satellite innovation and residual.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Residual {
-    /// Satellite id.
-    pub id: String,
+    /// Satellite id (shared with the epoch's other lists: a reference count, not a copy).
+    pub id: Arc<str>,
     /// ȳ − (|x̂⁻ − z| + b̂⁻) before the epoch (m); `range` models: ȳ − |x̂⁻ − z|; direction
     /// models: the distance from x̂⁻ to the measured bearing line, |Π_y (x̂⁻ − z)|.
     pub innovation: f64,
@@ -294,11 +296,11 @@ pub struct Fix {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub covariance: Option<Vec<Vec<f64>>>,
     /// Ids of the satellites used.
-    pub satellites_used: Vec<String>,
+    pub satellites_used: Vec<Arc<str>>,
     /// Ids of the satellites excluded as faulty at this epoch (innovation/χ² gate of the
     /// second stage; `docs/refinement.md`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub satellites_excluded: Vec<String>,
+    pub satellites_excluded: Vec<Arc<str>>,
     /// Innovations and residuals.
     pub residuals: Vec<Residual>,
     /// 1-σ figures.

@@ -175,7 +175,7 @@ fn check_sentences(fix: &Fix, previous: Option<&Fix>) {
     let gsa = fields(&sentences[2]);
     assert_eq!((gsa[0], gsa[1], gsa[2]), ("GPGSA", "A", "3"));
     let prns: Vec<String> = gsa[3..15].iter().filter(|p| !p.is_empty()).map(|p| format!("G{p}")).collect();
-    let used: Vec<String> = fix.satellites_used.iter().take(12).cloned().collect();
+    let used: Vec<String> = fix.satellites_used.iter().take(12).map(|id| id.to_string()).collect();
     assert_eq!(prns, used);
     assert_eq!(
         gsa[15..18],
@@ -264,7 +264,7 @@ fn residuals_carry_the_satellites_azimuth_and_elevation() {
     for (fix, epoch) in fixes.iter().zip(&epochs) {
         let receiver = [fix.position[0], fix.position[1], fix.position[2]];
         for r in &fix.residuals {
-            let satellite = epoch.satellites.iter().find(|s| s.id == r.id).unwrap();
+            let satellite = epoch.satellites.iter().find(|s| *s.id == *r.id).unwrap();
             let [e, n, u] = enu_offset(&receiver, &satellite.position);
             let elevation = u.atan2(e.hypot(n)).to_degrees();
             let azimuth = e.atan2(n).to_degrees().rem_euclid(360.0);

@@ -205,7 +205,7 @@ fn three_constellations_get_their_own_clocks() {
 fn a_clock_step_with_three_satellites_stays_within_10_m() {
     let mut run = scenario("gps-static", 41, |c| c.duration_s = 199.0);
     let (step_at, thin_until) = (100, 110);
-    let keep: Vec<String> = run[step_at].epoch.satellites.iter().take(3).map(|s| s.id.clone()).collect();
+    let keep: Vec<std::sync::Arc<str>> = run[step_at].epoch.satellites.iter().take(3).map(|s| s.id.clone()).collect();
     for (k, e) in run.iter_mut().enumerate().skip(step_at) {
         for s in &mut e.epoch.satellites {
             s.range_m += 299_792.458;
@@ -304,7 +304,7 @@ fn a_blunder_in_real_rinex_stays_within_3_m() {
     let faulty = clean[from].satellites.iter().max_by(|a, b| elevation(a).total_cmp(&elevation(b))).unwrap().id.clone();
     let faulted = nya1_reduced(|obs| {
         for e in obs.epochs.iter_mut().skip(from).take(10) {
-            for p in e.pseudoranges.iter_mut().filter(|p| p.sat.to_string() == faulty) {
+            for p in e.pseudoranges.iter_mut().filter(|p| *p.sat.to_string() == *faulty) {
                 p.range_m += 300.0;
             }
         }

@@ -260,7 +260,10 @@ fn a_faulty_satellite_on_real_data_is_excluded() {
     let excluded = fixes[60..]
         .iter()
         .zip(&epochs[60..])
-        .filter(|(f, e)| e.satellites.iter().any(|s| s.id == faulty) && f.satellites_excluded == [faulty.clone()])
+        .filter(|(f, e)| {
+            e.satellites.iter().any(|s| s.id == faulty)
+                && f.satellites_excluded.iter().map(|id| &**id).eq([faulty.as_str()])
+        })
         .count();
     let present = epochs[60..].iter().filter(|e| e.satellites.iter().any(|s| s.id == faulty)).count();
     eprintln!("NYA1 with a 100 m fault on {faulty}: last-half RMS {rms:.2} m, excluded {excluded}/{present}");
