@@ -91,7 +91,15 @@ impl FieldError {
 /// shape (wrong type, missing or unknown field) → [`ErrorCode::InvalidField`]; a number beyond
 /// f64 (JSON's only way to write ∞) → [`ErrorCode::InvalidValue`]; an unknown `model` →
 /// [`ErrorCode::UnknownModel`].
+///
+/// Valid text is decoded once, without tracking paths; only text that fails is decoded again
+/// with `serde_path_to_error` to say where (the same visitors, so the same value or the same
+/// first error either way).
 pub fn decode<T: for<'de> Deserialize<'de>>(text: &str) -> Result<T, FieldError> {
+    let mut fast = serde_json::Deserializer::from_str(text);
+    if let Ok(value) = T::deserialize(&mut fast).and_then(|value| fast.end().map(|()| value)) {
+        return Ok(value);
+    }
     let mut de = serde_json::Deserializer::from_str(text);
     let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
         let path = e.path().to_string();
