@@ -459,18 +459,20 @@ fn next_gradient<const D: usize, const M: usize>(
     Some(g)
 }
 
+/// An estimate and its covariance.
+type Estimate<const M: usize> = (Vector<M>, Matrix<M>);
+
 /// The engine's measurement update of `prior` by `information` (`RiccatiEngine::update` with
 /// `k = 1`: `IntervalMap::measurement`, whose transition is the identity, then `apply`) from the
 /// prior's factor `factor` computed once per fit, the products skipping zeros: the same numbers.
 /// Anything non-finite, or a gain factor other than 1, goes through the engine itself. With the
 /// posterior comes `ln det(I + Lᵀ Γ L)` when the capacitance was factored here (the
 /// likelihood's `log_det_ratio`), `None` otherwise.
-#[allow(clippy::type_complexity)]
 fn update<const M: usize>(
     prior: &RiccatiEngine<M>,
     factor: &Matrix<M>,
     information: &Information<M>,
-) -> Result<((Vector<M>, Matrix<M>), Option<f64>), EngineError> {
+) -> Result<(Estimate<M>, Option<f64>), EngineError> {
     let finite = |m: &Matrix<M>, v: &Vector<M>| m.iter().chain(v.iter()).all(|x| x.is_finite());
     if prior.gain_factor() == 1.0 && finite(&information.matrix, &information.vector) {
         let gamma = symmetrize(&information.matrix);
