@@ -26,38 +26,18 @@ use riccati_pnt::observability::{UniquenessTolerance, uniqueness};
 use riccati_pnt::observer::refine::RefineTuning;
 use riccati_pnt::observer::supervised::SupervisedClockBias;
 use riccati_pnt::observer::{
-    ClockBias3, Epoch, Form, InitialEstimate, MatrixSpec, PaperTuning, Parameterisation, PhysicalTuning, Satellite,
+    ClockBias3, Epoch, Form, InitialEstimate, MatrixSpec, PaperTuning, Parameterisation, PhysicalTuning,
 };
 use riccati_pnt::session::Session;
 use riccati_pnt::sim::Rng;
 use riccati_pnt::wire;
 
+#[path = "rings.rs"]
+mod rings;
+
+use rings::{CLOCK_BIAS_M, RING, gnss_ring, ring_of};
+
 const SATELLITE_COUNTS: [usize; 4] = [4, 8, 12, 32];
-const RING: usize = 64;
-const EARTH_RADIUS_M: f64 = 6.371e6;
-const ORBIT_RADIUS_M: f64 = 2.6571e7;
-const CLOCK_BIAS_M: f64 = 12_345.0;
-
-/// A receiver on the Earth's surface and `l` satellites in its upper half-space at GPS
-/// orbit radius; ranges with 1 m noise; one epoch per second.
-fn gnss_ring(l: usize, seed: u64) -> (Vector3<f64>, Vec<Epoch<3>>) {
-    let mut rng = Rng::seed_from(seed);
-    let receiver = Vector3::new(0.6, 0.3, 0.74).normalize() * EARTH_RADIUS_M;
-    let up = receiver.normalize();
-    let satellites: Vec<Vector3<f64>> = (0..l)
-        .map(|_| {
-            loop {
-                let direction: Vector3<f64> = rng.unit_vector();
-                let sat = direction * ORBIT_RADIUS_M;
-                if (sat - receiver).normalize().dot(&up) > 0.2 {
-                    break sat;
-                }
-            }
-        })
-        .collect();
-    (receiver, ring_of(&mut rng, &receiver, &satellites, 1.0))
-}
-
 /// `l` anchors in a 10 m room around a body at its centre; 1 cm noise; 10 Hz.
 fn room_ring(l: usize, seed: u64) -> (Vector3<f64>, Vec<Epoch<3>>) {
     let mut rng = Rng::seed_from(seed);
@@ -70,27 +50,6 @@ fn room_ring(l: usize, seed: u64) -> (Vector3<f64>, Vec<Epoch<3>>) {
         e.t_s = 0.1 * k as f64;
     }
     (body, epochs)
-}
-
-fn ring_of(rng: &mut Rng, body: &Vector3<f64>, sources: &[Vector3<f64>], sigma_m: f64) -> Vec<Epoch<3>> {
-    (0..RING)
-        .map(|k| Epoch {
-            t_s: k as f64,
-            velocity: None,
-            satellites: sources
-                .iter()
-                .enumerate()
-                .map(|(i, z)| {
-                    Satellite::new(
-                        format!("G{i:02}"),
-                        *z,
-                        None,
-                        (body - z).norm() + CLOCK_BIAS_M + sigma_m * rng.gaussian(),
-                    )
-                })
-                .collect(),
-        })
-        .collect()
 }
 
 /// Time `iters` epochs of `process`, advancing the ring's times in place.

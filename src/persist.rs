@@ -327,10 +327,15 @@ impl Persist for char {
     const MIN_SIZE: usize = 4;
 }
 
+/// A string's bytes, after their count: [`String`]'s and `Arc<str>`'s encoding.
+fn save_str(s: &str, w: &mut Writer) {
+    w.u64(s.len() as u64);
+    w.raw(s.as_bytes());
+}
+
 impl Persist for String {
     fn save(&self, w: &mut Writer) {
-        w.u64(self.len() as u64);
-        w.raw(self.as_bytes());
+        save_str(self, w);
     }
 
     fn load(r: &mut Reader<'_>) -> Result<Self, PersistError> {
@@ -349,8 +354,7 @@ impl Persist for String {
 /// A shared string (`observer::SourceId`): the bytes of a [`String`], the same layout.
 impl Persist for std::sync::Arc<str> {
     fn save(&self, w: &mut Writer) {
-        w.u64(self.len() as u64);
-        w.raw(self.as_bytes());
+        save_str(self, w);
     }
 
     fn load(r: &mut Reader<'_>) -> Result<Self, PersistError> {

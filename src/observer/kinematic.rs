@@ -207,10 +207,6 @@ pub fn predict<const D: usize, const M: usize>(
     }
 }
 
-/// Whether `RiccatiEngine::new_semidefinite` (`observer/engine.rs`) takes `(x, p)`, checked
-/// without building an engine.
-pub use super::linalg::is_semidefinite_estimate;
-
 /// Open clock group `g` from the opened group `from`: `b_g = b_from` with the same covariance
 /// plus `sigma_m²` of its own (an inter-system bias not known yet).
 pub fn open_group<const D: usize, const M: usize>(

@@ -259,12 +259,8 @@ pub fn mul_vec_sparse<const N: usize>(a: &Matrix<N>, x: &Vector<N>) -> Vector<N>
     y
 }
 
-/// [`posterior`] with its four products by [`mul_sparse`]: the same numbers.
-pub fn posterior_sparse<const N: usize>(factor: &Matrix<N>, information: &Matrix<N>) -> Option<Matrix<N>> {
-    posterior_and_log_det(factor, information).map(|(p, _)| p)
-}
-
-/// [`posterior_sparse`] and `ln det(I + Lᵀ M L)` (`2 Σ ln Rᵢᵢ` of the capacitance's factor,
+/// [`posterior`] with its four products by [`mul_sparse`] (the same numbers), and
+/// `ln det(I + Lᵀ M L)` (`2 Σ ln Rᵢᵢ` of the capacitance's factor,
 /// as [`spd_log_det`] takes it): one capacitance and one factorisation for both — the
 /// posterior covariance and the likelihood of the information (`observer/kinematic.rs`).
 pub fn posterior_and_log_det<const N: usize>(factor: &Matrix<N>, information: &Matrix<N>) -> Option<(Matrix<N>, f64)> {
@@ -341,9 +337,9 @@ mod tests {
             assert_eq!(mul_vec_sparse(&a, &x), a * x, "seed {seed}");
             let factor = psd_factor(&(a * a.transpose()));
             let information = b * b.transpose();
-            assert_eq!(posterior_sparse(&factor, &information), posterior(&factor, &information), "seed {seed}");
+            let (sparse, log_det) = posterior_and_log_det(&factor, &information).unwrap();
+            assert_eq!(Some(sparse), posterior(&factor, &information), "seed {seed}");
             // The log-determinant that comes with it is the capacitance's.
-            let (_, log_det) = posterior_and_log_det(&factor, &information).unwrap();
             let capacitance = Matrix::<7>::identity() + factor.transpose() * information * factor;
             assert_relative_eq!(log_det, capacitance.determinant().ln(), max_relative = 1e-10);
         }

@@ -43,7 +43,7 @@ use nalgebra::{SMatrix, SVector};
 use super::engine::{EngineError, RiccatiEngine};
 use super::epoch::{Epoch, MAX_CLOCK_GROUPS};
 use super::kinematic::{self, ClockNoise, Fit, Groups, Layout, Motion, Noise};
-use super::linalg::{Matrix, Vector, symmetrize};
+use super::linalg::{self, Matrix, Vector, symmetrize};
 use crate::persist::{persist_enum, persist_struct};
 
 /// Probability of the NIS gate: an epoch whose NIS exceeds the χ² quantile at this probability
@@ -651,7 +651,7 @@ impl<const D: usize, const M: usize> LocalFilter<D, M> {
     ) -> RefinedFix<D> {
         let (z, p) = combine(&engaged.modes);
         // The residuals at the combined state (the first mode's if it is no estimate).
-        let at = if kinematic::is_semidefinite_estimate(&z, &p) { z } else { *engaged.modes[0].engine.state() };
+        let at = if linalg::is_semidefinite_estimate(&z, &p) { z } else { *engaged.modes[0].engine.state() };
         let position = engaged.origin + SVector::<f64, D>::from_fn(|j, _| z[j]);
         let velocity = SVector::<f64, D>::from_fn(|j, _| z[Layout::<D, M>::velocity(j)]);
         let sigma = |i: usize| p[(i, i)].max(0.0).sqrt();
@@ -731,7 +731,7 @@ fn mix<const D: usize, const M: usize>(modes: &[Mode<M>], dt_s: f64) -> (Vec<f64
                 }
             }
             // As the engine would store it (`RiccatiEngine::new_semidefinite` symmetrises).
-            kinematic::is_semidefinite_estimate(&x0, &p0).then(|| (x0, symmetrize(&p0)))
+            linalg::is_semidefinite_estimate(&x0, &p0).then(|| (x0, symmetrize(&p0)))
         })
         .collect();
     (predicted, starts)
