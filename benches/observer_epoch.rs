@@ -11,7 +11,11 @@
 //! * `session/moving_in_place/l` — the same in place for a receiver driving east at 30 m/s
 //!   (ranges recomputed outside the timing), so the geoid and the geometry change every epoch;
 //! * `uniqueness/l` — the faer least-squares/SVD test alone;
-//! * `geoid/undulation` — one EGM96 geoid undulation (`geodesy::geoid_undulation_m`).
+//! * `geoid/undulation` — one EGM96 geoid undulation (`geodesy::geoid_undulation_m`);
+//! * `fix_json/…` — a 12-satellite session fix out: `to_string` (its JSON, `serde_json`),
+//!   `json_and_compact` (its JSON and its compact JSON in one walk, what the service does with
+//!   each new fix, `wire::compact`), `render` (the JSON again from the compact form, what a
+//!   history page costs per fix).
 //!
 //! Epochs come from a ring of pre-generated noisy epochs whose times are advanced in place,
 //! so nothing but the measured call runs inside the timing loop.
@@ -231,5 +235,32 @@ fn geoid(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, clock_bias, session, uniqueness_test, geoid);
+fn fix_json(c: &mut Criterion) {
+    let mut group = c.benchmark_group("fix_json");
+    let (_, ring) = gnss_ring(12, 7);
+    let ring: Vec<wire::Epoch> = ring.iter().map(|e| riccati_pnt::session::convert::wire_epoch(e, None)).collect();
+    let config: wire::SessionConfig = wire::decode(r#"{"model": "clock_bias", "dimension": 3}"#).unwrap();
+    let mut session = Session::new(config).unwrap();
+    let fix = session.process_batch(&ring).unwrap().pop().unwrap();
+    group.bench_function("to_string", |b| b.iter(|| black_box(serde_json::to_string(black_box(&fix)).unwrap())));
+    let mut compact = Vec::new();
+    group.bench_function("json_and_compact", |b| {
+        b.iter(|| {
+            let mut json = Vec::with_capacity(4096);
+            wire::compact::to_json_and_compact(black_box(&fix), &mut json, &mut compact).unwrap();
+            black_box((String::from_utf8(json).unwrap(), std::sync::Arc::<[u8]>::from(&compact[..])))
+        })
+    });
+    let mut out = String::new();
+    group.bench_function("render", |b| {
+        b.iter(|| {
+            out.clear();
+            wire::compact::render_into(black_box(&compact), &mut out).unwrap();
+            black_box(out.len())
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, clock_bias, session, uniqueness_test, geoid, fix_json);
 criterion_main!(benches);

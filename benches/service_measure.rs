@@ -39,6 +39,25 @@ async fn post(http: &reqwest::Client, base: &str, id: &str, token: &str, body: S
         .unwrap_or(StatusCode::INTERNAL_SERVER_ERROR)
 }
 
+/// The mean size of a session's history fixes (its first page): as JSON, and as the compact
+/// JSON the history holds them in (`wire::compact`).
+async fn fix_sizes(http: &reqwest::Client, base: &str, id: &str, token: &str) -> (f64, f64) {
+    let page: Value = http
+        .get(format!("{base}/v1/sessions/{id}/fixes"))
+        .bearer_auth(token)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let texts: Vec<String> =
+        page["fixes"].as_array().map_or(&[][..], Vec::as_slice).iter().map(|f| f.to_string()).collect();
+    let mean =
+        |size: &dyn Fn(&str) -> usize| texts.iter().map(|t| size(t)).sum::<usize>() as f64 / texts.len().max(1) as f64;
+    (mean(&|t| t.len()), mean(&|t| wire::compact::from_json(t).len()))
+}
+
 async fn create_many(http: &reqwest::Client, base: &str, session: &Value, n: usize) -> Vec<(String, String)> {
     let mut out = Vec::with_capacity(n);
     let mut tasks = Vec::new();
@@ -102,18 +121,7 @@ async fn measure_memory_per_session_at_10000_sessions() {
         let fed = rss_kib(server.pid());
         // What one history fix is as JSON, to set against what it costs held.
         let (id, token) = &sessions[0];
-        let history: Value = http
-            .get(format!("{base}/v1/sessions/{id}/fixes"))
-            .bearer_auth(token)
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
-        let fixes = history["fixes"].as_array().map_or(&[][..], Vec::as_slice);
-        let json_bytes = fixes.iter().map(|f| serde_json::to_string(f).unwrap().len()).sum::<usize>() as f64
-            / fixes.len().max(1) as f64;
+        let (json_bytes, _) = fix_sizes(&http, &base, id, token).await;
         println!(
             "{}: idle server {idle} KiB; 10 000 empty sessions {empty} KiB ({:.1} KiB each, created in {:.1} s); \
              with 10 fixes each {fed} KiB ({:.1} KiB each, 100 000 epochs in {:.1} s); a fix is {json_bytes:.0} B \
@@ -264,6 +272,48 @@ async fn measure_restart_with_and_without_snapshots() {
     }
 }
 
+/// What a fix held in the history costs: 20 sessions take 2000 fixes each (within the default
+/// `--history-len` of 2048), the growth of the resident set against the JSON the history serves
+/// (an upper bound: the allocator keeps what the batches used while they were applied).
+async fn measure_history_fix() {
+    const SESSIONS: usize = 20;
+    const FIXES: usize = 2000;
+    let extra: Vec<String> = std::env::var("MEASURE_SERVER_FLAGS")
+        .map(|f| f.split_whitespace().map(String::from).collect())
+        .unwrap_or_default();
+    let server = Process::start_ephemeral(&extra.iter().map(String::as_str).collect::<Vec<_>>());
+    let http = reqwest::Client::new();
+    let base = server.base.clone();
+    let epochs = gps_epochs((FIXES - 1) as f64);
+    let session = gnss_session(&epochs);
+    let sessions = create_many(&http, &base, &session, SESSIONS).await;
+    // One batch first, so what every session holds besides its history (its last fix, its
+    // uniqueness report, the allocator's pools) is in the baseline.
+    for (id, token) in &sessions {
+        let body = serde_json::to_string(&wire::Batch { epochs: epochs[..1].to_vec(), idempotency_key: None }).unwrap();
+        assert_eq!(post(&http, &base, id, token, body).await, StatusCode::OK);
+    }
+    let before = rss_kib(server.pid());
+    // One session after another in 50-epoch batches, so that what a batch holds while it is
+    // applied (its epochs, the fixes' JSON for the reply) stays small beside the history.
+    for (id, token) in &sessions {
+        for chunk in epochs[1..].chunks(50) {
+            let body = serde_json::to_string(&wire::Batch { epochs: chunk.to_vec(), idempotency_key: None }).unwrap();
+            assert_eq!(post(&http, &base, id, token, body).await, StatusCode::OK);
+        }
+    }
+    let after = rss_kib(server.pid());
+    let (id, token) = &sessions[0];
+    let (json_bytes, compact_bytes) = fix_sizes(&http, &base, id, token).await;
+    let held = (after.saturating_sub(before)) as f64 * 1024.0 / (SESSIONS * (FIXES - 1)) as f64;
+    println!(
+        "history: {SESSIONS} sessions × {} fixes: {held:.0} B held per fix against {json_bytes:.0} B of its JSON \
+         ({:.0}%; its compact JSON {compact_bytes:.0} B)",
+        FIXES - 1,
+        100.0 * held / json_bytes
+    );
+}
+
 #[tokio::main(flavor = "multi_thread")]
 async fn main() {
     // `cargo bench` passes `--bench`; a filter argument (as for criterion) picks one part.
@@ -271,6 +321,9 @@ async fn main() {
     let wanted = |name: &str| filter.is_empty() || filter.iter().any(|f| name.contains(f.as_str()));
     if wanted("memory_per_session") {
         measure_memory_per_session_at_10000_sessions().await;
+    }
+    if wanted("history_fix") {
+        measure_history_fix().await;
     }
     if wanted("connections") {
         measure_connections_held_and_a_slow_readers_effect_on_others().await;

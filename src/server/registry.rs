@@ -47,7 +47,7 @@ use super::snapshot::ServiceSnapshot;
 use crate::session::{ObservationOutcome, ResetState, Session, SessionError};
 use crate::store::{self, Hash, Idempotency, LogEntry, SessionRecord, Store, StoredFix, StoredSession, Write};
 use crate::wire::service::{CountersBody, SessionInfo, SessionSummary};
-use crate::wire::{self, ErrorCode, SessionConfig};
+use crate::wire::{self, ErrorCode, SessionConfig, compact};
 
 /// A fix as it is stored and streamed: serialised once, shared by the history, every
 /// subscriber and the HTTP reply (`Bytes` clones are reference counts).
@@ -66,21 +66,53 @@ pub struct StreamedFix {
 
 const HEAD: &str = "{\"type\":\"fix\",\"fix\":";
 
+/// A fix as the history holds it: its compact JSON (`wire::compact`: the JSON with each float
+/// in 9 bytes, about 60% of the text for a GNSS fix), rendered again when a client asks for old
+/// fixes, so that a history fix costs less than its JSON (docs/service.md, "What it costs").
+#[derive(Clone, Debug)]
+pub(crate) struct HistoryFix {
+    t: f64,
+    /// Bytes of its JSON, what `--history-max-bytes` counts.
+    json_len: usize,
+    compact: Arc<[u8]>,
+}
+
+impl HistoryFix {
+    /// A fix of the durable store (its JSON as `serde_json` wrote it).
+    fn from_json(t: f64, json: &str) -> Self {
+        Self { t, json_len: json.len(), compact: compact::from_json(json).into() }
+    }
+}
+
 impl StreamedFix {
-    fn new(fix: &wire::Fix, origin: Option<u64>) -> Result<Self, serde_json::Error> {
-        Ok(Self::from_json(fix.t, &serde_json::to_string(fix)?, origin))
+    /// A new fix, serialised once (`wire::compact::to_json_and_compact`): its JSON for the
+    /// reply and the subscribers, its compact JSON for the history. `scratch` is a buffer for
+    /// the compact form, reused from fix to fix (the history's copy is allocated at its size).
+    fn new(fix: &wire::Fix, origin: Option<u64>, scratch: &mut Vec<u8>) -> Result<(Self, HistoryFix), AppError> {
+        let mut text = Vec::with_capacity(HEAD.len() + 2 * scratch.len().max(1024) + 1);
+        text.extend_from_slice(HEAD.as_bytes());
+        compact::to_json_and_compact(fix, &mut text, scratch).map_err(AppError::internal)?;
+        text.push(b'}');
+        let streamed = Self::from_text(fix.t, String::from_utf8(text).map_err(AppError::internal)?, origin);
+        let json_len = streamed.fix.len();
+        Ok((streamed, HistoryFix { t: fix.t, json_len, compact: Arc::from(&scratch[..]) }))
     }
 
-    /// A fix already serialised (the store's copy).
-    fn from_json(t: f64, json: &str, origin: Option<u64>) -> Self {
-        let mut text = String::with_capacity(HEAD.len() + json.len() + 1);
-        text.push_str(HEAD);
-        text.push_str(json);
-        text.push('}');
+    /// `{"type":"fix","fix":…}` as it is sent.
+    fn from_text(t: f64, text: String, origin: Option<u64>) -> Self {
         let message = Utf8Bytes::from(text);
         let all = Bytes::from(message.clone());
         let fix = all.slice(HEAD.len()..all.len() - 1);
         Self { t, origin, message, fix }
+    }
+
+    /// A fix of the history, rendered to JSON again.
+    fn render(t: f64, compact: &[u8], origin: Option<u64>) -> Result<Self, AppError> {
+        let mut text = String::with_capacity(HEAD.len() + 2 * compact.len() + 1);
+        text.push_str(HEAD);
+        compact::render_into(compact, &mut text).map_err(AppError::internal)?;
+        text.push('}');
+        Ok(Self::from_text(t, text, origin))
     }
 
     fn json(&self) -> String {
@@ -247,8 +279,8 @@ struct SessionState {
     /// Batches refused (each left the session unchanged). Not kept across restarts.
     rejected_batches: u64,
     /// The last fixes, oldest first, `t` strictly increasing (the session refuses anything else).
-    history: VecDeque<StreamedFix>,
-    /// Bytes of fix JSON in `history`.
+    history: VecDeque<HistoryFix>,
+    /// Bytes of fix JSON in `history` (as rendered; held compact).
     history_bytes: usize,
     /// Created on the first subscription and dropped when a send finds no subscriber left, so an
     /// idle session costs no broadcast ring.
@@ -287,17 +319,17 @@ impl SessionState {
 
     /// Push fixes into the history and drop the oldest beyond the limits; returns the `t` of the
     /// oldest kept when some were dropped.
-    fn push_history(&mut self, fixes: &[StreamedFix], limits: &Limits) -> Option<f64> {
+    fn push_history(&mut self, fixes: Vec<HistoryFix>, limits: &Limits) -> Option<f64> {
         let mut dropped = false;
         for fix in fixes {
-            self.history_bytes += fix.fix.len();
-            self.history.push_back(fix.clone());
+            self.history_bytes += fix.json_len;
+            self.history.push_back(fix);
         }
         while self.history.len() > limits.history_len
             || (self.history_bytes > limits.history_max_bytes && self.history.len() > 1)
         {
             if let Some(old) = self.history.pop_front() {
-                self.history_bytes -= old.fix.len();
+                self.history_bytes -= old.json_len;
                 dropped = true;
             }
         }
@@ -305,11 +337,12 @@ impl SessionState {
     }
 
     /// The fixes of a remembered batch, if the history still holds all of them.
-    fn replay(&self, remembered: &Remembered) -> Option<Vec<StreamedFix>> {
-        let Some(first_t) = remembered.first_t else { return Some(Vec::new()) };
+    fn replay(&self, remembered: &Remembered) -> Option<Result<Vec<StreamedFix>, AppError>> {
+        let Some(first_t) = remembered.first_t else { return Some(Ok(Vec::new())) };
         let start = self.history.partition_point(|f| f.t < first_t);
-        let fixes: Vec<StreamedFix> = self.history.iter().skip(start).take(remembered.count).cloned().collect();
-        (fixes.len() == remembered.count && fixes.first().is_some_and(|f| f.t == first_t)).then_some(fixes)
+        let kept: Vec<&HistoryFix> = self.history.iter().skip(start).take(remembered.count).collect();
+        (kept.len() == remembered.count && kept.first().is_some_and(|f| f.t == first_t))
+            .then(|| kept.iter().map(|f| StreamedFix::render(f.t, &f.compact, None)).collect())
     }
 
     fn remember(&mut self, remembered: Remembered) {
@@ -490,12 +523,14 @@ impl SessionEntry {
         }
     }
 
-    /// Up to `limit` stored fixes with `t > after`, oldest first; whether more follow; the
-    /// oldest `t` held.
-    pub fn history_after(&self, after: f64, limit: usize) -> (Vec<Bytes>, bool, Option<f64>) {
+    /// Up to `limit` stored fixes with `t > after`, oldest first, as compact JSON
+    /// (`wire::compact`; `routes::get_fixes` renders the page); whether more follow; the oldest
+    /// `t` held.
+    pub fn history_after(&self, after: f64, limit: usize) -> (Vec<Arc<[u8]>>, bool, Option<f64>) {
         let state = self.lock();
         let start = state.history.partition_point(|f| f.t <= after);
-        let fixes: Vec<Bytes> = state.history.iter().skip(start).take(limit).map(|f| f.fix.clone()).collect();
+        let fixes: Vec<Arc<[u8]>> =
+            state.history.iter().skip(start).take(limit).map(|f| Arc::clone(&f.compact)).collect();
         let more = state.history.len() - start > fixes.len();
         (fixes, more, state.history.front().map(|f| f.t))
     }
@@ -576,7 +611,7 @@ impl SessionEntry {
                     .with("reason", "different_batch"));
                 }
                 return match state.replay(seen) {
-                    Some(fixes) => Ok(Applied { fixes, replayed: true, reply: seen.reply.clone() }),
+                    Some(fixes) => Ok(Applied { fixes: fixes?, replayed: true, reply: seen.reply.clone() }),
                     None => Err(AppError::of(
                         ErrorCode::IdempotencyConflict,
                         "this request was applied under this Idempotency-Key, but its fixes have left the history",
@@ -606,15 +641,17 @@ impl SessionEntry {
         })?;
         let elapsed = started.elapsed();
         // Serialise before taking the lock again: it is the slow part of the commit.
-        let streamed = fixes
+        let mut scratch = Vec::with_capacity(4096);
+        let (streamed, history): (Vec<StreamedFix>, Vec<HistoryFix>) = fixes
             .iter()
-            .map(|f| StreamedFix::new(f, origin))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(AppError::internal)?;
+            .map(|f| StreamedFix::new(f, origin, &mut scratch))
+            .collect::<Result<Vec<_>, _>>()?
+            .into_iter()
+            .unzip();
         let idempotency = idempotency_key.clone().map(|key| Idempotency { key, request_hash });
         if durable && let Some(logged) = logged {
             // The fixes the history will keep, and the oldest one kept after them.
-            let (kept, before_t) = self.history_after_push(&streamed, limits);
+            let (kept, before_t) = self.history_after_push(&history, limits);
             let entry = match logged {
                 Logged::Epochs(epochs_json) => LogEntry::Batch { seq, epochs_json, idempotency },
                 Logged::Input { kind, body } => {
@@ -647,7 +684,7 @@ impl SessionEntry {
         if change.is_batch() {
             metrics.batch_applied(streamed.len(), elapsed);
         }
-        state.push_history(&streamed, limits);
+        state.push_history(history, limits);
         if let Some(key) = idempotency_key {
             let first_t = streamed.first().map(|f| f.t);
             state.remember(Remembered {
@@ -708,17 +745,17 @@ impl SessionEntry {
 
     /// How many of `fixes` the history will keep after taking them, and the `t` before which
     /// the stored history must be trimmed (`None`: nothing dropped).
-    fn history_after_push(&self, fixes: &[StreamedFix], limits: &Limits) -> (usize, Option<f64>) {
+    fn history_after_push(&self, fixes: &[HistoryFix], limits: &Limits) -> (usize, Option<f64>) {
         let state = self.lock();
         let mut len = state.history.len() + fixes.len();
-        let mut bytes = state.history_bytes + fixes.iter().map(|f| f.fix.len()).sum::<usize>();
+        let mut bytes = state.history_bytes + fixes.iter().map(|f| f.json_len).sum::<usize>();
         let mut dropped = 0;
         let total = len;
-        let at = |i: usize| -> &StreamedFix {
+        let at = |i: usize| -> &HistoryFix {
             if i < state.history.len() { &state.history[i] } else { &fixes[i - state.history.len()] }
         };
         while len > limits.history_len || (bytes > limits.history_max_bytes && len > 1) {
-            bytes -= at(dropped).fix.len();
+            bytes -= at(dropped).json_len;
             dropped += 1;
             len -= 1;
         }
@@ -1156,8 +1193,8 @@ impl Registry {
             }
         }
         state.session = Arc::new(session);
-        let fixes: Vec<StreamedFix> = stored.fixes.iter().map(|f| StreamedFix::from_json(f.t, &f.json, None)).collect();
-        state.push_history(&fixes, limits);
+        let fixes: Vec<HistoryFix> = stored.fixes.iter().map(|f| HistoryFix::from_json(f.t, &f.json)).collect();
+        state.push_history(fixes, limits);
         let diverged = match (state.session.last_fix(), stored.fixes.last()) {
             (Some(fix), Some(kept)) if fix.t == kept.t => {
                 serde_json::to_string(fix).map_or(true, |json| json != kept.json)

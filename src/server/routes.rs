@@ -6,6 +6,7 @@
 //! spec test can check `api/openapi.yaml` against exactly what is served.
 
 use std::panic::AssertUnwindSafe;
+use std::sync::Arc;
 use std::time::Instant;
 
 use axum::Router;
@@ -30,7 +31,7 @@ use super::limits::{Limits, MAX_IDEMPOTENCY_KEY_BYTES};
 use super::registry::{BatchRequest, Change};
 use super::stream;
 use crate::wire::service::{FixesQuery, Health, SessionCreated, SessionList};
-use crate::wire::{CheckQuery, Epoch, ErrorCode, SessionConfig};
+use crate::wire::{CheckQuery, Epoch, ErrorCode, SessionConfig, compact};
 
 /// Every route the service serves, as (method, path) in axum's `{param}` syntax — the same
 /// syntax as OpenAPI's.
@@ -378,7 +379,33 @@ async fn get_fixes(
     let (fixes, more, oldest_t) = entry.history_after(after, limit);
     let tail =
         format!("],\"more\":{more},\"oldest_t\":{}}}", serde_json::to_string(&oldest_t).map_err(AppError::internal)?);
-    Ok(json(StatusCode::OK, json_list("{\"fixes\":[", fixes.iter(), &tail)))
+    // The history holds fixes compact: rendering a page is a few microseconds a fix, so a long
+    // one is rendered off the async workers.
+    let page = if fixes.len() <= RENDER_INLINE_FIXES {
+        render_fix_list("{\"fixes\":[", &fixes, &tail)?
+    } else {
+        tokio::task::spawn_blocking(move || render_fix_list("{\"fixes\":[", &fixes, &tail))
+            .await
+            .map_err(AppError::internal)??
+    };
+    Ok(json(StatusCode::OK, page))
+}
+
+/// Pages of at most this many fixes are rendered on the async worker that serves them.
+const RENDER_INLINE_FIXES: usize = 32;
+
+/// `head`, the JSON of the compact fixes (`wire::compact`) separated by commas, `tail`.
+fn render_fix_list(head: &str, fixes: &[Arc<[u8]>], tail: &str) -> Result<Vec<u8>, AppError> {
+    let mut out = String::with_capacity(head.len() + tail.len() + fixes.iter().map(|f| 2 * f.len()).sum::<usize>());
+    out.push_str(head);
+    for (i, fix) in fixes.iter().enumerate() {
+        if i > 0 {
+            out.push(',');
+        }
+        compact::render_into(fix, &mut out).map_err(AppError::internal)?;
+    }
+    out.push_str(tail);
+    Ok(out.into_bytes())
 }
 
 async fn uniqueness(State(state): State<AppState>, request: Request) -> Result<Response, AppError> {

@@ -13,11 +13,14 @@
 //!   and navigation endpoints;
 //! - [`service`]: the service's envelopes (session created, fix pages, WebSocket messages) and
 //!   the stateless uniqueness query [`CheckQuery`];
-//! - [`error`]: [`ErrorCode`] and the error body.
+//! - [`error`]: [`ErrorCode`] and the error body;
+//! - [`compact`]: a value's JSON with its floats as 9 bytes each, how the service holds its fix
+//!   history (rendered back to the same text byte for byte).
 
 use serde::Deserialize;
 use serde::de::IgnoredAny;
 
+pub mod compact;
 pub mod config;
 pub mod epoch;
 pub mod error;

@@ -16,7 +16,7 @@ use riccati_pnt::gnss;
 use riccati_pnt::session::Session;
 use riccati_pnt::sim::paper::{PaperRunConfig, PaperScenario, generate_paper, paper_scenario_names};
 use riccati_pnt::sim::{ScenarioConfig, generate_2d, generate_3d, scenario_names};
-use riccati_pnt::wire::{self, Epoch, Fix};
+use riccati_pnt::wire::{self, Epoch, Fix, compact};
 
 use crate::support::fixture;
 
@@ -200,7 +200,42 @@ fn cases(mode: Mode) -> Vec<(String, Stream)> {
 
 #[test]
 fn fixes_are_bit_identical_to_the_golden_streams() {
-    compare_with_golden(Mode::Continuous);
+    let cases = cases(Mode::Continuous);
+    every_fix_is_held_compact_and_rendered_back_to_its_text(&cases);
+    compare_with_golden(&cases, Mode::Continuous);
+}
+
+/// The service's history holds fixes as compact JSON (`wire::compact`): every golden fix renders
+/// back to its JSON byte for byte, its JSON (the durable store's copy) reads back to the same
+/// compact bytes, and every key it has is in the dictionary (a field added to `wire/fix.rs`
+/// without its key in `compact::KEYS` would be held as text: larger, not wrong).
+fn every_fix_is_held_compact_and_rendered_back_to_its_text(cases: &[(String, Stream)]) {
+    fn keys(value: &serde_json::Value, out: &mut std::collections::BTreeSet<String>) {
+        match value {
+            serde_json::Value::Object(map) => {
+                for (k, v) in map {
+                    out.insert(k.clone());
+                    keys(v, out);
+                }
+            }
+            serde_json::Value::Array(items) => items.iter().for_each(|v| keys(v, out)),
+            _ => {}
+        }
+    }
+    let (mut seen, mut json_bytes, mut compact_bytes) = (std::collections::BTreeSet::new(), 0, 0);
+    for (name, stream) in cases {
+        for fix in &stream.fixes {
+            let text = serde_json::to_string(fix).unwrap();
+            let compact = compact::encode(fix).unwrap();
+            assert_eq!(compact::render(&compact).unwrap(), text, "{name}: the fix at t = {}", fix.t);
+            assert_eq!(compact::from_json(&text), compact, "{name}: the fix at t = {}", fix.t);
+            keys(&serde_json::from_str(&text).unwrap(), &mut seen);
+            (json_bytes, compact_bytes) = (json_bytes + text.len(), compact_bytes + compact.len());
+        }
+    }
+    let missing: Vec<&String> = seen.iter().filter(|k| !compact::KEYS.contains(&k.as_str())).collect();
+    assert!(missing.is_empty(), "keys of fixes missing from wire::compact::KEYS: {missing:?}");
+    assert!(compact_bytes * 5 < json_bytes * 3, "compact {compact_bytes} B against {json_bytes} B of JSON");
 }
 
 /// A session restored from its snapshot is the session that was snapshotted: every model, every
@@ -208,12 +243,11 @@ fn fixes_are_bit_identical_to_the_golden_streams() {
 #[test]
 fn sessions_restarted_from_snapshots_after_every_batch_give_the_golden_streams() {
     if std::env::var_os(BLESS_ENV).is_none() {
-        compare_with_golden(Mode::RestartedEveryBatch);
+        compare_with_golden(&cases(Mode::RestartedEveryBatch), Mode::RestartedEveryBatch);
     }
 }
 
-fn compare_with_golden(mode: Mode) {
-    let cases = cases(mode);
+fn compare_with_golden(cases: &[(String, Stream)], mode: Mode) {
     if let Some(path) = std::env::var_os(DUMP_ENV).filter(|_| mode == Mode::Continuous) {
         let lines: Vec<String> = cases
             .iter()
