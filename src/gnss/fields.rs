@@ -54,13 +54,18 @@ impl<'a> Line<'a> {
     /// Columns `start..end` (0-based, end exclusive), clipped to the line; `""` past its end.
     /// A field that splits a multi-byte character (not ASCII, so not RINEX) is an error.
     pub fn columns(&self, start: usize, end: usize, field: &str) -> Result<&'a str, ParseError> {
-        let bytes = self.text.as_bytes();
-        let end = end.min(bytes.len());
+        self.columns_named(start, end, || field.to_string())
+    }
+
+    /// [`Self::columns`] with the field's name made only for an error.
+    fn columns_named(&self, start: usize, end: usize, field: impl FnOnce() -> String) -> Result<&'a str, ParseError> {
+        let end = end.min(self.text.len());
         if start >= end {
             return Ok("");
         }
-        std::str::from_utf8(&bytes[start..end])
-            .map_err(|_| ParseError::new(self.number, field, "not ASCII text (RINEX files are ASCII)"))
+        self.text
+            .get(start..end)
+            .ok_or_else(|| ParseError::new(self.number, field(), "not ASCII text (RINEX files are ASCII)"))
     }
 
     /// The header label, columns 61–80 (RINEX §"header": `A20` at column 61), trimmed.
@@ -71,12 +76,18 @@ impl<'a> Line<'a> {
     /// A floating-point field (`F`/`D`/`E` formats; Fortran `D` exponents accepted);
     /// blank → `None`.
     pub fn float(&self, start: usize, end: usize, field: &str) -> Result<Option<f64>, ParseError> {
-        let text = self.columns(start, end, field)?.trim();
+        self.float_named(start, end, || field.to_string())
+    }
+
+    /// [`Self::float`] with the field's name made only for an error (an observation's, which
+    /// names the satellite and the code: thousands a file).
+    pub fn float_named(&self, start: usize, end: usize, field: impl Fn() -> String) -> Result<Option<f64>, ParseError> {
+        let text = self.columns_named(start, end, &field)?.trim();
         if text.is_empty() {
             return Ok(None);
         }
         parse_float(text).map(Some).ok_or_else(|| {
-            ParseError::new(self.number, field, format!("{text:?} (columns {}-{}) is not a number", start + 1, end))
+            ParseError::new(self.number, field(), format!("{text:?} (columns {}-{}) is not a number", start + 1, end))
         })
     }
 

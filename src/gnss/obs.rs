@@ -300,7 +300,7 @@ fn header_line<'a>(
 
 /// A 14-column observation value (`F14.3`; the LLI and signal-strength digits follow).
 fn value(line: &Line<'_>, start: usize, sat: SatId, code: &str) -> Result<Option<f64>, ParseError> {
-    let v = line.float(start, start + 14, &format!("{code} of {sat}"))?;
+    let v = line.float_named(start, start + 14, || format!("{code} of {sat}"))?;
     Ok(v.filter(|r| *r != 0.0))
 }
 
