@@ -55,6 +55,44 @@ pub fn clock_polynomial_s(eph: &Ephemeris, t_sv: GpsTime) -> f64 {
 /// relativistic term (s), at GPS time `t` (IS-GPS-200 Table 20-IV, §20.3.3.3.3.1).
 /// The group delay is not included (§20.3.3.3.3.2: the user subtracts T_GD for L1 only).
 pub fn position_and_clock(eph: &Ephemeris, t: GpsTime) -> (Vector3<f64>, f64) {
+    let state = orbit_state(eph, t);
+    (state.position, state.clock_s)
+}
+
+/// A satellite's position, velocity, clock offset and clock drift at one time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SatelliteState {
+    /// ECEF position of time `t` (m), [`position_and_clock`]'s.
+    pub position: Vector3<f64>,
+    /// Its rate in the rotating ECEF frame (m/s).
+    pub velocity: Vector3<f64>,
+    /// Clock offset Δt_sv with the relativistic term (s), [`position_and_clock`]'s.
+    pub clock_s: f64,
+    /// Its rate (s/s).
+    pub clock_drift_s_per_s: f64,
+}
+
+/// [`position_and_clock`] with the rates of both: the time derivatives of Table 20-IV's
+/// equations (`Ė = n / (1 − e cos E)`, `ν̇ = Ė √(1 − e²) / (1 − e cos E)`, the harmonic
+/// corrections' `2ν̇ (c_s cos 2φ − c_c sin 2φ)`, `Ω̇ = Ω̇₀ − Ω̇_e`), from one evaluation of the
+/// orbit — a BeiDou GEO's rotated frame by the central difference over ±0.5 s of its position
+/// (three evaluations). The tests compare both with a high-order numerical derivative.
+pub fn position_velocity_and_clock(eph: &Ephemeris, t: GpsTime) -> SatelliteState {
+    if eph.sat.is_beidou_geo() {
+        let state = orbit_state(eph, t);
+        let (after, before) = (orbit_state(eph, t.plus_seconds(0.5)), orbit_state(eph, t.plus_seconds(-0.5)));
+        return SatelliteState {
+            velocity: after.position - before.position,
+            clock_drift_s_per_s: after.clock_s - before.clock_s,
+            ..state
+        };
+    }
+    orbit_state(eph, t)
+}
+
+/// Table 20-IV and its time derivatives (the velocity and drift are left at zero for a BeiDou
+/// GEO, whose caller differences positions instead).
+fn orbit_state(eph: &Ephemeris, t: GpsTime) -> SatelliteState {
     let (mu, omega_e) = constants(eph.sat.system);
     let a = eph.sqrt_a * eph.sqrt_a;
     let tk = t.seconds_since(eph.toe);
@@ -79,9 +117,14 @@ pub fn position_and_clock(eph: &Ephemeris, t: GpsTime) -> (Vector3<f64>, f64) {
     let u = phi + eph.cus * sin_2phi + eph.cuc * cos_2phi;
     let r = a * (1.0 - eph.e * cos_e) + eph.crs * sin_2phi + eph.crc * cos_2phi;
     let i = eph.i0 + eph.idot * tk + eph.cis * sin_2phi + eph.cic * cos_2phi;
-    let (x_orb, y_orb) = (r * u.cos(), r * u.sin());
+    let (sin_u, cos_u) = u.sin_cos();
+    let (x_orb, y_orb) = (r * cos_u, r * sin_u);
     let (sin_i, cos_i) = i.sin_cos();
-    let position = if eph.sat.is_beidou_geo() {
+    let tc = t.seconds_since(eph.toc);
+    // Δt_r = F e √A sin E_k with F = −2√μ/c², written −2√(μA) e sin E / c².
+    let relativistic_scale = -2.0 * (mu * a).sqrt() * eph.e / (SPEED_OF_LIGHT_M_PER_S * SPEED_OF_LIGHT_M_PER_S);
+    let clock_s = eph.af0 + eph.af1 * tc + eph.af2 * tc * tc + relativistic_scale * sin_e;
+    if eph.sat.is_beidou_geo() {
         // B1I ICD table 5-11: Ω in the inertial frame, then R_Z(Ω̇_e t_k) R_X(−5°).
         let omega = eph.omega0 + eph.omega_dot * tk - omega_e * eph.toe_s;
         let (sin_o, cos_o) = omega.sin_cos();
@@ -90,17 +133,30 @@ pub fn position_and_clock(eph: &Ephemeris, t: GpsTime) -> (Vector3<f64>, f64) {
         let (sin_5, cos_5) = (-5.0_f64).to_radians().sin_cos();
         let (sin_z, cos_z) = (omega_e * tk).sin_cos();
         let (gy, gz) = (g.y * cos_5 + g.z * sin_5, -g.y * sin_5 + g.z * cos_5);
-        Vector3::new(g.x * cos_z + gy * sin_z, -g.x * sin_z + gy * cos_z, gz)
-    } else {
-        // Corrected longitude of the ascending node in the Earth-fixed frame.
-        let omega = eph.omega0 + (eph.omega_dot - omega_e) * tk - omega_e * eph.toe_s;
-        let (sin_o, cos_o) = omega.sin_cos();
-        Vector3::new(x_orb * cos_o - y_orb * cos_i * sin_o, x_orb * sin_o + y_orb * cos_i * cos_o, y_orb * sin_i)
-    };
-    let tc = t.seconds_since(eph.toc);
-    // Δt_r = F e √A sin E_k with F = −2√μ/c², written −2√(μA) e sin E / c².
-    let relativistic = -2.0 * (mu * a).sqrt() * eph.e * sin_e / (SPEED_OF_LIGHT_M_PER_S * SPEED_OF_LIGHT_M_PER_S);
-    (position, eph.af0 + eph.af1 * tc + eph.af2 * tc * tc + relativistic)
+        let position = Vector3::new(g.x * cos_z + gy * sin_z, -g.x * sin_z + gy * cos_z, gz);
+        return SatelliteState { position, velocity: Vector3::zeros(), clock_s, clock_drift_s_per_s: 0.0 };
+    }
+    // Corrected longitude of the ascending node in the Earth-fixed frame.
+    let omega_rate = eph.omega_dot - omega_e;
+    let omega = eph.omega0 + omega_rate * tk - omega_e * eph.toe_s;
+    let (sin_o, cos_o) = omega.sin_cos();
+    let position =
+        Vector3::new(x_orb * cos_o - y_orb * cos_i * sin_o, x_orb * sin_o + y_orb * cos_i * cos_o, y_orb * sin_i);
+    // The rates.
+    let e_rate = n / (1.0 - eph.e * cos_e);
+    let phi_rate = e_rate * (1.0 - eph.e * eph.e).sqrt() / (1.0 - eph.e * cos_e);
+    let harmonic = |sine: f64, cosine: f64| 2.0 * phi_rate * (sine * cos_2phi - cosine * sin_2phi);
+    let u_rate = phi_rate + harmonic(eph.cus, eph.cuc);
+    let r_rate = a * eph.e * sin_e * e_rate + harmonic(eph.crs, eph.crc);
+    let i_rate = eph.idot + harmonic(eph.cis, eph.cic);
+    let (x_orb_rate, y_orb_rate) = (r_rate * cos_u - r * u_rate * sin_u, r_rate * sin_u + r * u_rate * cos_u);
+    let velocity = Vector3::new(
+        x_orb_rate * cos_o - y_orb_rate * cos_i * sin_o + y_orb * sin_i * sin_o * i_rate - omega_rate * position.y,
+        x_orb_rate * sin_o + y_orb_rate * cos_i * cos_o - y_orb * sin_i * cos_o * i_rate + omega_rate * position.x,
+        y_orb_rate * sin_i + y_orb * cos_i * i_rate,
+    );
+    let clock_drift_s_per_s = eph.af1 + 2.0 * eph.af2 * tc + relativistic_scale * cos_e * e_rate;
+    SatelliteState { position, velocity, clock_s, clock_drift_s_per_s }
 }
 
 /// Rotate an Earth-fixed position by the Earth's rotation during the signal's flight
@@ -128,6 +184,72 @@ mod tests {
     0.000000000000D+00 0.000000000000D+00-4.190951585770D-09 5.950000000000D+02
     5.112180000000D+05
 ";
+
+    /// The analytic rates against a fourth-order central difference of the position and the
+    /// clock (step 1 s: truncation ~1e-9 m/s for an orbit, round-off ~1e-8 m/s), at times across
+    /// the ephemeris' validity.
+    #[test]
+    fn velocity_and_clock_drift_are_the_derivatives_of_position_and_clock() {
+        let nav = Navigation::parse(RECORD).unwrap();
+        let eph = &nav.ephemerides[0];
+        for minutes in [-120.0, -30.0, 0.0, 30.0, 90.0, 120.0] {
+            let t = eph.toe.plus_seconds(60.0 * minutes);
+            let state = position_velocity_and_clock(eph, t);
+            let at = |dt: f64| position_and_clock(eph, t.plus_seconds(dt));
+            let (p1, c1, p2, c2) = (at(1.0), at(-1.0), at(2.0), at(-2.0));
+            let velocity = (8.0 * (p1.0 - c1.0) - (p2.0 - c2.0)) / 12.0;
+            let drift = (8.0 * (p1.1 - c1.1) - (p2.1 - c2.1)) / 12.0;
+            assert!((state.velocity - velocity).norm() < 1e-6, "{minutes} min: {} against {velocity}", state.velocity);
+            assert!(
+                (state.clock_drift_s_per_s - drift).abs() < 1e-17,
+                "{minutes} min: {} against {drift}",
+                state.clock_drift_s_per_s
+            );
+            assert_eq!((state.position, state.clock_s), position_and_clock(eph, t));
+        }
+    }
+
+    /// The same for every ephemeris of the CIBG broadcast file (GPS, Galileo, BeiDou MEO, IGSO
+    /// and GEO — a GEO's velocity is the central difference it always was), an hour either side
+    /// of its toe.
+    #[test]
+    fn every_systems_rates_are_the_derivatives() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/fixtures/real/cibg_2024010/BRDC00IGS_R_20240100000_01D_MN_GEC_0000-0200.rnx.gz"
+        );
+        let nav = Navigation::from_path(path).unwrap();
+        let (mut worst_velocity, mut worst_drift, mut geo) = (0.0_f64, 0.0_f64, 0);
+        let mut systems = std::collections::BTreeSet::new();
+        for eph in &nav.ephemerides {
+            systems.insert(eph.sat.system.letter());
+            geo += usize::from(eph.sat.is_beidou_geo());
+            for minutes in [-60.0, 0.0, 60.0] {
+                let t = eph.toe.plus_seconds(60.0 * minutes);
+                let state = position_velocity_and_clock(eph, t);
+                let at = |dt: f64| position_and_clock(eph, t.plus_seconds(dt));
+                let (p1, c1, p2, c2) = (at(1.0), at(-1.0), at(2.0), at(-2.0));
+                let velocity = (8.0 * (p1.0 - c1.0) - (p2.0 - c2.0)) / 12.0;
+                let drift = (8.0 * (p1.1 - c1.1) - (p2.1 - c2.1)) / 12.0;
+                // A GEO's velocity is itself a central difference (±0.5 s): 1e-5 m/s.
+                let bound = if eph.sat.is_beidou_geo() { 1e-4 } else { 1e-6 };
+                assert!(
+                    (state.velocity - velocity).norm() < bound,
+                    "{}: {} against {velocity}",
+                    eph.sat,
+                    state.velocity
+                );
+                worst_velocity = worst_velocity.max((state.velocity - velocity).norm());
+                worst_drift = worst_drift.max((state.clock_drift_s_per_s - drift).abs());
+            }
+        }
+        assert!(worst_drift < 1e-17, "{worst_drift}");
+        assert_eq!((systems.len(), geo > 0), (3, true), "{systems:?}, {geo} GEO");
+        eprintln!(
+            "{} ephemerides: velocity within {worst_velocity:.1e} m/s, drift {worst_drift:.1e}",
+            nav.ephemerides.len()
+        );
+    }
 
     #[test]
     fn orbit_radius_speed_and_clock_are_physical() {

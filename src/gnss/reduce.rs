@@ -26,7 +26,9 @@
 use nalgebra::{Matrix4, Vector3, Vector4};
 
 use super::atmosphere::{Site, klobuchar_delay_m, saastamoinen_delay_m};
-use super::ephemeris::{SPEED_OF_LIGHT_M_PER_S, clock_polynomial_s, position_and_clock, rotate_for_flight_time};
+use super::ephemeris::{
+    SPEED_OF_LIGHT_M_PER_S, SatelliteState, clock_polynomial_s, position_velocity_and_clock, rotate_for_flight_time,
+};
 use super::nav::{Ephemeris, GalileoClock, Navigation};
 use super::obs::{ObsEpoch, Observations};
 use super::system::{SatId, System};
@@ -313,17 +315,15 @@ impl<'a> Reducer<'a> {
                 }
             };
             let t_tx = t_sv.plus_seconds(-clock_polynomial_s(eph, t_sv));
-            let (position_tx, clock_s) = position_and_clock(eph, t_tx);
-            let (after, after_clock_s) = position_and_clock(eph, t_tx.plus_seconds(0.5));
-            let (before, before_clock_s) = position_and_clock(eph, t_tx.plus_seconds(-0.5));
-            let velocity_tx = after - before;
+            let SatelliteState { position: position_tx, velocity: velocity_tx, clock_s, clock_drift_s_per_s } =
+                position_velocity_and_clock(eph, t_tx);
             let satellite_clock_m = SPEED_OF_LIGHT_M_PER_S * clock_s;
             let group_delay_m = SPEED_OF_LIGHT_M_PER_S * eph.group_delay_s;
             let carrier_hz = carrier_hz(p.sat.system);
             let iono_scale = (F_L1_HZ / carrier_hz).powi(2);
-            let range_rate_m_per_s = p.doppler_hz.and_then(|doppler_hz| {
-                pseudorange_rate_m_per_s(doppler_hz, carrier_hz, after_clock_s - before_clock_s)
-            });
+            let range_rate_m_per_s = p
+                .doppler_hz
+                .and_then(|doppler_hz| pseudorange_rate_m_per_s(doppler_hz, carrier_hz, clock_drift_s_per_s));
             out.push(Candidate {
                 sat: p.sat,
                 eph,
@@ -547,12 +547,14 @@ pub fn carrier_hz(system: System) -> f64 {
 /// A Doppler observation as the pseudorange rate the estimator takes (m/s): `−λ·D`
 /// (RINEX 3.05 §5.9: the Doppler is positive for an approaching satellite, so the range
 /// shrinks), plus the satellite clock's rate `c·ḋt_sv` — the corrected range has the satellite
-/// clock put back (`P + c·dt_sv`), so its rate has it too. `satellite_clock_change_s` is the
-/// clock's change over one second (a central difference of the broadcast polynomial with its
-/// relativistic term). The receiver clock's drift stays in: the estimator solves for it.
-/// `None` for a Doppler that is not finite or faster than any satellite could make it.
-pub fn pseudorange_rate_m_per_s(doppler_hz: f64, carrier_hz: f64, satellite_clock_change_s: f64) -> Option<f64> {
-    let rate = -doppler_hz * SPEED_OF_LIGHT_M_PER_S / carrier_hz + SPEED_OF_LIGHT_M_PER_S * satellite_clock_change_s;
+/// clock put back (`P + c·dt_sv`), so its rate has it too. `satellite_clock_drift_s_per_s` is
+/// that clock's rate (the derivative of the broadcast polynomial with its relativistic term,
+/// `ephemeris::position_velocity_and_clock`). The receiver clock's drift stays in: the
+/// estimator solves for it. `None` for a Doppler that is not finite or faster than any
+/// satellite could make it.
+pub fn pseudorange_rate_m_per_s(doppler_hz: f64, carrier_hz: f64, satellite_clock_drift_s_per_s: f64) -> Option<f64> {
+    let rate =
+        -doppler_hz * SPEED_OF_LIGHT_M_PER_S / carrier_hz + SPEED_OF_LIGHT_M_PER_S * satellite_clock_drift_s_per_s;
     (rate.is_finite() && rate.abs() < MAX_PSEUDORANGE_RATE_M_PER_S).then_some(rate)
 }
 
