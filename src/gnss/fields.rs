@@ -124,10 +124,16 @@ impl<'a> Line<'a> {
 
 /// Parse a Fortran number: `D`/`d` exponents become `E`.
 pub fn parse_float(text: &str) -> Option<f64> {
-    let value = if text.contains(['D', 'd']) {
-        text.replace(['D', 'd'], "E").parse::<f64>().ok()?
-    } else {
-        text.parse::<f64>().ok()?
+    let value = match text.bytes().position(|b| b == b'D' || b == b'd') {
+        // A navigation file's every number: the exponent letter swapped on the stack.
+        Some(at) if text.len() <= 40 => {
+            let mut buffer = [0u8; 40];
+            buffer[..text.len()].copy_from_slice(text.as_bytes());
+            buffer[at] = b'E';
+            std::str::from_utf8(&buffer[..text.len()]).ok()?.parse::<f64>().ok()?
+        }
+        Some(_) => text.replace(['D', 'd'], "E").parse::<f64>().ok()?,
+        None => text.parse::<f64>().ok()?,
     };
     value.is_finite().then_some(value)
 }
@@ -193,6 +199,11 @@ mod tests {
         assert_eq!(err.line, 7);
         assert!(err.to_string().contains("alpha0"), "{err}");
         assert!(parse_float("NaN").is_none() && parse_float("inf").is_none());
+        // The exponent letter, short and long: the same numbers as with `E`.
+        for text in ["-1.525063547670D-10", "5.153730749130d+03", "1D5", &format!("{}D-3", "9".repeat(50))] {
+            assert_eq!(parse_float(text), text.replace(['D', 'd'], "E").parse().ok(), "{text}");
+        }
+        assert_eq!(parse_float("1.0D+01D"), None);
     }
 
     #[test]
