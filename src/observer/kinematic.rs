@@ -460,8 +460,9 @@ type Estimate<const M: usize> = (Vector<M>, Matrix<M>);
 
 /// The engine's measurement update of `prior` by `information` (`RiccatiEngine::update` with
 /// `k = 1`: `IntervalMap::measurement`, whose transition is the identity, then `apply`) from the
-/// prior's factor `factor` computed once per fit, the products skipping zeros: the same numbers.
-/// Anything non-finite, or a gain factor other than 1, goes through the engine itself. With the
+/// prior's factor `factor` computed once per fit, on the states in use and with the posterior
+/// as `W Wᵀ` (`linalg::posterior_and_log_det`: the engine's numbers to round-off, fixes within
+/// 3·10⁻⁹ m of the engine's order of operations). Anything non-finite, or a gain factor other than 1, goes through the engine itself. With the
 /// posterior comes `ln det(I + Lᵀ Γ L)` when the capacitance was factored here (the
 /// likelihood's `log_det_ratio`), `None` otherwise.
 fn update<const M: usize>(

@@ -259,17 +259,92 @@ pub fn mul_vec_sparse<const N: usize>(a: &Matrix<N>, x: &Vector<N>) -> Vector<N>
     y
 }
 
-/// [`posterior`] with its four products by [`mul_sparse`] (the same numbers), and
-/// `ln det(I + Lᵀ M L)` (`2 Σ ln Rᵢᵢ` of the capacitance's factor,
-/// as [`spd_log_det`] takes it): one capacitance and one factorisation for both — the
-/// posterior covariance and the likelihood of the information (`observer/kinematic.rs`).
+/// [`posterior`] for the second stage, and `ln det(I + Lᵀ M L)` (`2 Σ ln Rᵢᵢ` of the
+/// capacitance's Cholesky factor `R`, as [`spd_log_det`] takes it): one capacitance and one
+/// factorisation for both — the posterior covariance and the likelihood of the information
+/// (`observer/kinematic.rs`).
+///
+/// Only the columns of `L` in use take part (`r` of them: a static mode's velocity and the clock
+/// groups not opened have none), so the capacitance is `r × r`, and the posterior is taken as
+/// `W Wᵀ` with `W = L R⁻ᵀ` (`C = R Rᵀ`, so `L C⁻¹ Lᵀ = (L R⁻ᵀ)(L R⁻ᵀ)ᵀ`): one triangular solve
+/// instead of an inverse and two products, symmetric and semi-definite by construction. Every
+/// sum runs over the states in index order, so zero rows and columns (a state not in use, a
+/// clock group not opened) add exact zeros: the same numbers whatever `N` (`widen`'s promise).
+/// `None` when the capacitance does not factor (non-finite input).
 pub fn posterior_and_log_det<const N: usize>(factor: &Matrix<N>, information: &Matrix<N>) -> Option<(Matrix<N>, f64)> {
-    let transposed = factor.transpose();
-    let capacitance = Matrix::<N>::identity() + mul_sparse(&mul_sparse(&transposed, information), factor);
-    let r = cholesky(&capacitance)?;
-    let inverse = inverse_from_cholesky(&r);
-    let log_det = 2.0 * (0..N).map(|i| r[(i, i)].ln()).sum::<f64>();
-    Some((symmetrize(&mul_sparse(&mul_sparse(factor, &inverse), &transposed)), log_det))
+    let (l, m) = (factor.as_slice(), information.as_slice());
+    // The columns of L in use, ascending.
+    let mut active = [0usize; N];
+    let mut r = 0;
+    for c in 0..N {
+        if l[c * N..(c + 1) * N].iter().any(|v| *v != 0.0) {
+            active[r] = c;
+            r += 1;
+        }
+    }
+    // G = M L on the columns in use: g[a][k] = Σ_j m[k][j] l[j][active a].
+    let mut g = [[0.0_f64; N]; N];
+    for (a, ga) in g.iter_mut().enumerate().take(r) {
+        let column = &l[active[a] * N..(active[a] + 1) * N];
+        for (j, lj) in column.iter().enumerate() {
+            if *lj == 0.0 {
+                continue;
+            }
+            for (gk, mkj) in ga.iter_mut().zip(&m[j * N..(j + 1) * N]) {
+                *gk += mkj * lj;
+            }
+        }
+    }
+    // The capacitance C = I + Lᵀ G (lower triangle) and its Cholesky factor R, in place.
+    let mut c = [[0.0_f64; N]; N];
+    for a in 0..r {
+        let la = &l[active[a] * N..(active[a] + 1) * N];
+        for b in 0..=a {
+            let dot: f64 = la.iter().zip(&g[b]).map(|(x, y)| x * y).sum();
+            c[a][b] = dot + if a == b { 1.0 } else { 0.0 };
+        }
+    }
+    for j in 0..r {
+        let mut d = c[j][j];
+        for v in &c[j][..j] {
+            d -= v * v;
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return None;
+        }
+        let pivot = d.sqrt();
+        c[j][j] = pivot;
+        let row_j = c[j];
+        for row_i in c.iter_mut().take(r).skip(j + 1) {
+            let mut v = row_i[j];
+            for (x, y) in row_i[..j].iter().zip(&row_j[..j]) {
+                v -= x * y;
+            }
+            row_i[j] = v / pivot;
+        }
+    }
+    let log_det = 2.0 * (0..r).map(|i| c[i][i].ln()).sum::<f64>();
+    // W = L R⁻ᵀ, row by row: R wₖᵀ = (row k of L)ᵀ by forward substitution.
+    let mut w = [[0.0_f64; N]; N];
+    for (k, wk) in w.iter_mut().enumerate() {
+        for a in 0..r {
+            let mut v = l[active[a] * N + k];
+            for b in 0..a {
+                v -= c[a][b] * wk[b];
+            }
+            wk[a] = v / c[a][a];
+        }
+    }
+    // P⁺ = W Wᵀ, one triangle computed and mirrored.
+    let mut p = Matrix::<N>::zeros();
+    for i in 0..N {
+        for j in 0..=i {
+            let v: f64 = w[i][..r].iter().zip(&w[j][..r]).map(|(x, y)| x * y).sum();
+            p[(i, j)] = v;
+            p[(j, i)] = v;
+        }
+    }
+    (p.iter().all(|v| v.is_finite()) && log_det.is_finite()).then_some((p, log_det))
 }
 
 #[cfg(test)]
@@ -335,13 +410,63 @@ mod tests {
             assert_eq!(mul_sparse(&a.transpose(), &b), a.transpose() * b, "seed {seed}");
             let x = b.column(seed as usize % 7).into_owned();
             assert_eq!(mul_vec_sparse(&a, &x), a * x, "seed {seed}");
+        }
+    }
+
+    /// The second stage's posterior (`W Wᵀ` on the factor's columns in use) against the
+    /// engine's (`L (I + LᵀML)⁻¹ Lᵀ` on all of them), its log-determinant against nalgebra's
+    /// determinant; exactly symmetric, semi-definite, zero where the factor's rows are.
+    #[test]
+    fn the_second_stages_posterior_is_the_engines() {
+        for seed in 0..50 {
+            let (a, b) = (sparse(seed), sparse(seed + 1000));
             let factor = psd_factor(&(a * a.transpose()));
             let information = b * b.transpose();
-            let (sparse, log_det) = posterior_and_log_det(&factor, &information).unwrap();
-            assert_eq!(Some(sparse), posterior(&factor, &information), "seed {seed}");
-            // The log-determinant that comes with it is the capacitance's.
+            let (fast, log_det) = posterior_and_log_det(&factor, &information).unwrap();
+            let engine = posterior(&factor, &information).unwrap();
+            // The test matrices span six orders of magnitude (capacitances conditioned ~10¹⁰):
+            // the two orders of operations agree to ~10⁻⁹ of each entry.
+            assert_relative_eq!(fast, engine, epsilon = 1e-12 * engine.amax(), max_relative = 1e-7);
+            assert_eq!(fast, fast.transpose(), "seed {seed}");
+            assert!(fast.row(2).iter().all(|v| *v == 0.0), "seed {seed}: the zero row stays zero");
+            assert!(fast.symmetric_eigenvalues().min() > -1e-12 * engine.amax(), "seed {seed}");
             let capacitance = Matrix::<7>::identity() + factor.transpose() * information * factor;
             assert_relative_eq!(log_det, capacitance.determinant().ln(), max_relative = 1e-10);
+        }
+        let nan = Matrix::<7>::from_element(f64::NAN);
+        assert!(posterior_and_log_det(&psd_factor(&(sparse(1) * sparse(1).transpose())), &nan).is_none());
+    }
+
+    /// States not in use — zero rows and columns inserted anywhere — change no number: the
+    /// promise that a second stage widened for more clock groups keeps its fixes bit for bit.
+    #[test]
+    fn the_second_stages_posterior_ignores_zero_states_to_the_bit() {
+        for seed in 0..20 {
+            let (a, b) = (sparse(seed), sparse(seed + 1000));
+            let factor = psd_factor(&(a * a.transpose()));
+            let information = b * b.transpose();
+            let (small, small_log_det) = posterior_and_log_det(&factor, &information).unwrap();
+            // Into 9 states: zero states at 3 and 8.
+            let place = |i: usize| if i < 3 { i } else { i + 1 };
+            let mut wide_factor = Matrix::<9>::zeros();
+            let mut wide_information = Matrix::<9>::zeros();
+            for i in 0..7 {
+                for j in 0..7 {
+                    wide_factor[(place(i), place(j))] = factor[(i, j)];
+                    wide_information[(place(i), place(j))] = information[(i, j)];
+                }
+            }
+            let (wide, wide_log_det) = posterior_and_log_det(&wide_factor, &wide_information).unwrap();
+            assert_eq!(wide_log_det.to_bits(), small_log_det.to_bits(), "seed {seed}");
+            for i in 0..9 {
+                for j in 0..9 {
+                    let expected = match ((0..7).find(|k| place(*k) == i), (0..7).find(|k| place(*k) == j)) {
+                        (Some(a), Some(b)) => small[(a, b)],
+                        _ => 0.0,
+                    };
+                    assert_eq!(wide[(i, j)].to_bits(), expected.to_bits(), "seed {seed} ({i}, {j})");
+                }
+            }
         }
     }
 
