@@ -30,10 +30,25 @@ pub fn symmetrize<const N: usize>(m: &Matrix<N>) -> Matrix<N> {
 /// — in one pass over `p`.
 pub fn is_semidefinite_estimate<const N: usize>(x: &Vector<N>, p: &Matrix<N>) -> bool {
     let (x, p) = (x.as_slice(), p.as_slice());
-    if !x.iter().chain(p).all(|v| v.is_finite()) {
+    // `v · 0` is ±0 for a finite `v` and NaN otherwise: the sums stay zero exactly when every
+    // number is finite. Four lanes each, which the compiler keeps in vector registers.
+    let (mut probe, mut largest) = ([0.0_f64; 4], [0.0_f64; 4]);
+    let mut lanes = p.chunks_exact(4);
+    for chunk in &mut lanes {
+        for k in 0..4 {
+            probe[k] += chunk[k] * 0.0;
+            largest[k] = largest[k].max(chunk[k].abs());
+        }
+    }
+    for (k, v) in lanes.remainder().iter().enumerate() {
+        probe[k] += v * 0.0;
+        largest[k] = largest[k].max(v.abs());
+    }
+    let finite = probe.iter().sum::<f64>() + x.iter().map(|v| v * 0.0).sum::<f64>();
+    if finite != 0.0 {
         return false;
     }
-    let largest = p.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    let largest = largest.iter().fold(0.0_f64, |m, v| m.max(*v));
     let mut asymmetry = 0.0_f64;
     for j in 0..N {
         for i in j + 1..N {
@@ -353,6 +368,35 @@ mod tests {
     use approx::assert_relative_eq;
 
     const TIGHT: f64 = 1e-12;
+
+    #[test]
+    fn a_semidefinite_estimate_is_finite_symmetric_with_no_negative_variance() {
+        let x = Vector::<7>::from_element(1.0);
+        let p = sparse(3) * sparse(3).transpose();
+        assert!(is_semidefinite_estimate(&x, &p));
+        assert!(is_semidefinite_estimate(&Vector::<3>::zeros(), &Matrix::<3>::zeros()));
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for at in [0, 13, 48] {
+                let mut q = p;
+                q.as_mut_slice()[at] = bad;
+                assert!(!is_semidefinite_estimate(&x, &q), "{bad} at {at}");
+            }
+            let mut y = x;
+            y[6] = bad;
+            assert!(!is_semidefinite_estimate(&y, &p), "{bad} in x");
+        }
+        let mut asymmetric = p;
+        asymmetric[(1, 0)] += 1e-6 * p.amax();
+        assert!(!is_semidefinite_estimate(&x, &asymmetric));
+        let mut negative = p;
+        negative[(4, 4)] = -1e-30;
+        assert!(!is_semidefinite_estimate(&x, &negative));
+        // An odd size: the lanes' remainder is looked at too.
+        let mut odd = Matrix::<5>::identity();
+        assert!(is_semidefinite_estimate(&Vector::<5>::zeros(), &odd));
+        odd[(4, 4)] = f64::NAN;
+        assert!(!is_semidefinite_estimate(&Vector::<5>::zeros(), &odd));
+    }
 
     #[test]
     fn psd_factor_reconstructs_full_rank_and_rank_deficient_matrices() {
