@@ -55,8 +55,9 @@ impl SatId {
     pub fn parse(field: &str) -> Result<Option<SatId>, String> {
         let mut chars = field.chars();
         let letter = chars.next().ok_or_else(|| "empty satellite field".to_string())?;
-        let digits: String = chars.collect::<String>().trim().to_string();
-        let prn: u8 = digits
+        let prn: u8 = chars
+            .as_str()
+            .trim()
             .parse()
             .ok()
             .filter(|p| (1..=99).contains(p))
