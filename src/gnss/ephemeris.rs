@@ -185,9 +185,15 @@ mod tests {
     5.112180000000D+05
 ";
 
-    /// The analytic rates against a fourth-order central difference of the position and the
-    /// clock (step 1 s: truncation ~1e-9 m/s for an orbit, round-off ~1e-8 m/s), at times across
-    /// the ephemeris' validity.
+    /// The rates of the position and the clock at `t` by a fourth-order central difference
+    /// (step 1 s: truncation ~1e-9 m/s for an orbit, round-off ~1e-8 m/s).
+    fn numerical_rates(eph: &Ephemeris, t: GpsTime) -> (Vector3<f64>, f64) {
+        let at = |dt: f64| position_and_clock(eph, t.plus_seconds(dt));
+        let (p1, c1, p2, c2) = (at(1.0), at(-1.0), at(2.0), at(-2.0));
+        ((8.0 * (p1.0 - c1.0) - (p2.0 - c2.0)) / 12.0, (8.0 * (p1.1 - c1.1) - (p2.1 - c2.1)) / 12.0)
+    }
+
+    /// The analytic rates against [`numerical_rates`], at times across the ephemeris' validity.
     #[test]
     fn velocity_and_clock_drift_are_the_derivatives_of_position_and_clock() {
         let nav = Navigation::parse(RECORD).unwrap();
@@ -195,10 +201,7 @@ mod tests {
         for minutes in [-120.0, -30.0, 0.0, 30.0, 90.0, 120.0] {
             let t = eph.toe.plus_seconds(60.0 * minutes);
             let state = position_velocity_and_clock(eph, t);
-            let at = |dt: f64| position_and_clock(eph, t.plus_seconds(dt));
-            let (p1, c1, p2, c2) = (at(1.0), at(-1.0), at(2.0), at(-2.0));
-            let velocity = (8.0 * (p1.0 - c1.0) - (p2.0 - c2.0)) / 12.0;
-            let drift = (8.0 * (p1.1 - c1.1) - (p2.1 - c2.1)) / 12.0;
+            let (velocity, drift) = numerical_rates(eph, t);
             assert!((state.velocity - velocity).norm() < 1e-6, "{minutes} min: {} against {velocity}", state.velocity);
             assert!(
                 (state.clock_drift_s_per_s - drift).abs() < 1e-17,
@@ -227,10 +230,7 @@ mod tests {
             for minutes in [-60.0, 0.0, 60.0] {
                 let t = eph.toe.plus_seconds(60.0 * minutes);
                 let state = position_velocity_and_clock(eph, t);
-                let at = |dt: f64| position_and_clock(eph, t.plus_seconds(dt));
-                let (p1, c1, p2, c2) = (at(1.0), at(-1.0), at(2.0), at(-2.0));
-                let velocity = (8.0 * (p1.0 - c1.0) - (p2.0 - c2.0)) / 12.0;
-                let drift = (8.0 * (p1.1 - c1.1) - (p2.1 - c2.1)) / 12.0;
+                let (velocity, drift) = numerical_rates(eph, t);
                 // A GEO's velocity is itself a central difference (±0.5 s): 1e-5 m/s.
                 let bound = if eph.sat.is_beidou_geo() { 1e-4 } else { 1e-6 };
                 assert!(
