@@ -49,8 +49,8 @@ use crate::store::{self, Hash, Idempotency, LogEntry, SessionRecord, Store, Stor
 use crate::wire::service::{CountersBody, SessionInfo, SessionSummary};
 use crate::wire::{self, ErrorCode, SessionConfig, compact};
 
-/// A fix as it is stored and streamed: serialised once, shared by the history, every
-/// subscriber and the HTTP reply (`Bytes` clones are reference counts).
+/// A fix as it is streamed: serialised once, shared by every subscriber and the HTTP reply
+/// (`Bytes` clones are reference counts); the history keeps its compact form ([`HistoryFix`]).
 #[derive(Clone, Debug)]
 pub struct StreamedFix {
     /// The fix's time (s).
@@ -67,7 +67,7 @@ pub struct StreamedFix {
 const HEAD: &str = "{\"type\":\"fix\",\"fix\":";
 
 /// A fix as the history holds it: its compact JSON (`wire::compact`: the JSON with each float
-/// in 9 bytes, about 60% of the text for a GNSS fix), rendered again when a client asks for old
+/// in 9 bytes and each key in 2, about half the text of a GNSS fix), rendered again when a client asks for old
 /// fixes, so that a history fix costs less than its JSON (docs/service.md, "What it costs").
 #[derive(Clone, Debug)]
 pub(crate) struct HistoryFix {
@@ -337,12 +337,11 @@ impl SessionState {
     }
 
     /// The fixes of a remembered batch, if the history still holds all of them.
-    fn replay(&self, remembered: &Remembered) -> Option<Result<Vec<StreamedFix>, AppError>> {
-        let Some(first_t) = remembered.first_t else { return Some(Ok(Vec::new())) };
+    fn replay(&self, remembered: &Remembered) -> Option<Vec<HistoryFix>> {
+        let Some(first_t) = remembered.first_t else { return Some(Vec::new()) };
         let start = self.history.partition_point(|f| f.t < first_t);
-        let kept: Vec<&HistoryFix> = self.history.iter().skip(start).take(remembered.count).collect();
-        (kept.len() == remembered.count && kept.first().is_some_and(|f| f.t == first_t))
-            .then(|| kept.iter().map(|f| StreamedFix::render(f.t, &f.compact, None)).collect())
+        let kept: Vec<HistoryFix> = self.history.iter().skip(start).take(remembered.count).cloned().collect();
+        (kept.len() == remembered.count && kept.first().is_some_and(|f| f.t == first_t)).then_some(kept)
     }
 
     fn remember(&mut self, remembered: Remembered) {
@@ -611,7 +610,13 @@ impl SessionEntry {
                     .with("reason", "different_batch"));
                 }
                 return match state.replay(seen) {
-                    Some(fixes) => Ok(Applied { fixes: fixes?, replayed: true, reply: seen.reply.clone() }),
+                    Some(kept) => {
+                        let reply = seen.reply.clone();
+                        // Rendered once the session's state is free again.
+                        drop(state);
+                        let fixes = kept.into_iter().map(|f| StreamedFix::render(f.t, &f.compact, None));
+                        Ok(Applied { fixes: fixes.collect::<Result<_, _>>()?, replayed: true, reply })
+                    }
                     None => Err(AppError::of(
                         ErrorCode::IdempotencyConflict,
                         "this request was applied under this Idempotency-Key, but its fixes have left the history",
