@@ -251,6 +251,8 @@ fn fix_json(c: &mut Criterion) {
             black_box((String::from_utf8(json).unwrap(), std::sync::Arc::<[u8]>::from(&compact[..])))
         })
     });
+    // Filled here too, so that `render` alone (a criterion filter) renders a real fix.
+    wire::compact::encode_into(&fix, &mut compact).unwrap();
     let mut out = String::new();
     group.bench_function("render", |b| {
         b.iter(|| {

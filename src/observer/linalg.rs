@@ -457,15 +457,19 @@ mod tests {
         }
     }
 
+    /// A prior's factor and an information matrix, both with [`sparse`]'s zero rows.
+    fn factor_and_information(seed: u64) -> (Matrix<7>, Matrix<7>) {
+        let (a, b) = (sparse(seed), sparse(seed + 1000));
+        (psd_factor(&(a * a.transpose())), b * b.transpose())
+    }
+
     /// The second stage's posterior (`W Wᵀ` on the factor's columns in use) against the
     /// engine's (`L (I + LᵀML)⁻¹ Lᵀ` on all of them), its log-determinant against nalgebra's
     /// determinant; exactly symmetric, semi-definite, zero where the factor's rows are.
     #[test]
     fn the_second_stages_posterior_is_the_engines() {
         for seed in 0..50 {
-            let (a, b) = (sparse(seed), sparse(seed + 1000));
-            let factor = psd_factor(&(a * a.transpose()));
-            let information = b * b.transpose();
+            let (factor, information) = factor_and_information(seed);
             let (fast, log_det) = posterior_and_log_det(&factor, &information).unwrap();
             let engine = posterior(&factor, &information).unwrap();
             // The test matrices span six orders of magnitude (capacitances conditioned ~10¹⁰):
@@ -486,9 +490,7 @@ mod tests {
     #[test]
     fn the_second_stages_posterior_ignores_zero_states_to_the_bit() {
         for seed in 0..20 {
-            let (a, b) = (sparse(seed), sparse(seed + 1000));
-            let factor = psd_factor(&(a * a.transpose()));
-            let information = b * b.transpose();
+            let (factor, information) = factor_and_information(seed);
             let (small, small_log_det) = posterior_and_log_det(&factor, &information).unwrap();
             // Into 9 states: zero states at 3 and 8.
             let place = |i: usize| if i < 3 { i } else { i + 1 };

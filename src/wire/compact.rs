@@ -315,60 +315,43 @@ impl Formatter for Dual<'_> {
     }
 }
 
-/// The JSON text of compact JSON, appended to `out`.
+/// The JSON text of compact JSON, appended to `out`. Only the appended text is checked, so a
+/// page of many fixes rendered into one string costs each fix once.
 ///
 /// # Errors
-/// Bytes that are not compact JSON from [`encode`] or [`from_json`] (a token cut short, or text
-/// that is not UTF-8) give an error and leave `out` as it was.
+/// Bytes that are not compact JSON from [`encode`] or [`from_json`] (a token cut short, a key
+/// index out of range, or text that is not UTF-8) give an error and leave `out` as it was.
 pub fn render_into(compact: &[u8], out: &mut String) -> Result<(), RenderError> {
-    let mut bytes = std::mem::take(out).into_bytes();
-    let start = bytes.len();
-    bytes.reserve(compact.len() * 2);
+    let mut bytes = Vec::with_capacity(compact.len() * 2);
     let mut rest = compact;
     while let Some(at) = rest.iter().position(|b| *b >= FIRST_MARKER) {
         bytes.extend_from_slice(&rest[..at]);
-        let marker = rest[at];
-        let width = match marker {
-            F64_MARKER => 8,
-            F32_MARKER => 4,
-            _ => 1,
-        };
         let tail = &rest[at + 1..];
-        let key = (marker == KEY_MARKER).then(|| tail.first().and_then(|i| KEYS.get(usize::from(*i)))).flatten();
-        if tail.len() < width || (marker == KEY_MARKER && key.is_none()) {
-            bytes.truncate(start);
-            *out = String::from_utf8(bytes).unwrap_or_default();
-            return Err(RenderError);
-        }
         // Writing to a Vec cannot fail.
-        let written = match (marker, key) {
-            (_, Some(key)) => {
+        rest = match rest[at] {
+            F64_MARKER => {
+                let (value, tail) = tail.split_first_chunk::<8>().ok_or(RenderError)?;
+                CompactFormatter.write_f64(&mut bytes, f64::from_le_bytes(*value)).map_err(|_| RenderError)?;
+                tail
+            }
+            F32_MARKER => {
+                let (value, tail) = tail.split_first_chunk::<4>().ok_or(RenderError)?;
+                CompactFormatter.write_f32(&mut bytes, f32::from_le_bytes(*value)).map_err(|_| RenderError)?;
+                tail
+            }
+            _ => {
+                let (index, tail) = tail.split_first().ok_or(RenderError)?;
+                let key = KEYS.get(usize::from(*index)).ok_or(RenderError)?;
                 bytes.push(b'"');
                 bytes.extend_from_slice(key.as_bytes());
                 bytes.push(b'"');
-                Ok(())
+                tail
             }
-            (F64_MARKER, _) => {
-                CompactFormatter.write_f64(&mut bytes, f64::from_le_bytes(tail[..8].try_into().unwrap_or_default()))
-            }
-            _ => CompactFormatter.write_f32(&mut bytes, f32::from_le_bytes(tail[..4].try_into().unwrap_or_default())),
         };
-        written.map_err(|_| RenderError)?;
-        rest = &tail[width..];
     }
     bytes.extend_from_slice(rest);
-    match String::from_utf8(bytes) {
-        Ok(text) => {
-            *out = text;
-            Ok(())
-        }
-        Err(e) => {
-            let mut bytes = e.into_bytes();
-            bytes.truncate(start);
-            *out = String::from_utf8(bytes).unwrap_or_default();
-            Err(RenderError)
-        }
-    }
+    out.push_str(std::str::from_utf8(&bytes).map_err(|_| RenderError)?);
+    Ok(())
 }
 
 /// The JSON text of compact JSON ([`render_into`] into a new string).
