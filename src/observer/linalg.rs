@@ -287,37 +287,43 @@ pub fn mul_vec_sparse<const N: usize>(a: &Matrix<N>, x: &Vector<N>) -> Vector<N>
 /// clock group not opened) add exact zeros: the same numbers whatever `N` (`widen`'s promise).
 /// `None` when the capacitance does not factor (non-finite input).
 pub fn posterior_and_log_det<const N: usize>(factor: &Matrix<N>, information: &Matrix<N>) -> Option<(Matrix<N>, f64)> {
-    let (l, m) = (factor.as_slice(), information.as_slice());
-    // The columns of L in use, ascending.
-    let mut active = [0usize; N];
+    let columns = |m: &Matrix<N>| -> [[f64; N]; N] { std::array::from_fn(|c| std::array::from_fn(|k| m[(k, c)])) };
+    let (l, m) = (columns(factor), columns(information));
+    // The columns of L in use, ascending, packed: la[a] is column `active a`.
+    let mut la = [[0.0_f64; N]; N];
     let mut r = 0;
-    for c in 0..N {
-        if l[c * N..(c + 1) * N].iter().any(|v| *v != 0.0) {
-            active[r] = c;
+    for column in &l {
+        if column.iter().any(|v| *v != 0.0) {
+            la[r] = *column;
             r += 1;
         }
     }
-    // G = M L on the columns in use: g[a][k] = Σ_j m[k][j] l[j][active a].
+    // G = M L on the columns in use (g[a][k] = Σ_j m[k][j] la[a][j]), then by state: gt[k][a].
     let mut g = [[0.0_f64; N]; N];
-    for (a, ga) in g.iter_mut().enumerate().take(r) {
-        let column = &l[active[a] * N..(active[a] + 1) * N];
-        for (j, lj) in column.iter().enumerate() {
-            if *lj == 0.0 {
+    for a in 0..r {
+        for j in 0..N {
+            let lj = la[a][j];
+            if lj == 0.0 {
                 continue;
             }
-            for (gk, mkj) in ga.iter_mut().zip(&m[j * N..(j + 1) * N]) {
-                *gk += mkj * lj;
+            for k in 0..N {
+                g[a][k] += m[j][k] * lj;
             }
         }
     }
-    // The capacitance C = I + Lᵀ G (lower triangle) and its Cholesky factor R, in place.
-    let mut c = [[0.0_f64; N]; N];
+    let gt: [[f64; N]; N] = std::array::from_fn(|k| std::array::from_fn(|a| g[a][k]));
+    // The capacitance C = I + Lᵀ G and its Cholesky factor R (lower triangle), in place. Each
+    // entry is its dot product over the states in index order from −0 (as `Iterator::sum`
+    // takes it), accumulated a row of C at a time so that the products run side by side.
+    let mut c = [[-0.0_f64; N]; N];
     for a in 0..r {
-        let la = &l[active[a] * N..(active[a] + 1) * N];
-        for b in 0..=a {
-            let dot: f64 = la.iter().zip(&g[b]).map(|(x, y)| x * y).sum();
-            c[a][b] = dot + if a == b { 1.0 } else { 0.0 };
+        for k in 0..N {
+            let lk = la[a][k];
+            for b in 0..N {
+                c[a][b] += lk * gt[k][b];
+            }
         }
+        c[a][a] += 1.0;
     }
     for j in 0..r {
         let mut d = c[j][j];
@@ -339,27 +345,32 @@ pub fn posterior_and_log_det<const N: usize>(factor: &Matrix<N>, information: &M
         }
     }
     let log_det = 2.0 * (0..r).map(|i| c[i][i].ln()).sum::<f64>();
-    // W = L R⁻ᵀ, row by row: R wₖᵀ = (row k of L)ᵀ by forward substitution.
+    // W = L R⁻ᵀ by forward substitution (R wₖᵀ = row k of L), a column of W at a time: every
+    // row's substitution runs side by side.
     let mut w = [[0.0_f64; N]; N];
-    for (k, wk) in w.iter_mut().enumerate() {
-        for a in 0..r {
-            let mut v = l[active[a] * N + k];
-            for b in 0..a {
-                v -= c[a][b] * wk[b];
+    for a in 0..r {
+        let mut v = la[a];
+        for b in 0..a {
+            let cab = c[a][b];
+            for k in 0..N {
+                v[k] -= cab * w[b][k];
             }
-            wk[a] = v / c[a][a];
+        }
+        let pivot = c[a][a];
+        w[a] = v.map(|vk| vk / pivot);
+    }
+    // P⁺ = W Wᵀ: column j is Σₐ W[j][a] W[·][a], from −0, a column at a time.
+    let mut p = [[-0.0_f64; N]; N];
+    for (j, column) in p.iter_mut().enumerate() {
+        for wa in &w[..r] {
+            let wja = wa[j];
+            for i in 0..N {
+                column[i] += wa[i] * wja;
+            }
         }
     }
-    // P⁺ = W Wᵀ, one triangle computed and mirrored.
-    let mut p = Matrix::<N>::zeros();
-    for i in 0..N {
-        for j in 0..=i {
-            let v: f64 = w[i][..r].iter().zip(&w[j][..r]).map(|(x, y)| x * y).sum();
-            p[(i, j)] = v;
-            p[(j, i)] = v;
-        }
-    }
-    (p.iter().all(|v| v.is_finite()) && log_det.is_finite()).then_some((p, log_det))
+    let finite = p.iter().flatten().all(|v| v.is_finite()) && log_det.is_finite();
+    finite.then(|| (Matrix::<N>::from_fn(|i, j| p[j][i]), log_det))
 }
 
 #[cfg(test)]
@@ -368,6 +379,87 @@ mod tests {
     use approx::assert_relative_eq;
 
     const TIGHT: f64 = 1e-12;
+
+    /// The dot-product form `posterior_and_log_det` had before its sums ran side by side: the
+    /// reference it must equal bit for bit.
+    fn posterior_and_log_det_by_dots<const N: usize>(
+        factor: &Matrix<N>,
+        information: &Matrix<N>,
+    ) -> Option<(Matrix<N>, f64)> {
+        let (l, m) = (factor.as_slice(), information.as_slice());
+        // The columns of L in use, ascending.
+        let mut active = [0usize; N];
+        let mut r = 0;
+        for c in 0..N {
+            if l[c * N..(c + 1) * N].iter().any(|v| *v != 0.0) {
+                active[r] = c;
+                r += 1;
+            }
+        }
+        // G = M L on the columns in use: g[a][k] = Σ_j m[k][j] l[j][active a].
+        let mut g = [[0.0_f64; N]; N];
+        for (a, ga) in g.iter_mut().enumerate().take(r) {
+            let column = &l[active[a] * N..(active[a] + 1) * N];
+            for (j, lj) in column.iter().enumerate() {
+                if *lj == 0.0 {
+                    continue;
+                }
+                for (gk, mkj) in ga.iter_mut().zip(&m[j * N..(j + 1) * N]) {
+                    *gk += mkj * lj;
+                }
+            }
+        }
+        // The capacitance C = I + Lᵀ G (lower triangle) and its Cholesky factor R, in place.
+        let mut c = [[0.0_f64; N]; N];
+        for a in 0..r {
+            let la = &l[active[a] * N..(active[a] + 1) * N];
+            for b in 0..=a {
+                let dot: f64 = la.iter().zip(&g[b]).map(|(x, y)| x * y).sum();
+                c[a][b] = dot + if a == b { 1.0 } else { 0.0 };
+            }
+        }
+        for j in 0..r {
+            let mut d = c[j][j];
+            for v in &c[j][..j] {
+                d -= v * v;
+            }
+            if !(d > 0.0 && d.is_finite()) {
+                return None;
+            }
+            let pivot = d.sqrt();
+            c[j][j] = pivot;
+            let row_j = c[j];
+            for row_i in c.iter_mut().take(r).skip(j + 1) {
+                let mut v = row_i[j];
+                for (x, y) in row_i[..j].iter().zip(&row_j[..j]) {
+                    v -= x * y;
+                }
+                row_i[j] = v / pivot;
+            }
+        }
+        let log_det = 2.0 * (0..r).map(|i| c[i][i].ln()).sum::<f64>();
+        // W = L R⁻ᵀ, row by row: R wₖᵀ = (row k of L)ᵀ by forward substitution.
+        let mut w = [[0.0_f64; N]; N];
+        for (k, wk) in w.iter_mut().enumerate() {
+            for a in 0..r {
+                let mut v = l[active[a] * N + k];
+                for b in 0..a {
+                    v -= c[a][b] * wk[b];
+                }
+                wk[a] = v / c[a][a];
+            }
+        }
+        // P⁺ = W Wᵀ, one triangle computed and mirrored.
+        let mut p = Matrix::<N>::zeros();
+        for i in 0..N {
+            for j in 0..=i {
+                let v: f64 = w[i][..r].iter().zip(&w[j][..r]).map(|(x, y)| x * y).sum();
+                p[(i, j)] = v;
+                p[(j, i)] = v;
+            }
+        }
+        (p.iter().all(|v| v.is_finite()) && log_det.is_finite()).then_some((p, log_det))
+    }
 
     #[test]
     fn a_semidefinite_estimate_is_finite_symmetric_with_no_negative_variance() {
@@ -483,6 +575,21 @@ mod tests {
         }
         let nan = Matrix::<7>::from_element(f64::NAN);
         assert!(posterior_and_log_det(&psd_factor(&(sparse(1) * sparse(1).transpose())), &nan).is_none());
+    }
+
+    /// The sums run side by side, each in the order it had as a dot product: the same bits as
+    /// the dot-product form, signed zeros included.
+    #[test]
+    fn the_second_stages_posterior_is_its_dot_product_form_to_the_bit() {
+        for seed in 0..200 {
+            let (factor, information) = factor_and_information(seed);
+            let (fast, log_det) = posterior_and_log_det(&factor, &information).unwrap();
+            let (dots, dots_log_det) = posterior_and_log_det_by_dots(&factor, &information).unwrap();
+            assert_eq!(log_det.to_bits(), dots_log_det.to_bits(), "seed {seed}");
+            for (a, b) in fast.iter().zip(dots.iter()) {
+                assert_eq!(a.to_bits(), b.to_bits(), "seed {seed}");
+            }
+        }
     }
 
     /// States not in use — zero rows and columns inserted anywhere — change no number: the
