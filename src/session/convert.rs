@@ -42,7 +42,7 @@ pub fn clock_epoch<const D: usize>(epoch: &wire::Epoch) -> Result<observer::Epoc
             let at = |field: &str| format!("satellites[{i}].{field}");
             check_id(&s.id, || at("id"))?;
             Ok(observer::Satellite {
-                id: s.id.as_str().into(),
+                id: s.id.clone(),
                 position: vector::<D>(&s.position, || at("position"))?,
                 velocity: s.velocity.as_deref().map(|v| vector::<D>(v, || at("velocity"))).transpose()?,
                 range_m: s.range.ok_or_else(|| {
@@ -70,7 +70,7 @@ pub fn source_epoch<const D: usize>(epoch: &wire::Epoch) -> Result<SourceEpoch<D
             let at = |field: &str| format!("satellites[{i}].{field}");
             check_id(&s.id, || at("id"))?;
             Ok(Source {
-                id: s.id.clone(),
+                id: s.id.to_string(),
                 position: vector::<D>(&s.position, || at("position"))?,
                 range_m: s.range,
                 direction: s.direction.as_deref().map(|v| vector::<D>(v, || at("direction"))).transpose()?,
@@ -84,7 +84,7 @@ pub fn source_epoch<const D: usize>(epoch: &wire::Epoch) -> Result<SourceEpoch<D
 /// optional truth.
 pub fn wire_epoch<const D: usize>(epoch: &observer::Epoch<D>, truth: Option<wire::Truth>) -> wire::Epoch {
     let satellites = epoch.satellites.iter().map(|s| wire::Satellite {
-        id: s.id.to_string(),
+        id: s.id.clone(),
         position: s.position.as_slice().to_vec(),
         velocity: s.velocity.map(|v| v.as_slice().to_vec()),
         range: Some(s.range_m),
@@ -104,7 +104,7 @@ fn list<const D: usize>(v: Option<SVector<f64, D>>) -> Option<Vec<f64>> {
 /// A position models' epoch (paper simulations) in the contract's terms, with optional truth.
 pub fn wire_source_epoch<const D: usize>(epoch: &SourceEpoch<D>, truth: Option<wire::Truth>) -> wire::Epoch {
     let satellites = epoch.sources.iter().map(|s| wire::Satellite {
-        id: s.id.clone(),
+        id: s.id.as_str().into(),
         position: s.position.as_slice().to_vec(),
         velocity: None,
         range: s.range_m,

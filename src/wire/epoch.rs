@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 #[serde(deny_unknown_fields)]
 pub struct Satellite {
     /// Stable id, e.g. `"G05"`.
-    pub id: String,
+    pub id: std::sync::Arc<str>,
     /// Source position (metres, session frame).
     pub position: Vec<f64>,
     /// Source velocity (m/s), optional.

@@ -198,7 +198,7 @@ fn with_fault(
     use riccati_pnt::wire;
     let mut epochs = epochs.to_vec();
     for e in epochs.iter_mut().skip(from) {
-        for s in e.satellites.iter_mut().filter(|s| s.id == faulty) {
+        for s in e.satellites.iter_mut().filter(|s| &*s.id == faulty) {
             if let Some(range) = s.range.as_mut() {
                 *range += fault_m;
             }
@@ -261,8 +261,7 @@ fn a_faulty_satellite_on_real_data_is_excluded() {
         .iter()
         .zip(&epochs[60..])
         .filter(|(f, e)| {
-            e.satellites.iter().any(|s| s.id == faulty)
-                && f.satellites_excluded.iter().map(|id| &**id).eq([faulty.as_str()])
+            e.satellites.iter().any(|s| s.id == faulty) && f.satellites_excluded.iter().map(|id| &**id).eq([&*faulty])
         })
         .count();
     let present = epochs[60..].iter().filter(|e| e.satellites.iter().any(|s| s.id == faulty)).count();
