@@ -509,7 +509,7 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
             if sat.clock >= Self::GROUPS {
                 return bad("system", "a clock group beyond the session's (more systems than it tells apart)");
             }
-            if let Some(first) = epoch.satellites[..index].iter().position(|o| o.id == sat.id) {
+            if let Some(first) = epoch.satellites[..index].iter().position(|o| super::epoch::same_id(&o.id, &sat.id)) {
                 return Err(ModelError::DuplicateSatellite { index, first, id: sat.id.to_string() });
             }
         }

@@ -35,6 +35,14 @@ pub const MAX_CLOCK_GROUPS: usize = 5;
 /// (residuals, the fix's lists) is a reference count, not an allocation.
 pub type SourceId = std::sync::Arc<str>;
 
+/// Whether two ids are the same, compared in line: ids are a few bytes, and the duplicate check
+/// compares every pair of an epoch's (66 pairs at 12 satellites), where a `memcmp` call per
+/// pair cost more than the comparison.
+#[inline]
+pub fn same_id(a: &str, b: &str) -> bool {
+    a.len() == b.len() && a.bytes().zip(b.bytes()).all(|(x, y)| x == y)
+}
+
 /// One source (satellite, anchor, beacon) seen at an epoch.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Satellite<const D: usize> {

@@ -299,15 +299,43 @@ pub struct Fit<const M: usize> {
     pub ranges: usize,
     /// RMS post-fit pseudorange residual over the used satellites (m).
     pub residual_rms_m: f64,
-    /// The used satellite with the largest standardised post-fit residual (pseudorange or
-    /// rate) `rᵢ / √(σᵢ² − hᵢᵀP⁺hᵢ)`.
-    pub worst: Option<usize>,
 }
 
 impl<const M: usize> Fit<M> {
     /// `ln` of the Gaussian likelihood of the innovations, up to the terms every mode shares.
     pub fn log_likelihood(&self) -> f64 {
         -0.5 * (self.nis + self.log_det_ratio)
+    }
+
+    /// The used satellite with the largest standardised post-fit residual (pseudorange or
+    /// rate) `rᵢ / √(σᵢ² − hᵢᵀP⁺hᵢ)`, of the fit of `epoch` with `used` about `origin`: the one
+    /// fault exclusion removes. Computed when asked (only an epoch no mode explains needs it).
+    pub fn worst<const D: usize>(
+        &self,
+        origin: &SVector<f64, D>,
+        epoch: &Epoch<D>,
+        used: &[bool],
+        noise: &Noise,
+    ) -> Option<usize> {
+        let (mut worst, mut worst_score) = (None, 0.0);
+        let (z, p) = (self.posterior.state(), self.posterior.covariance());
+        let mut score = |i: usize, row: &Vector<M>, r: f64, sigma: f64| {
+            let variance = (sigma * sigma - row.dot(&mul_vec_sparse(p, row))).max(1e-3 * sigma * sigma);
+            let standardised = r * r / variance;
+            if standardised > worst_score {
+                (worst, worst_score) = (Some(i), standardised);
+            }
+        };
+        for (i, s) in epoch.satellites.iter().enumerate().filter(|(i, _)| used[*i]) {
+            let zi = s.position - origin;
+            let (row, predicted) = range_row::<D, M>(z, &zi, s.clock);
+            score(i, &row, s.range_m - predicted, noise.range_sigma(s));
+            if let (Some(rate), Some(velocity)) = (s.range_rate_m_per_s, s.velocity.as_ref()) {
+                let (row, predicted) = range_rate_row::<D, M>(z, &zi, velocity);
+                score(i, &row, rate - predicted, noise.range_rate_sigma(s));
+            }
+        }
+        worst
     }
 }
 
@@ -386,32 +414,23 @@ pub fn fit<const D: usize, const M: usize>(
         }
     };
     let (mut chi2, mut measurements, mut ranges, mut range_sum) = (0.0, 0usize, 0usize, 0.0);
-    let (mut worst, mut worst_score) = (None, 0.0);
-    let p = posterior.covariance();
-    let mut score = |i: usize, row: &Vector<M>, r: f64, sigma: f64| {
-        let variance = (sigma * sigma - row.dot(&mul_vec_sparse(p, row))).max(1e-3 * sigma * sigma);
-        let standardised = r * r / variance;
-        if standardised > worst_score {
-            (worst, worst_score) = (Some(i), standardised);
-        }
-        r * r / (sigma * sigma)
-    };
-    for (i, s) in in_use() {
+    let standardised = |r: f64, sigma: f64| r * r / (sigma * sigma);
+    for (_, s) in in_use() {
         let zi = s.position - origin;
-        let (row, predicted) = range_row::<D, M>(posterior.state(), &zi, s.clock);
+        let (_, predicted) = range_row::<D, M>(posterior.state(), &zi, s.clock);
         let r = s.range_m - predicted;
-        chi2 += score(i, &row, r, noise.range_sigma(s));
+        chi2 += standardised(r, noise.range_sigma(s));
         range_sum += r * r;
         ranges += 1;
         measurements += 1;
         if let (Some(rate), Some(velocity)) = (s.range_rate_m_per_s, s.velocity.as_ref()) {
-            let (row, predicted) = range_rate_row::<D, M>(posterior.state(), &zi, velocity);
-            chi2 += score(i, &row, rate - predicted, noise.range_rate_sigma(s));
+            let (_, predicted) = range_rate_row::<D, M>(posterior.state(), &zi, velocity);
+            chi2 += standardised(rate - predicted, noise.range_rate_sigma(s));
             measurements += 1;
         }
     }
     let residual_rms_m = if ranges == 0 { 0.0 } else { (range_sum / ranges as f64).sqrt() };
-    Ok(Fit { posterior, nis, log_det_ratio, post_fit_chi2: chi2, measurements, ranges, residual_rms_m, worst })
+    Ok(Fit { posterior, nis, log_det_ratio, post_fit_chi2: chi2, measurements, ranges, residual_rms_m })
 }
 
 /// The gradient `g` whose step `P⁺ g` the next Gauss–Newton iterate takes from `z₁`, the

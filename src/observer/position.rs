@@ -207,7 +207,7 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionObserver<M, D
             if let Some(problem) = problem {
                 return bad(M::Measures::MEASUREMENT.field(), problem);
             }
-            if let Some(first) = epoch.sources[..index].iter().position(|o| o.id == s.id) {
+            if let Some(first) = epoch.sources[..index].iter().position(|o| super::epoch::same_id(&o.id, &s.id)) {
                 return Err(ModelError::DuplicateSatellite { index, first, id: s.id.clone() });
             }
         }

@@ -404,7 +404,7 @@ impl<const D: usize, const M: usize> LocalFilter<D, M> {
                 break;
             }
             let lead = Self::most_likely(&reacquired, &predicted);
-            match reacquired[lead].worst {
+            match reacquired[lead].worst(&engaged.origin, epoch, &self.used, &noise) {
                 Some(i) => self.used[i] = false,
                 None => break,
             }
@@ -615,7 +615,7 @@ impl<const D: usize, const M: usize> LocalFilter<D, M> {
                 self.engaged = Some(engaged);
                 return Ok(Some(report));
             }
-            match fits[Self::most_likely(&fits, &prior)].worst {
+            match fits[Self::most_likely(&fits, &prior)].worst(&origin, epoch, &self.used, &noise) {
                 Some(i) if in_use > D + groups_in_use + 1 => self.used[i] = false,
                 _ => break,
             }
