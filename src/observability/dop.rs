@@ -3,7 +3,8 @@
 //! the numbers they know (docs/design.md §4).
 //!
 //! Owns [`dop`] and [`Dop`]. Pure math, allocation-free: the normal matrix is
-//! accumulated in a fixed 4×4 for every dimension `D ≤ 3`.
+//! accumulated in a fixed `(3 + MAX_CLOCK_GROUPS)²` for every dimension `D ≤ 3`,
+//! each satellite's row on its `D + 1` non-zero entries.
 
 use nalgebra::{Cholesky, SMatrix, SVector};
 
@@ -116,12 +117,19 @@ pub fn dop_with_clocks<const D: usize>(
         }
         let direction = line_of_sight / largest;
         let direction = direction / direction.norm();
-        let mut row = SVector::<f64, UNKNOWNS>::zeros();
+        // `normal += row rowᵀ` for the row `[−eᵢᵀ, 1 at its clock]` on its D + 1 non-zero
+        // entries alone (the products with its zeros would add exact zeros).
+        let mut row = [0.0_f64; CLOCK + 1];
+        let mut at = [0usize; CLOCK + 1];
         for k in 0..D {
-            row[k] = -direction[k];
+            (row[k], at[k]) = (-direction[k], k);
         }
-        row[CLOCK + clock_of(i)] = 1.0;
-        normal += row * row.transpose();
+        (row[D], at[D]) = (1.0, CLOCK + clock_of(i));
+        for (b, rb) in at[..=D].iter().zip(&row[..=D]) {
+            for (a, ra) in at[..=D].iter().zip(&row[..=D]) {
+                normal[(*a, *b)] += ra * rb;
+            }
+        }
     }
     let covariance = Cholesky::new(normal)?.inverse();
 

@@ -34,27 +34,24 @@ pub fn vector<const D: usize>(values: &[f64], path: impl FnOnce() -> String) -> 
 /// The clock-bias model's epoch of dimension `D`: every satellite needs a `range`.
 pub fn clock_epoch<const D: usize>(epoch: &wire::Epoch) -> Result<observer::Epoch<D>, FieldError> {
     let velocity = epoch.velocity.as_deref().map(|v| vector::<D>(v, || "velocity".to_string())).transpose()?;
-    let satellites = epoch
-        .satellites
-        .iter()
-        .enumerate()
-        .map(|(i, s)| {
-            let at = |field: &str| format!("satellites[{i}].{field}");
-            check_id(&s.id, || at("id"))?;
-            Ok(observer::Satellite {
-                id: s.id.clone(),
-                position: vector::<D>(&s.position, || at("position"))?,
-                velocity: s.velocity.as_deref().map(|v| vector::<D>(v, || at("velocity"))).transpose()?,
-                range_m: s.range.ok_or_else(|| {
-                    FieldError::new(at("range"), "missing: the clock_bias model needs a range per satellite")
-                })?,
-                range_sigma_m: s.sigma,
-                range_rate_m_per_s: s.range_rate,
-                range_rate_sigma_m_per_s: s.range_rate_sigma,
-                clock: 0,
-            })
-        })
-        .collect::<Result<Vec<_>, FieldError>>()?;
+    // Sized up front (collecting `Result`s grows the vector from nothing, twice at 12 satellites).
+    let mut satellites = Vec::with_capacity(epoch.satellites.len());
+    for (i, s) in epoch.satellites.iter().enumerate() {
+        let at = |field: &str| format!("satellites[{i}].{field}");
+        check_id(&s.id, || at("id"))?;
+        satellites.push(observer::Satellite {
+            id: s.id.clone(),
+            position: vector::<D>(&s.position, || at("position"))?,
+            velocity: s.velocity.as_deref().map(|v| vector::<D>(v, || at("velocity"))).transpose()?,
+            range_m: s.range.ok_or_else(|| {
+                FieldError::new(at("range"), "missing: the clock_bias model needs a range per satellite")
+            })?,
+            range_sigma_m: s.sigma,
+            range_rate_m_per_s: s.range_rate,
+            range_rate_sigma_m_per_s: s.range_rate_sigma,
+            clock: 0,
+        });
+    }
     Ok(observer::Epoch { t_s: epoch.t, velocity, satellites })
 }
 
@@ -62,21 +59,17 @@ pub fn clock_epoch<const D: usize>(epoch: &wire::Epoch) -> Result<observer::Epoc
 /// `direction` they carry; the model says which one it needs).
 pub fn source_epoch<const D: usize>(epoch: &wire::Epoch) -> Result<SourceEpoch<D>, FieldError> {
     let velocity = epoch.velocity.as_deref().map(|v| vector::<D>(v, || "velocity".to_string())).transpose()?;
-    let sources = epoch
-        .satellites
-        .iter()
-        .enumerate()
-        .map(|(i, s)| {
-            let at = |field: &str| format!("satellites[{i}].{field}");
-            check_id(&s.id, || at("id"))?;
-            Ok(Source {
-                id: s.id.to_string(),
-                position: vector::<D>(&s.position, || at("position"))?,
-                range_m: s.range,
-                direction: s.direction.as_deref().map(|v| vector::<D>(v, || at("direction"))).transpose()?,
-            })
-        })
-        .collect::<Result<Vec<_>, FieldError>>()?;
+    let mut sources = Vec::with_capacity(epoch.satellites.len());
+    for (i, s) in epoch.satellites.iter().enumerate() {
+        let at = |field: &str| format!("satellites[{i}].{field}");
+        check_id(&s.id, || at("id"))?;
+        sources.push(Source {
+            id: s.id.to_string(),
+            position: vector::<D>(&s.position, || at("position"))?,
+            range_m: s.range,
+            direction: s.direction.as_deref().map(|v| vector::<D>(v, || at("direction"))).transpose()?,
+        });
+    }
     Ok(SourceEpoch { t_s: epoch.t, velocity, sources })
 }
 
