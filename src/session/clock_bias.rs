@@ -365,7 +365,9 @@ impl<const D: usize, const N1: usize, const M1: usize, const N: usize, const M: 
         };
         let excluded = |i: usize| refined.as_ref().is_some_and(|r| r.excluded.contains(&i));
         let residual = |i: usize, first_stage: f64| refined.as_ref().map_or(first_stage, |r| r.residuals_m[i]);
-        let axes = |m: &nalgebra::SMatrix<f64, D, D>| (0..D).map(|j| m[(j, j)].max(0.0).sqrt()).collect::<Vec<f64>>();
+        let axes = |m: &nalgebra::SMatrix<f64, D, D>| {
+            (0..D).map(|j| m[(j, j)].max(0.0).sqrt()).collect::<crate::wire::Components>()
+        };
         let sigma = match &refined {
             Some(r) => wire::Sigma {
                 position: axes(&r.position_covariance),
@@ -374,7 +376,7 @@ impl<const D: usize, const N1: usize, const M1: usize, const N: usize, const M: 
                 velocity: Some(axes(&r.velocity_covariance)),
             },
             None => wire::Sigma {
-                position: fix.position_sigma_m.as_slice().to_vec(),
+                position: fix.position_sigma_m.as_slice().into(),
                 clock_bias: clock.1,
                 clock_drift: None,
                 velocity: None,
@@ -399,7 +401,7 @@ impl<const D: usize, const N1: usize, const M1: usize, const N: usize, const M: 
             resets,
             clock_reacquisitions,
             exclusions,
-            riccati_position: fix.position.as_slice().to_vec(),
+            riccati_position: fix.position.as_slice().into(),
             riccati_clock_bias: fix.clock_bias_m,
             riccati_clock_steps: facts.clock_steps,
             static_probability: refined.as_ref().and_then(|r| r.static_probability),
@@ -415,13 +417,13 @@ impl<const D: usize, const N1: usize, const M1: usize, const N: usize, const M: 
         };
         wire::Fix {
             t: fix.t_s,
-            position: position.as_slice().to_vec(),
+            position: position.as_slice().into(),
             clock_bias: clock.0,
             velocity_bias: None,
             clock_drift: refined.as_ref().map(|r| r.clock_drift_m_per_s),
             velocity: match &refined {
-                Some(r) => Some(r.velocity.as_slice().to_vec()),
-                None => fix.velocity.map(|v| v.as_slice().to_vec()),
+                Some(r) => Some(r.velocity.as_slice().into()),
+                None => fix.velocity.map(|v| v.as_slice().into()),
             },
             inter_system_biases,
             stage: if refined.is_some() { wire::Stage::Refined } else { wire::Stage::Riccati },

@@ -78,8 +78,8 @@ pub fn source_epoch<const D: usize>(epoch: &wire::Epoch) -> Result<SourceEpoch<D
 pub fn wire_epoch<const D: usize>(epoch: &observer::Epoch<D>, truth: Option<wire::Truth>) -> wire::Epoch {
     let satellites = epoch.satellites.iter().map(|s| wire::Satellite {
         id: s.id.clone(),
-        position: s.position.as_slice().to_vec(),
-        velocity: s.velocity.map(|v| v.as_slice().to_vec()),
+        position: s.position.as_slice().into(),
+        velocity: s.velocity.map(|v| v.as_slice().into()),
         range: Some(s.range_m),
         direction: None,
         sigma: s.range_sigma_m,
@@ -90,18 +90,18 @@ pub fn wire_epoch<const D: usize>(epoch: &observer::Epoch<D>, truth: Option<wire
     wire::Epoch { t: epoch.t_s, velocity: list(epoch.velocity), satellites: satellites.collect(), truth }
 }
 
-fn list<const D: usize>(v: Option<SVector<f64, D>>) -> Option<Vec<f64>> {
-    v.map(|v| v.as_slice().to_vec())
+fn list<const D: usize>(v: Option<SVector<f64, D>>) -> Option<wire::Components> {
+    v.map(|v| v.as_slice().into())
 }
 
 /// A position models' epoch (paper simulations) in the contract's terms, with optional truth.
 pub fn wire_source_epoch<const D: usize>(epoch: &SourceEpoch<D>, truth: Option<wire::Truth>) -> wire::Epoch {
     let satellites = epoch.sources.iter().map(|s| wire::Satellite {
         id: s.id.as_str().into(),
-        position: s.position.as_slice().to_vec(),
+        position: s.position.as_slice().into(),
         velocity: None,
         range: s.range_m,
-        direction: list(s.direction),
+        direction: s.direction.map(|v| v.as_slice().into()),
         sigma: None,
         range_rate: None,
         range_rate_sigma: None,

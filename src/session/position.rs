@@ -97,9 +97,9 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionSession<M, D,
         let innovation_rms = (fix.residuals.iter().map(|(_, i, _)| i * i).sum::<f64>() / n).sqrt();
         wire::Fix {
             t: fix.t_s,
-            position: fix.position.as_slice().to_vec(),
+            position: fix.position.as_slice().into(),
             clock_bias: 0.0,
-            velocity_bias: M::ESTIMATES_VELOCITY_BIAS.then(|| fix.velocity_bias.as_slice().to_vec()),
+            velocity_bias: M::ESTIMATES_VELOCITY_BIAS.then(|| fix.velocity_bias.as_slice().into()),
             clock_drift: None,
             velocity: None,
             inter_system_biases: Default::default(),
@@ -123,7 +123,7 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionSession<M, D,
                 })
                 .collect(),
             sigma: wire::Sigma {
-                position: fix.position_sigma_m.as_slice().to_vec(),
+                position: fix.position_sigma_m.as_slice().into(),
                 clock_bias: 0.0,
                 clock_drift: None,
                 velocity: None,

@@ -12,16 +12,16 @@ pub struct Satellite {
     /// Stable id, e.g. `"G05"`.
     pub id: std::sync::Arc<str>,
     /// Source position (metres, session frame).
-    pub position: Vec<f64>,
+    pub position: super::Components,
     /// Source velocity (m/s), optional.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub velocity: Option<Vec<f64>>,
+    pub velocity: Option<super::Components>,
     /// Range (metres): biased for `clock_bias`, geometric for `range` models; required by them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub range: Option<f64>,
     /// Unit vector from the source to the body, for the direction models (required by them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub direction: Option<Vec<f64>>,
+    pub direction: Option<super::Components>,
     /// 1-σ of `range` (m); absent: the session's `range_sigma_m`. Residuals are standardised
     /// with it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -66,7 +66,7 @@ pub struct Epoch {
     pub t: f64,
     /// Measured body velocity over the interval ending at this epoch (m/s); absent = static.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub velocity: Option<Vec<f64>>,
+    pub velocity: Option<super::Components>,
     /// Sources.
     pub satellites: Vec<Satellite>,
     /// Simulation truth, if any.

@@ -145,7 +145,7 @@ pub struct RefinementDiagnostics {
     /// Satellite-epochs excluded as faulty so far.
     pub exclusions: u64,
     /// The first stage's (Riccati observer's) position (m).
-    pub riccati_position: Vec<f64>,
+    pub riccati_position: super::Components,
     /// The first stage's clock bias (m).
     pub riccati_clock_bias: f64,
     /// Receiver clock steps the first stage took out so far.
@@ -196,7 +196,7 @@ pub struct Residual {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Sigma {
     /// Per axis (m).
-    pub position: Vec<f64>,
+    pub position: super::Components,
     /// Clock bias (m).
     pub clock_bias: f64,
     /// Clock drift (m/s; second stage only).
@@ -204,7 +204,7 @@ pub struct Sigma {
     pub clock_drift: Option<f64>,
     /// Velocity per axis (m/s; second stage only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub velocity: Option<Vec<f64>>,
+    pub velocity: Option<super::Components>,
 }
 
 /// How much a fix can be trusted, in one word.
@@ -270,18 +270,18 @@ pub struct Fix {
     /// Epoch time (s).
     pub t: f64,
     /// Position (m).
-    pub position: Vec<f64>,
+    pub position: super::Components,
     /// Clock bias (m); 0 for the models without a clock (directions, ranges).
     pub clock_bias: f64,
     /// Velocity-bias estimate â (m/s), for the `*_velocity_bias` models.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub velocity_bias: Option<Vec<f64>>,
+    pub velocity_bias: Option<super::Components>,
     /// Clock drift (m/s), when the second stage produced the fix.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub clock_drift: Option<f64>,
     /// Velocity (m/s), when the second stage produced the fix.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub velocity: Option<Vec<f64>>,
+    pub velocity: Option<super::Components>,
     /// Inter-system biases against the reference system (the one `clock_bias` is of: GPS when
     /// present), by system letter, when ranges of several systems were seen.
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
@@ -294,7 +294,7 @@ pub struct Fix {
     pub applied: bool,
     /// Position covariance (m², rows), when the second stage produced the fix.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub covariance: Option<Vec<Vec<f64>>>,
+    pub covariance: Option<Vec<super::Components>>,
     /// Ids of the satellites used.
     pub satellites_used: Vec<Arc<str>>,
     /// Ids of the satellites excluded as faulty at this epoch (innovation/χ² gate of the

@@ -35,6 +35,12 @@ pub use fix::*;
 pub use gnss::*;
 pub use service::{CheckQuery, CheckSatellite};
 
+/// A vector of the session's dimension in the contract (a position, a velocity): a JSON array
+/// of numbers, up to three of them held inline (an epoch's dozen satellites and a fix's vectors
+/// then allocate nothing); a longer one, which validation rejects at its path, spills to the
+/// heap like a `Vec`.
+pub type Components = smallvec::SmallVec<[f64; 3]>;
+
 /// A decoding or validation problem: its code, the path of the offending field, and what is
 /// wrong.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -158,7 +158,7 @@ fn check_sentences(fix: &Fix, previous: Option<&Fix>) {
     // the previous fix.
     match (&fix.velocity, previous) {
         (Some(v), _) => {
-            let at = fix.position.clone().try_into().unwrap();
+            let at = fix.position[..].try_into().unwrap();
             let ahead: Vec<f64> = fix.position.iter().zip(v).map(|(x, v)| x + v).collect();
             let [e, n, _] = enu_offset(&at, &ahead);
             let knots = e.hypot(n) / METRES_PER_SECOND_PER_KNOT;
@@ -166,7 +166,7 @@ fn check_sentences(fix: &Fix, previous: Option<&Fix>) {
         }
         (None, None) => assert_eq!((rmc[7], rmc[8]), ("", "")),
         (None, Some(p)) => {
-            let [e, n, _] = enu_offset(&p.position.clone().try_into().unwrap(), &fix.position);
+            let [e, n, _] = enu_offset(&p.position[..].try_into().unwrap(), &fix.position);
             let knots = e.hypot(n) / (fix.t - p.t) / METRES_PER_SECOND_PER_KNOT;
             assert!((rmc[7].parse::<f64>().unwrap() - knots).abs() < 1.5e-3, "{rmc:?} vs {knots}");
         }

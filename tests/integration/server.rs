@@ -473,6 +473,14 @@ async fn every_bad_input_class_gets_its_status_code_and_path_and_changes_nothing
             Some("epochs[0].satellites[1].position"),
         ),
         (
+            // Beyond the three components a vector holds inline.
+            "too many components",
+            batch(vec![with(&|e| e["satellites"][2]["position"] = json!([1.0, 2.0, 3.0, 4.0, 5.0]))]),
+            422,
+            "wrong_dimension",
+            Some("epochs[0].satellites[2].position"),
+        ),
+        (
             "duplicate satellite",
             batch(vec![with(&|e| {
                 let s = e["satellites"][0]["id"].clone();
@@ -528,7 +536,7 @@ async fn every_bad_input_class_gets_its_status_code_and_path_and_changes_nothing
     assert_eq!(after["last_fix"], before["last_fix"]);
     assert_eq!(after["counters"]["epochs"], 1);
     assert_eq!(after["history_len"], 1);
-    assert_eq!(after["counters"]["rejected_batches"], 8, "batches refused by the session itself");
+    assert_eq!(after["counters"]["rejected_batches"], 9, "batches refused by the session itself");
     assert_eq!(server.post_epochs(&control_id, &control_token, &epochs[..1]).await, first);
     let next = server.post_epochs(&id, &token, &epochs[1..5]).await;
     assert_eq!(next, server.post_epochs(&control_id, &control_token, &epochs[1..5]).await, "batches are atomic");
