@@ -382,6 +382,15 @@ impl<const N: usize> RiccatiEngine<N> {
         Ok(Self { x: x0, p: symmetrize(&p0), k: 1.0 })
     }
 
+    /// [`Self::new_semidefinite`] of an estimate its maker has checked already: both finite,
+    /// `p0` exactly symmetric with no negative variance (a posterior formed as `W Wᵀ`,
+    /// `linalg::posterior_and_log_det`, whose symmetrisation would change nothing). Debug
+    /// builds check again.
+    pub fn from_checked_semidefinite(x0: Vector<N>, p0: Matrix<N>) -> Self {
+        debug_assert!(is_semidefinite_estimate(&x0, &p0) && p0 == p0.transpose());
+        Self { x: x0, p: p0, k: 1.0 }
+    }
+
     /// Current estimate `X̂`.
     pub fn state(&self) -> &Vector<N> {
         &self.x

@@ -357,6 +357,8 @@ pub fn fit<const D: usize, const M: usize>(
     let factor = psd_factor(prior.covariance());
     let mut estimate = (*prior.state(), *prior.covariance());
     let mut last = Information::<M>::zero();
+    // Whether `estimate` is a `W Wᵀ` posterior `update` checked (finite, exactly symmetric).
+    let mut checked = false;
     let in_use = || epoch.satellites.iter().zip(used).enumerate().filter(|(_, (_, u))| **u).map(|(i, (s, _))| (i, s));
     for iteration in 0..MAX_ITERATIONS {
         let mut info = Information::<M>::zero();
@@ -388,6 +390,7 @@ pub fn fit<const D: usize, const M: usize>(
         let step = moved.amax();
         linearisation = trial.0;
         estimate = trial;
+        checked = capacitance_log_det.is_some();
         if step < ITERATION_TOLERANCE {
             last = info;
             break;
@@ -404,13 +407,18 @@ pub fn fit<const D: usize, const M: usize>(
             break;
         }
     }
-    let posterior = match RiccatiEngine::new_semidefinite(estimate.0, estimate.1) {
-        Ok(posterior) => posterior,
-        // What the engine's own update of the last iterate makes of it.
-        Err(_) => {
-            let mut posterior = prior.clone();
-            posterior.update(&last)?;
-            posterior
+    // The predicted last step keeps a checked posterior's state finite but for an overflow.
+    let posterior = if checked && estimate.0.iter().all(|v| v.is_finite()) {
+        RiccatiEngine::from_checked_semidefinite(estimate.0, estimate.1)
+    } else {
+        match RiccatiEngine::new_semidefinite(estimate.0, estimate.1) {
+            Ok(posterior) => posterior,
+            // What the engine's own update of the last iterate makes of it.
+            Err(_) => {
+                let mut posterior = prior.clone();
+                posterior.update(&last)?;
+                posterior
+            }
         }
     };
     let (mut chi2, mut measurements, mut ranges, mut range_sum) = (0.0, 0usize, 0usize, 0.0);
