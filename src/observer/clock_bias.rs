@@ -62,7 +62,7 @@ use super::epoch::{
     Epoch, MAX_CLOCK_GROUPS, MAX_COORDINATE_M, MAX_RANGE_M, MAX_RANGE_RATE_M_PER_S, MAX_SPEED_M_PER_S, ModelError,
     validate_time_and_velocity,
 };
-use super::linalg::{Matrix, Vector};
+use super::linalg::{Matrix, Vector, all_finite};
 use super::tuning::{Form, PaperTuning, PhysicalTuning};
 use crate::persist::{persist_enum, persist_struct};
 
@@ -466,7 +466,7 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
         }
         for (index, sat) in epoch.satellites.iter().enumerate() {
             let bad = |field, problem| Err(ModelError::BadSatellite { index, field, problem });
-            if !sat.position.iter().all(|v| v.is_finite()) {
+            if !all_finite(&sat.position) {
                 return bad("position", "not finite");
             }
             if sat.position.amax() > MAX_COORDINATE_M {
@@ -484,7 +484,7 @@ impl<const D: usize, const N: usize> ClockBiasObserver<D, N> {
                 return bad("range", "negative");
             }
             if let Some(v) = &sat.velocity {
-                if !v.iter().all(|c| c.is_finite()) {
+                if !all_finite(v) {
                     return bad("velocity", "not finite");
                 }
                 if v.norm() > MAX_SPEED_M_PER_S {

@@ -42,7 +42,7 @@
 //! refined where `P` moves fast. `k = 1` — the paper's choice in all its simulations, and the
 //! Kalman–Bucy gain — is exact.
 
-use super::linalg::{Matrix, Vector, inverse, is_semidefinite_estimate, posterior, psd_factor, symmetrize};
+use super::linalg::{Matrix, Vector, all_finite, inverse, is_semidefinite_estimate, posterior, psd_factor, symmetrize};
 use crate::persist::persist_struct;
 
 /// Errors of the engine: each says what is wrong with the numbers it was given.
@@ -118,7 +118,7 @@ impl<const N: usize> Information<N> {
     }
 
     fn is_finite(&self) -> bool {
-        self.matrix.iter().chain(self.vector.iter()).all(|v| v.is_finite())
+        all_finite(&self.matrix) && all_finite(&self.vector)
     }
 }
 
@@ -140,7 +140,7 @@ impl<const N: usize> Dynamics<N> {
     }
 
     fn is_finite(&self) -> bool {
-        self.a.iter().chain(self.u_bar.iter()).chain(self.v.iter()).all(|v| v.is_finite())
+        all_finite(&self.a) && all_finite(&self.u_bar) && all_finite(&self.v)
     }
 }
 
@@ -357,10 +357,10 @@ impl<const N: usize> RiccatiEngine<N> {
         if !k.is_finite() || k < 0.5 {
             return Err(EngineError::GainTooSmall { k });
         }
-        if !x0.iter().all(|v| v.is_finite()) {
+        if !all_finite(&x0) {
             return Err(EngineError::NonFinite { what: "initial state" });
         }
-        if !p0.iter().all(|v| v.is_finite())
+        if !all_finite(&p0)
             || (p0 - p0.transpose()).amax() > 1e-9 * p0.amax()
             || nalgebra::Cholesky::new(symmetrize(&p0)).is_none()
         {
@@ -374,7 +374,7 @@ impl<const N: usize> RiccatiEngine<N> {
     /// so a singular `P` stays well defined.
     pub fn new_semidefinite(x0: Vector<N>, p0: Matrix<N>) -> Result<Self, EngineError> {
         if !is_semidefinite_estimate(&x0, &p0) {
-            if !x0.iter().chain(p0.iter()).all(|v| v.is_finite()) {
+            if !(all_finite(&x0) && all_finite(&p0)) {
                 return Err(EngineError::NonFinite { what: "initial state" });
             }
             return Err(EngineError::InitialCovarianceNotPositiveDefinite);
@@ -488,7 +488,7 @@ impl<const N: usize> RiccatiEngine<N> {
     }
 
     fn commit(&mut self, x: Vector<N>, p: Matrix<N>) -> Result<(), EngineError> {
-        if !x.iter().chain(p.iter()).all(|v| v.is_finite()) {
+        if !(all_finite(&x) && all_finite(&p)) {
             return Err(EngineError::NonFinite { what: "propagated estimate" });
         }
         self.x = x;

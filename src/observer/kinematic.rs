@@ -32,7 +32,7 @@ use nalgebra::SVector;
 use super::engine::{EngineError, Information, RiccatiEngine};
 use super::epoch::{Epoch, MAX_CLOCK_GROUPS, Satellite};
 use super::linalg::{
-    Matrix, Vector, mul_sparse, mul_vec_sparse, posterior_and_log_det, psd_factor, spd_log_det, symmetrize,
+    Matrix, Vector, all_finite, mul_sparse, mul_vec_sparse, posterior_and_log_det, psd_factor, spd_log_det, symmetrize,
 };
 use crate::persist::persist_enum;
 
@@ -408,7 +408,7 @@ pub fn fit<const D: usize, const M: usize>(
         }
     }
     // The predicted last step keeps a checked posterior's state finite but for an overflow.
-    let posterior = if checked && estimate.0.iter().all(|v| v.is_finite()) {
+    let posterior = if checked && all_finite(&estimate.0) {
         RiccatiEngine::from_checked_semidefinite(estimate.0, estimate.1)
     } else {
         match RiccatiEngine::new_semidefinite(estimate.0, estimate.1) {
@@ -497,7 +497,7 @@ fn update<const M: usize>(
     factor: &Matrix<M>,
     information: &Information<M>,
 ) -> Result<(Estimate<M>, Option<f64>), EngineError> {
-    let finite = |m: &Matrix<M>, v: &Vector<M>| m.iter().chain(v.iter()).all(|x| x.is_finite());
+    let finite = |m: &Matrix<M>, v: &Vector<M>| all_finite(m) && all_finite(v);
     if prior.gain_factor() == 1.0 && finite(&information.matrix, &information.vector) {
         let gamma = symmetrize(&information.matrix);
         let x0 = prior.state();

@@ -11,6 +11,14 @@ pub type Matrix<const N: usize> = SMatrix<f64, N, N>;
 /// Column N-vector of `f64`.
 pub type Vector<const N: usize> = SVector<f64, N>;
 
+/// Whether every number of a matrix or vector is finite, over its storage as a slice (nalgebra's
+/// element iterator costs several times as much on the fixed-size matrices of an epoch).
+pub fn all_finite<R: nalgebra::Dim, C: nalgebra::Dim, S: nalgebra::RawStorage<f64, R, C> + nalgebra::IsContiguous>(
+    m: &nalgebra::Matrix<f64, R, C, S>,
+) -> bool {
+    m.as_slice().iter().all(|v| v.is_finite())
+}
+
 /// `(M + Mᵀ)/2`: removes the round-off asymmetry every product of symmetric factors picks up.
 /// Entry by entry, `(mᵢⱼ + mⱼᵢ) · 0.5` — nalgebra's `(m + mᵀ) * 0.5` to the bit, without its
 /// two temporaries.
@@ -187,7 +195,7 @@ pub fn cholesky<const N: usize>(s: &Matrix<N>) -> Option<Matrix<N>> {
             r[(i, j)] = v / pivot;
         }
     }
-    r.iter().all(|v| v.is_finite()).then_some(r)
+    all_finite(&r).then_some(r)
 }
 
 /// `L (I + Lᵀ M L)⁻¹ Lᵀ` for a PSD `M` and a factor `L` of a PSD matrix `A = L Lᵀ`:
@@ -458,7 +466,7 @@ mod tests {
                 p[(j, i)] = v;
             }
         }
-        (p.iter().all(|v| v.is_finite()) && log_det.is_finite()).then_some((p, log_det))
+        (all_finite(&p) && log_det.is_finite()).then_some((p, log_det))
     }
 
     #[test]
