@@ -92,9 +92,23 @@ impl<const N: usize> Information<N> {
     }
 
     /// Add one scalar output `y = c X` with weight `q` (a diagonal entry of Q).
+    ///
+    /// nalgebra's `ger(q, c, c, 1)` and `axpy(q y, c, 1)` term for term (`H_ij + (c_j q) c_i`,
+    /// `h_i + (q y) c_i`: the same sums), over fixed-size arrays the compiler unrolls.
     pub fn add_row(&mut self, row: &Vector<N>, y: f64, q: f64) {
-        self.matrix.ger(q, row, row, 1.0);
-        self.vector.axpy(q * y, row, 1.0);
+        let c: [f64; N] = std::array::from_fn(|i| row[i]);
+        let matrix = self.matrix.as_mut_slice();
+        for j in 0..N {
+            let scaled = c[j] * q;
+            for i in 0..N {
+                matrix[j * N + i] += scaled * c[i];
+            }
+        }
+        let weight = q * y;
+        let vector = self.vector.as_mut_slice();
+        for i in 0..N {
+            vector[i] += weight * c[i];
+        }
     }
 
     /// Add outputs `y_j = c_j X` with a full weight matrix `Q` (entries `q(j, k)`):
