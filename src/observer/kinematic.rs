@@ -522,25 +522,24 @@ fn log_det_capacitance<const M: usize>(l: &Matrix<M>, information: &Matrix<M>) -
     spd_log_det(&capacitance).unwrap_or(f64::INFINITY)
 }
 
-/// Post-fit pseudorange and range-rate residuals of every satellite at the state `z`.
+/// Post-fit pseudorange and range-rate residuals of every satellite at the state `z` (epoch
+/// order; a rate where the satellite has one).
 pub fn residuals<const D: usize, const M: usize>(
     z: &Vector<M>,
     origin: &SVector<f64, D>,
     epoch: &Epoch<D>,
-) -> Vec<(f64, Option<f64>)> {
-    epoch
-        .satellites
-        .iter()
-        .map(|s| {
-            let zi = s.position - origin;
-            let range = s.range_m - range_row::<D, M>(z, &zi, s.clock).1;
-            let rate = match (s.range_rate_m_per_s, s.velocity.as_ref()) {
-                (Some(rate), Some(velocity)) => Some(rate - range_rate_row::<D, M>(z, &zi, velocity).1),
-                _ => None,
-            };
-            (range, rate)
-        })
-        .collect()
+) -> (Vec<f64>, Vec<Option<f64>>) {
+    let n = epoch.satellites.len();
+    let (mut ranges, mut rates) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    for s in &epoch.satellites {
+        let zi = s.position - origin;
+        ranges.push(s.range_m - range_row::<D, M>(z, &zi, s.clock).1);
+        rates.push(match (s.range_rate_m_per_s, s.velocity.as_ref()) {
+            (Some(rate), Some(velocity)) => Some(rate - range_rate_row::<D, M>(z, &zi, velocity).1),
+            _ => None,
+        });
+    }
+    (ranges, rates)
 }
 
 // Snapshots (`crate::persist`).

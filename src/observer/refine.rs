@@ -660,7 +660,7 @@ impl<const D: usize, const M: usize> LocalFilter<D, M> {
             let b = Layout::<D, M>::bias(g);
             clock_biases_m[g] = Some((z[b], sigma(b)));
         }
-        let residuals = kinematic::residuals(&at, &engaged.origin, epoch);
+        let (residuals_m, range_rate_residuals_m_per_s) = kinematic::residuals(&at, &engaged.origin, epoch);
         let mut clock_covariance_m2 = SMatrix::<f64, MAX_CLOCK_GROUPS, MAX_CLOCK_GROUPS>::zeros();
         for g in (0..Layout::<D, M>::GROUPS).filter(|g| engaged.groups[*g]) {
             for h in (0..Layout::<D, M>::GROUPS).filter(|h| engaged.groups[*h]) {
@@ -684,8 +684,8 @@ impl<const D: usize, const M: usize> LocalFilter<D, M> {
             disagreement_m: (position - first.position).norm(),
             applied,
             coasting,
-            residuals_m: residuals.iter().map(|r| r.0).collect(),
-            range_rate_residuals_m_per_s: residuals.iter().map(|r| r.1).collect(),
+            residuals_m,
+            range_rate_residuals_m_per_s,
             excluded: self.used.iter().enumerate().filter(|(_, u)| !**u).map(|(i, _)| i).collect(),
             static_probability: (engaged.modes.len() > 1).then(|| {
                 engaged.modes.iter().filter(|m| matches!(m.motion, Motion::Static { .. })).map(|m| m.probability).sum()
@@ -709,18 +709,16 @@ fn mix<const D: usize, const M: usize>(modes: &[Mode<M>], dt_s: f64) -> (Vec<f64
     let pi = |i: usize, j: usize| if i == j { 1.0 - switch * (n - 1) as f64 } else { switch };
     let probabilities: Vec<f64> = modes.iter().map(|m| m.probability).collect();
     let predicted: Vec<f64> = (0..n).map(|j| (0..n).map(|i| pi(i, j) * probabilities[i]).sum()).collect();
-    let estimates: Vec<(Vector<M>, Matrix<M>)> =
-        modes.iter().map(|m| (*m.engine.state(), *m.engine.covariance())).collect();
     let starts = modes
         .iter()
         .enumerate()
         .map(|(j, mode)| {
-            let conditional: Vec<f64> = (0..n).map(|i| pi(i, j) * probabilities[i] / predicted[j]).collect();
-            let mut x0: Vector<M> = (0..n).map(|i| estimates[i].0 * conditional[i]).sum();
+            let conditional = |i: usize| pi(i, j) * probabilities[i] / predicted[j];
+            let mut x0: Vector<M> = modes.iter().enumerate().map(|(i, m)| m.engine.state() * conditional(i)).sum();
             let mut p0 = Matrix::<M>::zeros();
-            for (i, (x, p)) in estimates.iter().enumerate() {
-                let d = x - x0;
-                p0 += (p + d * d.transpose()) * conditional[i];
+            for (i, m) in modes.iter().enumerate() {
+                let d = m.engine.state() - x0;
+                p0 += (m.engine.covariance() + d * d.transpose()) * conditional(i);
             }
             if let Motion::Static { .. } = mode.motion {
                 for j in 0..D {
@@ -757,11 +755,13 @@ fn normalise_log(weights: &[f64]) -> Vec<f64> {
     if !top.is_finite() {
         return vec![1.0 / weights.len() as f64; weights.len()];
     }
-    let raw: Vec<f64> = weights.iter().map(|w| if w.is_finite() { (w - top).exp() } else { 0.0 }).collect();
-    let total: f64 = raw.iter().sum();
-    let floored: Vec<f64> = raw.iter().map(|r| (r / total).max(MODE_PROBABILITY_FLOOR)).collect();
-    let total: f64 = floored.iter().sum();
-    floored.iter().map(|p| p / total).collect()
+    let mut probabilities: Vec<f64> =
+        weights.iter().map(|w| if w.is_finite() { (w - top).exp() } else { 0.0 }).collect();
+    let total: f64 = probabilities.iter().sum();
+    probabilities.iter_mut().for_each(|r| *r = (*r / total).max(MODE_PROBABILITY_FLOOR));
+    let total: f64 = probabilities.iter().sum();
+    probabilities.iter_mut().for_each(|p| *p /= total);
+    probabilities
 }
 
 /// χ²(k) quantile at [`NIS_GATE_PROBABILITY`] by the Wilson–Hilferty approximation: at this
