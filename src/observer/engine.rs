@@ -111,6 +111,25 @@ impl<const N: usize> Information<N> {
         }
     }
 
+    /// [`Self::add_row`] for a row whose entries outside `at` are zero: only the products of
+    /// its entries at `at` are added (the others would add exact zeros), each entry of `H` and
+    /// `h` still taking one term per row in the order the rows come. A pseudorange's row has
+    /// `D + 1` non-zeros among the second stage's `2D + 1 + G` states.
+    pub fn add_row_at(&mut self, row: &Vector<N>, at: &[usize], y: f64, q: f64) {
+        debug_assert!((0..N).all(|i| at.contains(&i) || row[i] == 0.0));
+        let matrix = self.matrix.as_mut_slice();
+        for &j in at {
+            let scaled = row[j] * q;
+            for &i in at {
+                matrix[j * N + i] += scaled * row[i];
+            }
+        }
+        let weight = q * y;
+        for &i in at {
+            self.vector[i] += weight * row[i];
+        }
+    }
+
     /// Add outputs `y_j = c_j X` with a full weight matrix `Q` (entries `q(j, k)`):
     /// `H += Σ_jk q_jk c_j c_kᵀ`, `h += Σ_jk q_jk c_j y_k`.
     pub fn add_rows_weighted(&mut self, rows: &[Vector<N>], ys: &[f64], q: impl Fn(usize, usize) -> f64) {
@@ -764,6 +783,28 @@ mod tests {
         two.propagate(1.0, &dynamics, &info).unwrap();
         assert!(relative_gap(one.state(), two.state()) < 1e-11);
         assert!(relative_gap(one.covariance(), two.covariance()) < 1e-11);
+    }
+
+    /// Rows added on their non-zeros give the dense rows' information bit for bit.
+    #[test]
+    fn rows_added_on_their_non_zeros_are_the_dense_rows() {
+        let mut seed = 7;
+        let (mut dense, mut sparse) = (Information::<8>::zero(), Information::<8>::zero());
+        for k in 0..40 {
+            let at = [0, 1, 2, 4 + k % 4];
+            let mut row = Vector::<8>::zeros();
+            for i in at {
+                row[i] = lcg(&mut seed) - 0.5;
+            }
+            let (y, q) = (lcg(&mut seed) * 1e7, 1.0 / (0.5 + lcg(&mut seed)));
+            dense.add_row(&row, y, q);
+            sparse.add_row_at(&row, &at, y, q);
+        }
+        for (a, b) in
+            dense.matrix.iter().chain(dense.vector.iter()).zip(sparse.matrix.iter().chain(sparse.vector.iter()))
+        {
+            assert_eq!(a.to_bits(), b.to_bits());
+        }
     }
 
     #[test]

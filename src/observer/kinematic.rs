@@ -363,22 +363,39 @@ pub fn fit<const D: usize, const M: usize>(
     for iteration in 0..MAX_ITERATIONS {
         let mut info = Information::<M>::zero();
         let (mut sum_nu2, mut g) = (0.0, Vector::<M>::zeros());
-        let mut add = |info: &mut Information<M>, row: &Vector<M>, innovation: f64, sigma: f64| {
-            let q = 1.0 / (sigma * sigma);
-            // y_lin = ȳ − h(Z_lin) + H Z_lin: the update then moves by P⁺Hᵀq(ȳ − h(Z_lin) − H(Z⁻ − Z_lin)).
-            info.add_row(row, innovation + row.dot(&linearisation), q);
-            if iteration == 0 {
-                sum_nu2 += q * innovation * innovation;
-                g += row * (q * innovation);
-            }
-        };
+        // `at`: the row's non-zeros (all of them when `None`).
+        let mut add =
+            |info: &mut Information<M>, row: &Vector<M>, at: Option<&[usize]>, innovation: f64, sigma: f64| {
+                let q = 1.0 / (sigma * sigma);
+                // y_lin = ȳ − h(Z_lin) + H Z_lin: the update then moves by P⁺Hᵀq(ȳ − h(Z_lin) − H(Z⁻ − Z_lin)).
+                let y = innovation + row.dot(&linearisation);
+                match at {
+                    Some(at) => info.add_row_at(row, at, y, q),
+                    None => info.add_row(row, y, q),
+                }
+                if iteration == 0 {
+                    sum_nu2 += q * innovation * innovation;
+                    g += row * (q * innovation);
+                }
+            };
+        // A pseudorange's row is non-zero on the position and its clock's bias alone.
+        let mut at = [0usize; 4];
+        for (j, a) in at.iter_mut().enumerate().take(D) {
+            *a = j;
+        }
         for (_, s) in in_use() {
             let zi = s.position - origin;
             let (row, predicted) = range_row::<D, M>(&linearisation, &zi, s.clock);
-            add(&mut info, &row, s.range_m - predicted, noise.range_sigma(s));
+            let sparse = if D < at.len() {
+                at[D] = Layout::<D, M>::bias(s.clock);
+                Some(&at[..=D])
+            } else {
+                None
+            };
+            add(&mut info, &row, sparse, s.range_m - predicted, noise.range_sigma(s));
             if let (Some(rate), Some(velocity)) = (s.range_rate_m_per_s, s.velocity.as_ref()) {
                 let (row, predicted) = range_rate_row::<D, M>(&linearisation, &zi, velocity);
-                add(&mut info, &row, rate - predicted, noise.range_rate_sigma(s));
+                add(&mut info, &row, None, rate - predicted, noise.range_rate_sigma(s));
             }
         }
         let (trial, capacitance_log_det) = update(prior, &factor, &info)?;
