@@ -115,7 +115,7 @@ impl<const N: usize> Information<N> {
     /// its entries at `at` are added (the others would add exact zeros), each entry of `H` and
     /// `h` still taking one term per row in the order the rows come. A pseudorange's row has
     /// `D + 1` non-zeros among the second stage's `2D + 1 + G` states.
-    pub fn add_row_at(&mut self, row: &Vector<N>, at: &[usize], y: f64, q: f64) {
+    pub(crate) fn add_row_at(&mut self, row: &Vector<N>, at: &[usize], y: f64, q: f64) {
         debug_assert!((0..N).all(|i| at.contains(&i) || row[i] == 0.0));
         let matrix = self.matrix.as_mut_slice();
         for &j in at {
@@ -419,7 +419,7 @@ impl<const N: usize> RiccatiEngine<N> {
     /// `p0` exactly symmetric with no negative variance (a posterior formed as `W Wᵀ`,
     /// `linalg::posterior_and_log_det`, whose symmetrisation would change nothing). Debug
     /// builds check again.
-    pub fn from_checked_semidefinite(x0: Vector<N>, p0: Matrix<N>) -> Self {
+    pub(crate) fn from_checked_semidefinite(x0: Vector<N>, p0: Matrix<N>) -> Self {
         debug_assert!(is_semidefinite_estimate(&x0, &p0) && p0 == p0.transpose());
         Self { x: x0, p: p0, k: 1.0 }
     }

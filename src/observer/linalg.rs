@@ -321,9 +321,11 @@ pub fn posterior_and_log_det<const N: usize>(factor: &Matrix<N>, information: &M
     }
     let gt: [[f64; N]; N] = std::array::from_fn(|k| std::array::from_fn(|a| g[a][k]));
     // The capacitance C = I + Lᵀ G and its Cholesky factor R (lower triangle), in place. Each
-    // entry is its dot product over the states in index order from −0 (as `Iterator::sum`
-    // takes it), accumulated a row of C at a time so that the products run side by side.
-    let mut c = [[-0.0_f64; N]; N];
+    // entry is its dot product over the states in index order, accumulated a row of C at a
+    // time so that the products run side by side; from +0, which is the dot product (summed
+    // from −0, as `Iterator::sum` does) plus the identity's 0 or 1: the same bits, signed
+    // zeros included.
+    let mut c = [[0.0_f64; N]; N];
     for a in 0..r {
         for k in 0..N {
             let lk = la[a][k];
@@ -586,17 +588,42 @@ mod tests {
     }
 
     /// The sums run side by side, each in the order it had as a dot product: the same bits as
-    /// the dot-product form, signed zeros included.
+    /// the dot-product form, signed zeros included (half the cases with negative zeros in the
+    /// factor and the information, and exact zeros where products cancel).
     #[test]
     fn the_second_stages_posterior_is_its_dot_product_form_to_the_bit() {
-        for seed in 0..200 {
-            let (factor, information) = factor_and_information(seed);
+        for seed in 0..400 {
+            let (mut factor, mut information) = factor_and_information(seed / 2);
+            if seed % 2 == 1 {
+                let mut state = seed;
+                let mut negate_zeros = |m: &mut Matrix<7>| {
+                    for v in m.iter_mut().filter(|v| **v == 0.0) {
+                        state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+                        if state >> 63 == 1 {
+                            *v = -0.0;
+                        }
+                    }
+                };
+                negate_zeros(&mut factor);
+                negate_zeros(&mut information);
+                // Entries of ±1 and ±0 alone: products cancel to exact zeros.
+                factor.iter_mut().for_each(|v| *v = if *v == 0.0 { *v } else { v.signum() });
+            }
             let (fast, log_det) = posterior_and_log_det(&factor, &information).unwrap();
             let (dots, dots_log_det) = posterior_and_log_det_by_dots(&factor, &information).unwrap();
             assert_eq!(log_det.to_bits(), dots_log_det.to_bits(), "seed {seed}");
             for (a, b) in fast.iter().zip(dots.iter()) {
                 assert_eq!(a.to_bits(), b.to_bits(), "seed {seed}");
             }
+        }
+        // A capacitance entry whose every product is −0 (a dot product of −0 plus the identity's
+        // +0 is +0): it stays +0 through R and W into P.
+        let factor = nalgebra::Matrix3::new(1.0, -0.0, 0.0, 0.0, -1.0, 0.0, -0.0, -0.0, 0.0);
+        let information = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1.0, 0.0));
+        let (fast, _) = posterior_and_log_det(&factor, &information).unwrap();
+        let (dots, _) = posterior_and_log_det_by_dots(&factor, &information).unwrap();
+        for (a, b) in fast.iter().zip(dots.iter()) {
+            assert_eq!(a.to_bits(), b.to_bits(), "{fast} against {dots}");
         }
     }
 
