@@ -104,7 +104,7 @@ pub struct Epoch<const D: usize> {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Source<const D: usize> {
     /// Stable id.
-    pub id: String,
+    pub id: SourceId,
     /// Source position zᵢ (m).
     pub position: SVector<f64, D>,
     /// Range |x − zᵢ| (m), for range models.

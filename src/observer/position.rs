@@ -54,7 +54,7 @@ pub struct PositionFix<const D: usize> {
     /// Velocity bias estimate â (m/s); zero for unbiased models.
     pub velocity_bias: SVector<f64, D>,
     /// Per-source innovation (before the epoch) and residual (after), metres.
-    pub residuals: Vec<(String, f64, f64)>,
+    pub residuals: Vec<(super::epoch::SourceId, f64, f64)>,
     /// 1-σ-like spread of the position per axis, `√P_jj` (the paper's `P` is not a
     /// covariance unless `Q`, `V` are noise weights).
     pub position_sigma_m: SVector<f64, D>,
@@ -208,7 +208,7 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionObserver<M, D
                 return bad(M::Measures::MEASUREMENT.field(), problem);
             }
             if let Some(first) = epoch.sources[..index].iter().position(|o| super::epoch::same_id(&o.id, &s.id)) {
-                return Err(ModelError::DuplicateSatellite { index, first, id: s.id.clone() });
+                return Err(ModelError::DuplicateSatellite { index, first, id: s.id.to_string() });
             }
         }
         let l = epoch.sources.len();

@@ -64,7 +64,7 @@ pub fn source_epoch<const D: usize>(epoch: &wire::Epoch) -> Result<SourceEpoch<D
         let at = |field: &str| format!("satellites[{i}].{field}");
         check_id(&s.id, || at("id"))?;
         sources.push(Source {
-            id: s.id.to_string(),
+            id: s.id.clone(),
             position: vector::<D>(&s.position, || at("position"))?,
             range_m: s.range,
             direction: s.direction.as_deref().map(|v| vector::<D>(v, || at("direction"))).transpose()?,
@@ -97,7 +97,7 @@ fn list<const D: usize>(v: Option<SVector<f64, D>>) -> Option<wire::Components> 
 /// A position models' epoch (paper simulations) in the contract's terms, with optional truth.
 pub fn wire_source_epoch<const D: usize>(epoch: &SourceEpoch<D>, truth: Option<wire::Truth>) -> wire::Epoch {
     let satellites = epoch.sources.iter().map(|s| wire::Satellite {
-        id: s.id.as_str().into(),
+        id: s.id.clone(),
         position: s.position.as_slice().into(),
         velocity: None,
         range: s.range_m,

@@ -107,13 +107,13 @@ impl<M: OutputModel<D, N>, const D: usize, const N: usize> PositionSession<M, D,
             quality: wire::Quality::Riccati,
             applied: true,
             covariance: None,
-            satellites_used: fix.residuals.iter().map(|(id, _, _)| id.as_str().into()).collect(),
+            satellites_used: fix.residuals.iter().map(|(id, _, _)| id.clone()).collect(),
             satellites_excluded: Vec::new(),
             residuals: fix
                 .residuals
                 .iter()
                 .map(|(id, innovation, residual)| wire::Residual {
-                    id: id.as_str().into(),
+                    id: id.clone(),
                     innovation: *innovation,
                     residual: *residual,
                     standardised: None,

@@ -274,7 +274,7 @@ pub fn generate_paper(scenario: &PaperScenario, cfg: &PaperRunConfig) -> Result<
                     Measurement::Direction => (None, Some(d / d.norm())),
                     Measurement::Range => (Some(d.norm()), None),
                 };
-                Source { id: format!("S{}", i + 1), position: *z, range_m, direction }
+                Source { id: format!("S{}", i + 1).into(), position: *z, range_m, direction }
             })
             .collect();
         out.push(PaperEpoch {

@@ -40,7 +40,7 @@ fn epochs<const D: usize>(
                 .iter()
                 .enumerate()
                 .map(|(i, z)| Source {
-                    id: format!("S{i}"),
+                    id: format!("S{i}").into(),
                     position: *z,
                     range_m: Some((x - z).norm()),
                     direction: Some((x - z) / (x - z).norm()),
