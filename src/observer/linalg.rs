@@ -282,6 +282,32 @@ pub fn mul_vec_sparse<const N: usize>(a: &Matrix<N>, x: &Vector<N>) -> Vector<N>
     y
 }
 
+/// Cholesky factor `R` of the leading `r × r` block of the packed symmetric `c` (lower
+/// triangle, row by row: `c[i][j]`, `j ≤ i`), in place, and `ln det = 2 Σ ln Rᵢᵢ`; `None` when
+/// a pivot is not positive and finite.
+fn packed_cholesky<const N: usize>(c: &mut [[f64; N]; N], r: usize) -> Option<f64> {
+    for j in 0..r {
+        let mut d = c[j][j];
+        for v in &c[j][..j] {
+            d -= v * v;
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return None;
+        }
+        let pivot = d.sqrt();
+        c[j][j] = pivot;
+        let row_j = c[j];
+        for row_i in c.iter_mut().take(r).skip(j + 1) {
+            let mut v = row_i[j];
+            for (x, y) in row_i[..j].iter().zip(&row_j[..j]) {
+                v -= x * y;
+            }
+            row_i[j] = v / pivot;
+        }
+    }
+    Some(2.0 * (0..r).map(|i| c[i][i].ln()).sum::<f64>())
+}
+
 /// [`posterior`] for the second stage, and `ln det(I + Lᵀ M L)` (`2 Σ ln Rᵢᵢ` of the
 /// capacitance's Cholesky factor `R`, as [`spd_log_det`] takes it): one capacitance and one
 /// factorisation for both — the posterior covariance and the likelihood of the information
@@ -335,26 +361,7 @@ pub fn posterior_and_log_det<const N: usize>(factor: &Matrix<N>, information: &M
         }
         c[a][a] += 1.0;
     }
-    for j in 0..r {
-        let mut d = c[j][j];
-        for v in &c[j][..j] {
-            d -= v * v;
-        }
-        if !(d > 0.0 && d.is_finite()) {
-            return None;
-        }
-        let pivot = d.sqrt();
-        c[j][j] = pivot;
-        let row_j = c[j];
-        for row_i in c.iter_mut().take(r).skip(j + 1) {
-            let mut v = row_i[j];
-            for (x, y) in row_i[..j].iter().zip(&row_j[..j]) {
-                v -= x * y;
-            }
-            row_i[j] = v / pivot;
-        }
-    }
-    let log_det = 2.0 * (0..r).map(|i| c[i][i].ln()).sum::<f64>();
+    let log_det = packed_cholesky(&mut c, r)?;
     // W = L R⁻ᵀ by forward substitution (R wₖᵀ = row k of L), a column of W at a time: every
     // row's substitution runs side by side.
     let mut w = [[0.0_f64; N]; N];
@@ -428,26 +435,7 @@ mod tests {
                 c[a][b] = dot + if a == b { 1.0 } else { 0.0 };
             }
         }
-        for j in 0..r {
-            let mut d = c[j][j];
-            for v in &c[j][..j] {
-                d -= v * v;
-            }
-            if !(d > 0.0 && d.is_finite()) {
-                return None;
-            }
-            let pivot = d.sqrt();
-            c[j][j] = pivot;
-            let row_j = c[j];
-            for row_i in c.iter_mut().take(r).skip(j + 1) {
-                let mut v = row_i[j];
-                for (x, y) in row_i[..j].iter().zip(&row_j[..j]) {
-                    v -= x * y;
-                }
-                row_i[j] = v / pivot;
-            }
-        }
-        let log_det = 2.0 * (0..r).map(|i| c[i][i].ln()).sum::<f64>();
+        let log_det = packed_cholesky(&mut c, r)?;
         // W = L R⁻ᵀ, row by row: R wₖᵀ = (row k of L)ᵀ by forward substitution.
         let mut w = [[0.0_f64; N]; N];
         for (k, wk) in w.iter_mut().enumerate() {
