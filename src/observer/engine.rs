@@ -91,24 +91,11 @@ impl<const N: usize> Information<N> {
         Self { matrix: Matrix::zeros(), vector: Vector::zeros() }
     }
 
-    /// Add one scalar output `y = c X` with weight `q` (a diagonal entry of Q).
-    ///
-    /// nalgebra's `ger(q, c, c, 1)` and `axpy(q y, c, 1)` term for term (`H_ij + (c_j q) c_i`,
-    /// `h_i + (q y) c_i`: the same sums), over fixed-size arrays the compiler unrolls.
+    /// Add one scalar output `y = c X` with weight `q` (a diagonal entry of Q): nalgebra's
+    /// `ger(q, c, c, 1)` and `axpy(q y, c, 1)` term for term (`H_ij + (c_j q) c_i`,
+    /// `h_i + (q y) c_i`: the same sums), as [`Self::add_row_at`] on every state.
     pub fn add_row(&mut self, row: &Vector<N>, y: f64, q: f64) {
-        let c: [f64; N] = std::array::from_fn(|i| row[i]);
-        let matrix = self.matrix.as_mut_slice();
-        for j in 0..N {
-            let scaled = c[j] * q;
-            for i in 0..N {
-                matrix[j * N + i] += scaled * c[i];
-            }
-        }
-        let weight = q * y;
-        let vector = self.vector.as_mut_slice();
-        for i in 0..N {
-            vector[i] += weight * c[i];
-        }
+        self.add_row_at(row, &std::array::from_fn::<usize, N, _>(|i| i), y, q);
     }
 
     /// [`Self::add_row`] for a row whose entries outside `at` are zero: only the products of

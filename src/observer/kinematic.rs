@@ -360,6 +360,9 @@ pub fn fit<const D: usize, const M: usize>(
     // Whether `estimate` is a `W Wᵀ` posterior `update` checked (finite, exactly symmetric).
     let mut checked = false;
     let in_use = || epoch.satellites.iter().zip(used).enumerate().filter(|(_, (_, u))| **u).map(|(i, (s, _))| (i, s));
+    // A pseudorange's row is non-zero on the position and its clock's bias alone (`at[D]`, set
+    // per satellite).
+    let mut at: [usize; 4] = std::array::from_fn(|j| j);
     for iteration in 0..MAX_ITERATIONS {
         let mut info = Information::<M>::zero();
         let (mut sum_nu2, mut g) = (0.0, Vector::<M>::zeros());
@@ -378,11 +381,6 @@ pub fn fit<const D: usize, const M: usize>(
                     g += row * (q * innovation);
                 }
             };
-        // A pseudorange's row is non-zero on the position and its clock's bias alone.
-        let mut at = [0usize; 4];
-        for (j, a) in at.iter_mut().enumerate().take(D) {
-            *a = j;
-        }
         for (_, s) in in_use() {
             let zi = s.position - origin;
             let (row, predicted) = range_row::<D, M>(&linearisation, &zi, s.clock);
