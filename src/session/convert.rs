@@ -79,7 +79,7 @@ pub fn wire_epoch<const D: usize>(epoch: &observer::Epoch<D>, truth: Option<wire
     let satellites = epoch.satellites.iter().map(|s| wire::Satellite {
         id: s.id.clone(),
         position: s.position.as_slice().into(),
-        velocity: s.velocity.map(|v| v.as_slice().into()),
+        velocity: list(s.velocity),
         range: Some(s.range_m),
         direction: None,
         sigma: s.range_sigma_m,
@@ -101,7 +101,7 @@ pub fn wire_source_epoch<const D: usize>(epoch: &SourceEpoch<D>, truth: Option<w
         position: s.position.as_slice().into(),
         velocity: None,
         range: s.range_m,
-        direction: s.direction.map(|v| v.as_slice().into()),
+        direction: list(s.direction),
         sigma: None,
         range_rate: None,
         range_rate_sigma: None,
