@@ -326,6 +326,9 @@ fn benches(c: &mut Criterion) {
     });
     group.throughput(Throughput::Elements(80));
     group.bench_function("8x10", |b| b.iter_custom(|iters| parallel(&bench, iters, 8, 10)));
+    group.throughput(Throughput::Elements(8000));
+    group.sample_size(10);
+    group.bench_function("8x1000", |b| b.iter_custom(|iters| parallel(&bench, iters, 8, 1000)));
     group.finish();
 
     let mut group = c.benchmark_group("stream");

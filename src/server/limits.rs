@@ -123,6 +123,13 @@ pub const MAX_IDEMPOTENCY_KEY_BYTES: usize = 255;
 /// that worker thread; small ones are cheaper to parse than to hand over.
 pub const DECODE_INLINE_MAX_BYTES: usize = 64 * 1024;
 
+/// Batches of at most this many satellite-epochs (Σ satellites, an epoch counting at least one)
+/// on the in-memory store are applied on the async worker rather than the blocking pool: ~0.1 ms
+/// of observer work (under 1 µs a satellite-epoch), less than the hand-over to a blocking thread
+/// and back costs in wake-ups (`benches/server_load.rs`, `post_parallel/8x10`: +32%). Larger
+/// batches, and every batch of a durable store (its commit waits for the disk), go to the pool.
+pub const APPLY_INLINE_MAX_SATELLITE_EPOCHS: usize = 128;
+
 // One batch fits the stream ring; the ring's fixes are all in the history.
 const _: () = assert!(DEFAULT_MAX_EPOCHS_PER_BATCH <= DEFAULT_STREAM_CAPACITY);
 const _: () = assert!(DEFAULT_STREAM_CAPACITY <= DEFAULT_HISTORY_LEN);

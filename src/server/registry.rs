@@ -14,7 +14,9 @@
 //!   guard moves into the blocking task and is released only after the commit, so a request
 //!   cancelled mid-way (client gone) cannot let the next batch overtake it.
 //! - The observer and the store's commit run on the blocking pool (`spawn_blocking`), so a
-//!   10 000-epoch batch or an fsync stalls neither the async workers nor other sessions;
+//!   10 000-epoch batch or an fsync stalls neither the async workers nor other sessions (a
+//!   batch of at most [`APPLY_INLINE_MAX_SATELLITE_EPOCHS`] satellite-epochs with the in-memory
+//!   store runs on the async worker: ~0.1 ms of work, less than the hand-over costs);
 //!   different sessions run in parallel, and their commits share one transaction when they
 //!   meet at the store (group commit). The session is held as an `Arc`: a batch takes a
 //!   reference under the lock, [`Session::apply`] makes the one copy it runs on, the store
@@ -41,7 +43,7 @@ use tokio_util::sync::CancellationToken;
 use super::auth::{self, Token};
 use super::error::AppError;
 use super::gnss::{self, GnssBody};
-use super::limits::{IDEMPOTENCY_KEYS_PER_SESSION, Limits};
+use super::limits::{APPLY_INLINE_MAX_SATELLITE_EPOCHS, IDEMPOTENCY_KEYS_PER_SESSION, Limits};
 use super::metrics::Metrics;
 use super::snapshot::ServiceSnapshot;
 use crate::session::{ObservationOutcome, ResetState, Session, SessionError};
@@ -572,10 +574,19 @@ impl SessionEntry {
         let entry = Arc::clone(self);
         let metrics = Arc::clone(metrics);
         let limits = limits.clone();
+        // A small batch with no disk to wait for runs here, on the async worker: cheaper than
+        // the hand-over to the blocking pool and back (two thread wake-ups). Still never
+        // cancelled mid-way: the job is synchronous, done within this one poll.
+        let inline = self.store.is_ephemeral()
+            && matches!(&request.change, Change::Epochs(epochs)
+                if epochs.iter().map(|e| e.satellites.len().max(1)).sum::<usize>() <= APPLY_INLINE_MAX_SATELLITE_EPOCHS);
         let job = move || {
             let (_turn, _in_flight) = (turn, in_flight);
             entry.apply_now(request, &limits, &metrics)
         };
+        if inline {
+            return job();
+        }
         tokio::task::spawn_blocking(job).await.map_err(AppError::internal)?
     }
 
