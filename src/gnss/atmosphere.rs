@@ -61,19 +61,47 @@ const TROPOSPHERE_HEIGHT_RANGE_M: (f64, f64) = (-100.0, 1.0e4);
 /// rather than given no troposphere at all — a delay that vanished for every satellite at once
 /// would bias the whole fix by metres.
 pub fn saastamoinen_delay_m(site: &Site, elevation_rad: f64) -> f64 {
-    if elevation_rad <= 0.0 || !site.height_m.is_finite() {
-        return 0.0;
+    Troposphere::at(site).map_or(0.0, |t| t.delay_m(elevation_rad))
+}
+
+/// [`saastamoinen_delay_m`] split at what depends on the site alone: its hydrostatic and wet
+/// zenith delays, computed once per site (the standard atmosphere's `powf` and `exp` and the
+/// latitude's cosine), then mapped by `1/cos z` for each satellite — the same numbers, the
+/// same operations in the same order.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Troposphere {
+    /// `0.0022768 p / (1 − 0.00266 cos 2φ − 0.00028 h/km)` (m).
+    hydrostatic_zenith_m: f64,
+    /// `0.002277 (1255/T + 0.05) e` (m).
+    wet_zenith_m: f64,
+}
+
+impl Troposphere {
+    /// The zenith delays at `site`; `None` (no troposphere) for a site of no finite height.
+    pub fn at(site: &Site) -> Option<Self> {
+        if !site.height_m.is_finite() {
+            return None;
+        }
+        let h = site.height_m.clamp(TROPOSPHERE_HEIGHT_RANGE_M.0, TROPOSPHERE_HEIGHT_RANGE_M.1).max(0.0);
+        let pressure_hpa = 1013.25 * (1.0 - 2.2557e-5 * h).powf(5.2568);
+        let temperature_k = 15.0 - 6.5e-3 * h + 273.16;
+        let vapour_hpa =
+            6.108 * STANDARD_RELATIVE_HUMIDITY * ((17.15 * temperature_k - 4684.0) / (temperature_k - 38.45)).exp();
+        Some(Self {
+            hydrostatic_zenith_m: 0.0022768 * pressure_hpa
+                / (1.0 - 0.00266 * (2.0 * site.latitude_rad).cos() - 0.00028 * h / 1e3),
+            wet_zenith_m: 0.002277 * (1255.0 / temperature_k + 0.05) * vapour_hpa,
+        })
     }
-    let h = site.height_m.clamp(TROPOSPHERE_HEIGHT_RANGE_M.0, TROPOSPHERE_HEIGHT_RANGE_M.1).max(0.0);
-    let pressure_hpa = 1013.25 * (1.0 - 2.2557e-5 * h).powf(5.2568);
-    let temperature_k = 15.0 - 6.5e-3 * h + 273.16;
-    let vapour_hpa =
-        6.108 * STANDARD_RELATIVE_HUMIDITY * ((17.15 * temperature_k - 4684.0) / (temperature_k - 38.45)).exp();
-    let zenith = PI / 2.0 - elevation_rad;
-    let hydrostatic =
-        0.0022768 * pressure_hpa / (1.0 - 0.00266 * (2.0 * site.latitude_rad).cos() - 0.00028 * h / 1e3) / zenith.cos();
-    let wet = 0.002277 * (1255.0 / temperature_k + 0.05) * vapour_hpa / zenith.cos();
-    hydrostatic + wet
+
+    /// The delay of a satellite at `elevation_rad` (m); zero below the horizon.
+    pub fn delay_m(&self, elevation_rad: f64) -> f64 {
+        if elevation_rad <= 0.0 {
+            return 0.0;
+        }
+        let mapping = (PI / 2.0 - elevation_rad).cos();
+        self.hydrostatic_zenith_m / mapping + self.wet_zenith_m / mapping
+    }
 }
 
 #[cfg(test)]

@@ -25,7 +25,7 @@
 
 use nalgebra::{Matrix4, Vector3, Vector4};
 
-use super::atmosphere::{Site, klobuchar_delay_m, saastamoinen_delay_m};
+use super::atmosphere::{Site, Troposphere, klobuchar_delay_m};
 use super::ephemeris::{
     SPEED_OF_LIGHT_M_PER_S, SatelliteState, clock_polynomial_s, position_velocity_and_clock, rotate_for_flight_time,
 };
@@ -229,7 +229,16 @@ struct Seen {
 /// The geometry of a receiver position: its site and ENU rotation, when near the surface.
 struct Receiver {
     position: Vector3<f64>,
-    local: Option<(Site, nalgebra::Matrix3<f64>)>,
+    local: Option<Local>,
+}
+
+/// A receiver near the surface: where the delay models evaluate it.
+struct Local {
+    site: Site,
+    /// ECEF → east/north/up.
+    enu: nalgebra::Matrix3<f64>,
+    /// The site's zenith delays (Saastamoinen), once for all its satellites.
+    troposphere: Option<Troposphere>,
 }
 
 impl Receiver {
@@ -241,7 +250,7 @@ impl Receiver {
                 longitude_rad: g.longitude_deg.to_radians(),
                 height_m: g.height_m,
             };
-            (site, enu_rotation(&g))
+            Local { site, enu: enu_rotation(&g), troposphere: Troposphere::at(&site) }
         });
         Self { position, local }
     }
@@ -342,7 +351,7 @@ impl<'a> Reducer<'a> {
     fn see(&self, c: &Candidate<'_>, receiver: &Receiver, tow_s: f64) -> Seen {
         let tau_s = (c.position_tx - receiver.position).norm() / SPEED_OF_LIGHT_M_PER_S;
         let position = rotate_for_flight_time(&c.position_tx, tau_s);
-        let Some((site, local)) = &receiver.local else {
+        let Some(Local { site, enu: local, troposphere }) = &receiver.local else {
             return Seen {
                 position,
                 elevation_rad: std::f64::consts::FRAC_PI_2,
@@ -364,7 +373,7 @@ impl<'a> Reducer<'a> {
             elevation_rad,
             azimuth_rad,
             ionosphere_m,
-            troposphere_m: saastamoinen_delay_m(site, elevation_rad),
+            troposphere_m: troposphere.map_or(0.0, |t| t.delay_m(elevation_rad)),
         }
     }
 
