@@ -82,7 +82,8 @@ impl<'a> Line<'a> {
     /// [`Self::float`] with the field's name made only for an error (an observation's, which
     /// names the satellite and the code: thousands a file).
     pub fn float_named(&self, start: usize, end: usize, field: impl Fn() -> String) -> Result<Option<f64>, ParseError> {
-        let text = self.columns_named(start, end, &field)?.trim();
+        // ASCII blanks (RINEX is ASCII; any other character is the number's to refuse).
+        let text = self.columns_named(start, end, &field)?.trim_ascii();
         if text.is_empty() {
             return Ok(None);
         }
@@ -100,7 +101,7 @@ impl<'a> Line<'a> {
 
     /// An integer field; blank → `None`.
     pub fn int(&self, start: usize, end: usize, field: &str) -> Result<Option<i64>, ParseError> {
-        let text = self.columns(start, end, field)?.trim();
+        let text = self.columns(start, end, field)?.trim_ascii();
         if text.is_empty() {
             return Ok(None);
         }
@@ -124,6 +125,9 @@ impl<'a> Line<'a> {
 
 /// Parse a Fortran number: `D`/`d` exponents become `E`.
 pub fn parse_float(text: &str) -> Option<f64> {
+    if let Some(value) = parse_short_decimal(text.as_bytes()) {
+        return Some(value);
+    }
     let value = match text.bytes().position(|b| b == b'D' || b == b'd') {
         // A navigation file's every number: the exponent letter swapped on the stack.
         Some(at) if text.len() <= 40 => {
@@ -136,6 +140,86 @@ pub fn parse_float(text: &str) -> Option<f64> {
         None => text.parse::<f64>().ok()?,
     };
     value.is_finite().then_some(value)
+}
+
+/// Exact powers of ten, `10⁰ … 10²²` (every one an `f64` exactly).
+const POWERS_OF_TEN: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20,
+    1e21, 1e22,
+];
+
+/// The shapes RINEX writes — `[+-]digits[.digits][(E|D|e|d)[+-]digits]`, an observation's
+/// `F14.3` or a navigation record's `D19.12` — read in one pass when their digits make an
+/// integer `m ≤ 2⁵³` and the decimal exponent `k` is within ±22: then `m` and `10^|k|` are
+/// both exact `f64`s and one multiplication or division rounds once, so this is the correctly
+/// rounded value — what `str::parse` gives, bit for bit (Clinger's fast path, which the
+/// standard library takes too, after a general tokeniser that costs ~5× this). Anything else
+/// (more digits, other exponents, other text) is `None`, for [`parse_float`]'s general path.
+fn parse_short_decimal(bytes: &[u8]) -> Option<f64> {
+    let (negative, mut i) = match bytes.first()? {
+        b'-' => (true, 1),
+        b'+' => (false, 1),
+        _ => (false, 0),
+    };
+    let (mut mantissa, mut digits, mut fraction_digits) = (0u64, 0usize, 0i32);
+    let mut point = false;
+    while let Some(&b) = bytes.get(i) {
+        match b {
+            b'0'..=b'9' => {
+                // 19 digits cannot overflow a u64; more go to the general path.
+                if digits == 19 {
+                    return None;
+                }
+                mantissa = mantissa * 10 + u64::from(b - b'0');
+                digits += 1;
+                fraction_digits += i32::from(point);
+            }
+            b'.' if !point => point = true,
+            _ => break,
+        }
+        i += 1;
+    }
+    if digits == 0 {
+        return None;
+    }
+    let mut exponent = 0i32;
+    if let Some(b'E' | b'e' | b'D' | b'd') = bytes.get(i) {
+        i += 1;
+        let exponent_negative = match bytes.get(i) {
+            Some(b'-') => {
+                i += 1;
+                true
+            }
+            Some(b'+') => {
+                i += 1;
+                false
+            }
+            _ => false,
+        };
+        let start = i;
+        while let Some(&b @ b'0'..=b'9') = bytes.get(i) {
+            // Three digits are more than any exact case needs.
+            if i - start == 3 {
+                return None;
+            }
+            exponent = exponent * 10 + i32::from(b - b'0');
+            i += 1;
+        }
+        if i == start {
+            return None;
+        }
+        if exponent_negative {
+            exponent = -exponent;
+        }
+    }
+    if i != bytes.len() || mantissa > 1 << 53 {
+        return None;
+    }
+    let k = exponent - fraction_digits;
+    let power = *POWERS_OF_TEN.get(k.unsigned_abs() as usize)?;
+    // `m` is exact (≤ 2⁵³), so is the power: one rounding.
+    let magnitude = if k < 0 { mantissa as f64 / power } else { mantissa as f64 * power };
+    Some(if negative { -magnitude } else { magnitude })
 }
 
 /// Number the lines of a text (1-based), without terminators (`\n` or `\r\n`).
@@ -204,6 +288,115 @@ mod tests {
             assert_eq!(parse_float(text), text.replace(['D', 'd'], "E").parse().ok(), "{text}");
         }
         assert_eq!(parse_float("1.0D+01D"), None);
+    }
+
+    /// [`parse_float`] before its fast path: the exponent letter swapped, then `str::parse`.
+    fn general_parse_float(text: &str) -> Option<f64> {
+        let value = text.replacen(['D', 'd'], "E", 1).parse::<f64>().ok()?;
+        value.is_finite().then_some(value)
+    }
+
+    /// The one-pass reading of RINEX's shapes is `str::parse`'s value bit for bit (signed
+    /// zeros included), on every shape RINEX writes and on text near them that it must leave
+    /// to the general path: 200 000 generated fields, and crafted edge cases.
+    #[test]
+    fn the_short_decimal_path_is_the_general_parse_to_the_bit() {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let same = |text: &str| {
+            let (fast, general) = (parse_float(text), general_parse_float(text));
+            assert_eq!(fast.map(f64::to_bits), general.map(f64::to_bits), "{text:?}");
+            if let Some(value) = parse_short_decimal(text.as_bytes()) {
+                assert_eq!(Some(value.to_bits()), general.map(f64::to_bits), "{text:?}");
+            }
+        };
+        let (mut fast_taken, mut cases) = (0, 0);
+        for _ in 0..200_000 {
+            let r = next();
+            let sign = if r & 64 == 0 { 1.0 } else { -1.0 };
+            let text = match r % 4 {
+                // An observation, F14.3 (pseudoranges, Dopplers, signal strengths).
+                0 => format!("{:.3}", (next() % 40_000_000_000) as f64 / 1000.0 * sign),
+                // A navigation record, D19.12: of a broadcast parameter's magnitude (10⁻¹³ to
+                // 10⁸), or of any finite magnitude at all.
+                1 | 2 => {
+                    let value = if r % 4 == 1 {
+                        (1.0 + (next() % 9_000_000) as f64 / 1e6) * 10f64.powi((next() % 22) as i32 - 13) * sign
+                    } else {
+                        f64::from_bits(next() >> 2) * sign
+                    };
+                    let text = format!("{value:.12E}");
+                    let (mantissa, exponent) = text.split_once('E').unwrap();
+                    let exponent: i32 = exponent.parse().unwrap();
+                    format!("{mantissa}D{}{:02}", if exponent < 0 { '-' } else { '+' }, exponent.abs())
+                }
+                // Random digits, point and exponent anywhere.
+                _ => {
+                    let len = 1 + (next() % 24) as usize;
+                    let alphabet = b"0123456789012345678901234567890123456789.-+EeDd x";
+                    (0..len).map(|_| alphabet[(next() % alphabet.len() as u64) as usize] as char).collect()
+                }
+            };
+            fast_taken += usize::from(parse_short_decimal(text.as_bytes()).is_some());
+            cases += 1;
+            same(&text);
+        }
+        for text in [
+            "-0",
+            "-0.000",
+            "+0.0",
+            "0",
+            ".5",
+            "5.",
+            "-.5",
+            "+.5",
+            ".",
+            "-",
+            "+",
+            "",
+            "1e",
+            "1e+",
+            "1D-",
+            "1.5D+01",
+            "9007199254740992",
+            "9007199254740993",
+            "9007199254740993.0",
+            "1e22",
+            "1e23",
+            "1e-22",
+            "1e-23",
+            "4.9406564584124654e-324",
+            "1.7976931348623157e308",
+            "1e309",
+            "123456789012345678",
+            "1234567890123456789",
+            "12345678901234567890",
+            "0.000000000000000000001",
+            "1E0005",
+            "1E005",
+            "1.0.0",
+            "1..0",
+            "1e1.5",
+            "1 ",
+            " 1",
+            "0x10",
+            "1_0",
+            "infinity",
+            "-nan",
+            "1.0D+01D",
+            "00000000000000000001",
+            "2.5E-1",
+            "3.0d+2",
+        ] {
+            same(text);
+        }
+        // Most generated fields took the fast path, so it is what was compared.
+        assert!(fast_taken * 5 > cases * 2, "{fast_taken} of {cases}");
     }
 
     #[test]
