@@ -525,12 +525,15 @@ pub struct FixWriter {
     format: Format,
     previous: Option<wire::Fix>,
     collected: Vec<wire::Fix>,
+    /// The last JSON line's length: the next one's buffer is allocated at about its size
+    /// rather than grown from empty (six reallocations and copies of a 4 kB fix).
+    json_len: usize,
 }
 
 impl FixWriter {
     /// A writer in `format`.
     pub fn new(format: Format) -> Self {
-        Self { format, previous: None, collected: Vec::new() }
+        Self { format, previous: None, collected: Vec::new(), json_len: 0 }
     }
 
     /// Text before the first fix (the CSV header).
@@ -545,7 +548,16 @@ impl FixWriter {
     /// next one), only GeoJSON collects it: the other formats copy nothing.
     pub fn push(&mut self, fix: &wire::Fix) -> String {
         match self.format {
-            Format::Json => serde_json::to_string(fix).map(|s| s + "\n").unwrap_or_default(),
+            Format::Json => {
+                let mut line = Vec::with_capacity(self.json_len + self.json_len / 8 + 64);
+                if serde_json::to_writer(&mut line, fix).is_err() {
+                    return String::new();
+                }
+                line.push(b'\n');
+                self.json_len = line.len();
+                // serde_json writes UTF-8 only.
+                String::from_utf8(line).unwrap_or_default()
+            }
             // The session's own sentences when it made them (`output.nmea`), else from here.
             Format::Nmea => match &fix.nmea {
                 Some(sentences) => sentences.iter().map(|s| format!("{s}\r\n")).collect(),
