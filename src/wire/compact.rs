@@ -132,15 +132,20 @@ const KEY_SLOTS: usize = 256;
 /// Keys longer than this are never in [`KEYS`] (the longest is 23 bytes).
 const MAX_KEY_LEN: usize = 24;
 
-/// A key of at most [`MAX_KEY_LEN`] bytes as three words — bytes 0–7, 8–15 and the last eight
-/// (zero-padded when shorter) — which with its length tell it from every other such key.
+/// A key of at most [`MAX_KEY_LEN`] bytes as three words which with its length tell it from
+/// every other such key: bytes 0–7, 8–15 and the last eight; for a key under 8 bytes, its
+/// first and last four (overlapping; under 4, its first, middle and last byte) — every byte
+/// is in some word, so two keys of one length with the same words are the same key.
 fn key_words(key: &[u8]) -> [u64; 3] {
     let word = |bytes: &[u8]| u64::from_le_bytes(bytes.try_into().unwrap_or_default());
-    let short = |bytes: &[u8]| bytes.iter().enumerate().fold(0u64, |w, (i, b)| w | u64::from(*b) << (8 * i));
-    match key.len() {
-        0..8 => [short(key), 0, 0],
-        8..16 => [word(&key[..8]), 0, word(&key[key.len() - 8..])],
-        _ => [word(&key[..8]), word(&key[8..16]), word(&key[key.len() - 8..])],
+    let half = |bytes: &[u8]| u64::from(u32::from_le_bytes(bytes.try_into().unwrap_or_default()));
+    let n = key.len();
+    match n {
+        0 => [0; 3],
+        1..4 => [u64::from(key[0]) | u64::from(key[n / 2]) << 8 | u64::from(key[n - 1]) << 16, 0, 0],
+        4..8 => [half(&key[..4]) | half(&key[n - 4..]) << 32, 0, 0],
+        8..16 => [word(&key[..8]), 0, word(&key[n - 8..])],
+        _ => [word(&key[..8]), word(&key[8..16]), word(&key[n - 8..])],
     }
 }
 
@@ -535,6 +540,18 @@ mod tests {
             "a longer key than any of the dictionary's",
         ] {
             assert_eq!(key_index(other.as_bytes()), None, "{other}");
+        }
+        // A key with any one byte changed is the key it then spells, or none: every byte of
+        // every length is in the words the table compares.
+        for key in KEYS {
+            for at in 0..key.len() {
+                for b in [b'a', b'z', b'_', b'0', b'G', 0xC3] {
+                    let mut other = key.as_bytes().to_vec();
+                    other[at] = b;
+                    let spelled = KEYS.iter().position(|k| k.as_bytes() == other.as_slice()).map(|i| i as u8);
+                    assert_eq!(key_index(&other), spelled, "{key} with {b:#x} at {at}");
+                }
+            }
         }
         // A key that is a value stays a value; a numeric map key stays text.
         let value = json!({"id": "residual", "residual": ["id"], "7": 1.5});
