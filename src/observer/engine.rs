@@ -404,8 +404,8 @@ impl<const N: usize> RiccatiEngine<N> {
 
     /// [`Self::new_semidefinite`] of an estimate its maker has checked already: both finite,
     /// `p0` exactly symmetric with no negative variance (a posterior formed as `W Wᵀ`,
-    /// `linalg::posterior_and_log_det`, whose symmetrisation would change nothing). Debug
-    /// builds check again.
+    /// `linalg::posterior_and_log_det`, or a symmetrised and checked prediction,
+    /// `kinematic::predict`: symmetrising again would change nothing). Debug builds check again.
     pub(crate) fn from_checked_semidefinite(x0: Vector<N>, p0: Matrix<N>) -> Self {
         debug_assert!(is_semidefinite_estimate(&x0, &p0) && p0 == p0.transpose());
         Self { x: x0, p: p0, k: 1.0 }

@@ -32,7 +32,8 @@ use nalgebra::SVector;
 use super::engine::{EngineError, Information, RiccatiEngine};
 use super::epoch::{Epoch, MAX_CLOCK_GROUPS, Satellite};
 use super::linalg::{
-    Matrix, Vector, all_finite, mul_sparse, mul_vec_sparse, posterior_and_log_det, psd_factor, spd_log_det, symmetrize,
+    Matrix, Vector, all_finite, is_semidefinite_estimate, mul_sparse, mul_vec_sparse, posterior_and_log_det,
+    psd_factor, spd_log_det, symmetrize,
 };
 use crate::persist::persist_enum;
 
@@ -192,19 +193,17 @@ pub fn predict<const D: usize, const M: usize>(
     let (x0, p0) = start.map_or((engine.state(), engine.covariance()), |(x, p)| (x, p));
     let x = mul_vec_sparse(&phi, x0) + offset;
     let p = symmetrize(&(mul_sparse(&mul_sparse(&phi, p0), &phi.transpose()) + q));
-    match RiccatiEngine::new_semidefinite(x, p) {
-        Ok(predicted) => {
-            *engine = predicted;
-            Ok(())
-        }
-        // Whatever the engine makes of it (a non-finite estimate is its error to report).
-        Err(_) => {
-            if let Some((x0, p0)) = start {
-                *engine = RiccatiEngine::new_semidefinite(*x0, *p0)?;
-            }
-            engine.predict(&phi, &offset, &q)
-        }
+    // `new_semidefinite`'s check; its symmetrisation would change nothing (`p` is exactly
+    // symmetric already).
+    if is_semidefinite_estimate(&x, &p) {
+        *engine = RiccatiEngine::from_checked_semidefinite(x, p);
+        return Ok(());
     }
+    // Whatever the engine makes of it (a non-finite estimate is its error to report).
+    if let Some((x0, p0)) = start {
+        *engine = RiccatiEngine::new_semidefinite(*x0, *p0)?;
+    }
+    engine.predict(&phi, &offset, &q)
 }
 
 /// Open clock group `g` from the opened group `from`: `b_g = b_from` with the same covariance

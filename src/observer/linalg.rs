@@ -39,13 +39,15 @@ pub fn symmetrize<const N: usize>(m: &Matrix<N>) -> Matrix<N> {
 pub fn is_semidefinite_estimate<const N: usize>(x: &Vector<N>, p: &Matrix<N>) -> bool {
     let (x, p) = (x.as_slice(), p.as_slice());
     // `v · 0` is ±0 for a finite `v` and NaN otherwise: the sums stay zero exactly when every
-    // number is finite. Four lanes each, which the compiler keeps in vector registers.
+    // number is finite. Four lanes each, which the compiler keeps in vector registers; the
+    // largest magnitude by plain comparison (a NaN fails the sum anyway).
     let (mut probe, mut largest) = ([0.0_f64; 4], [0.0_f64; 4]);
     let mut lanes = p.chunks_exact(4);
     for chunk in &mut lanes {
         for k in 0..4 {
             probe[k] += chunk[k] * 0.0;
-            largest[k] = largest[k].max(chunk[k].abs());
+            let magnitude = chunk[k].abs();
+            largest[k] = if magnitude > largest[k] { magnitude } else { largest[k] };
         }
     }
     for (k, v) in lanes.remainder().iter().enumerate() {
@@ -56,14 +58,16 @@ pub fn is_semidefinite_estimate<const N: usize>(x: &Vector<N>, p: &Matrix<N>) ->
     if finite != 0.0 {
         return false;
     }
-    let largest = largest.iter().fold(0.0_f64, |m, v| m.max(*v));
-    let mut asymmetry = 0.0_f64;
+    let tolerance = 1e-9 * largest.iter().fold(0.0_f64, |m, v| m.max(*v));
+    // Every pair within the tolerance: the largest asymmetry is (all finite, so no NaN).
     for j in 0..N {
         for i in j + 1..N {
-            asymmetry = asymmetry.max((p[j * N + i] - p[i * N + j]).abs());
+            if (p[j * N + i] - p[i * N + j]).abs() > tolerance {
+                return false;
+            }
         }
     }
-    asymmetry <= 1e-9 * largest && (0..N).all(|i| p[i * N + i] >= 0.0)
+    (0..N).all(|i| p[i * N + i] >= 0.0)
 }
 
 /// A remaining diagonal below this fraction of its original value is a direction the pivots
@@ -478,6 +482,16 @@ mod tests {
         let mut asymmetric = p;
         asymmetric[(1, 0)] += 1e-6 * p.amax();
         assert!(!is_semidefinite_estimate(&x, &asymmetric));
+        // The tolerance itself is accepted, the next number above it not; an asymmetry that
+        // overflows is refused.
+        let mut edge = Matrix::<3>::identity() * 4.0;
+        edge[(1, 0)] = 1e-9 * 4.0;
+        assert!(is_semidefinite_estimate(&Vector::<3>::zeros(), &edge));
+        edge[(1, 0)] = (1e-9_f64 * 4.0).next_up();
+        assert!(!is_semidefinite_estimate(&Vector::<3>::zeros(), &edge));
+        let mut huge = Matrix::<3>::identity();
+        (huge[(2, 1)], huge[(1, 2)]) = (f64::MAX, -f64::MAX);
+        assert!(!is_semidefinite_estimate(&Vector::<3>::zeros(), &huge));
         let mut negative = p;
         negative[(4, 4)] = -1e-30;
         assert!(!is_semidefinite_estimate(&x, &negative));
