@@ -189,10 +189,14 @@ pub fn predict<const D: usize, const M: usize>(
         q[(bg, bg)] += clocks.inter_system_random_walk_m2_per_s * dt;
     }
     // `RiccatiEngine::predict` (`X ← Φ X + o`, `P ← Φ P Φᵀ + Q`) with the products skipping
-    // the zeros of this sparse `Φ`: the same numbers.
+    // the zeros of this sparse `Φ`: the same numbers. `Φ P` is taken as `(P Φᵀ)ᵀ`, whose
+    // entries are the same products summed in the same order (`P` is exactly symmetric, as
+    // an engine's or a mixed start's is): `mul_sparse` skips the zeros of its right factor,
+    // and `Φᵀ` has a few non-zeros where `P` has none.
     let (x0, p0) = start.map_or((engine.state(), engine.covariance()), |(x, p)| (x, p));
     let x = mul_vec_sparse(&phi, x0) + offset;
-    let p = symmetrize(&(mul_sparse(&mul_sparse(&phi, p0), &phi.transpose()) + q));
+    let phi_t = phi.transpose();
+    let p = symmetrize(&(mul_sparse(&mul_sparse(p0, &phi_t).transpose(), &phi_t) + q));
     // `new_semidefinite`'s check; its symmetrisation would change nothing (`p` is exactly
     // symmetric already).
     if is_semidefinite_estimate(&x, &p) {
