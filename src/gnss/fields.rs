@@ -82,8 +82,7 @@ impl<'a> Line<'a> {
     /// [`Self::float`] with the field's name made only for an error (an observation's, which
     /// names the satellite and the code: thousands a file).
     pub fn float_named(&self, start: usize, end: usize, field: impl Fn() -> String) -> Result<Option<f64>, ParseError> {
-        // ASCII blanks (RINEX is ASCII; any other character is the number's to refuse).
-        let text = self.columns_named(start, end, &field)?.trim_ascii();
+        let text = trim(self.columns_named(start, end, &field)?);
         if text.is_empty() {
             return Ok(None);
         }
@@ -101,7 +100,7 @@ impl<'a> Line<'a> {
 
     /// An integer field; blank → `None`.
     pub fn int(&self, start: usize, end: usize, field: &str) -> Result<Option<i64>, ParseError> {
-        let text = self.columns(start, end, field)?.trim_ascii();
+        let text = trim(self.columns(start, end, field)?);
         if text.is_empty() {
             return Ok(None);
         }
@@ -120,6 +119,18 @@ impl<'a> Line<'a> {
     /// An error at this line.
     pub fn error(&self, field: &str, problem: impl Into<String>) -> ParseError {
         ParseError::new(self.number, field, problem)
+    }
+}
+
+/// `text.trim()`, the common case by bytes: a field's ASCII blanks (`str::trim` decodes
+/// characters), and `str::trim` itself when what is left
+/// starts or ends with anything but a printable ASCII character (a vertical tab, a no-break
+/// space: white space too, for `str::trim`).
+fn trim(text: &str) -> &str {
+    let trimmed = text.trim_ascii();
+    match (trimmed.as_bytes().first(), trimmed.as_bytes().last()) {
+        (Some(first), Some(last)) if !(first.is_ascii_graphic() && last.is_ascii_graphic()) => text.trim(),
+        _ => trimmed,
     }
 }
 
@@ -288,6 +299,17 @@ mod tests {
             assert_eq!(parse_float(text), text.replace(['D', 'd'], "E").parse().ok(), "{text}");
         }
         assert_eq!(parse_float("1.0D+01D"), None);
+        // Blanks are what `str::trim` takes for white space, ASCII or not.
+        for (text, blank) in
+            [(" \x0b 1.5\x0b", false), ("\u{a0}1.5\u{3000}", false), ("\x0b\x0b\x0b", true), ("\t \u{85}", true)]
+        {
+            let line = Line { text, number: 1 };
+            assert_eq!(line.float(0, 40, "f").unwrap(), (!blank).then_some(1.5), "{text:?}");
+            assert_eq!(trim(text), text.trim(), "{text:?}");
+        }
+        for text in ["", " ", "1", " 1 ", "\x0c-2\r", "a b", " \u{a0}", "\u{e9}1 ", " 1\u{e9}"] {
+            assert_eq!(trim(text), text.trim(), "{text:?}");
+        }
     }
 
     /// [`parse_float`] before its fast path: the exponent letter swapped, then `str::parse`.

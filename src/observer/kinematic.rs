@@ -195,6 +195,7 @@ pub fn predict<const D: usize, const M: usize>(
     // and `Φᵀ` has a few non-zeros where `P` has none.
     let (x0, p0) = start.map_or((engine.state(), engine.covariance()), |(x, p)| (x, p));
     let x = mul_vec_sparse(&phi, x0) + offset;
+    debug_assert!(p0 == &p0.transpose(), "Φ P as (P Φᵀ)ᵀ takes P exactly symmetric");
     let phi_t = phi.transpose();
     let p = symmetrize(&(mul_sparse(&mul_sparse(p0, &phi_t).transpose(), &phi_t) + q));
     // `new_semidefinite`'s check; its symmetrisation would change nothing (`p` is exactly

@@ -123,12 +123,18 @@ pub const MAX_IDEMPOTENCY_KEY_BYTES: usize = 255;
 /// that worker thread; small ones are cheaper to parse than to hand over.
 pub const DECODE_INLINE_MAX_BYTES: usize = 64 * 1024;
 
-/// Batches of at most this many satellite-epochs (Σ satellites, an epoch counting at least one)
-/// on the in-memory store are applied on the async worker rather than the blocking pool: ~0.1 ms
-/// of observer work (under 1 µs a satellite-epoch), less than the hand-over to a blocking thread
-/// and back costs in wake-ups (`benches/server_load.rs`, `post_parallel/8x10`: +32%). Larger
-/// batches, and every batch of a durable store (its commit waits for the disk), go to the pool.
-pub const APPLY_INLINE_MAX_SATELLITE_EPOCHS: usize = 128;
+/// Batches of at most this many epochs, with at most [`APPLY_INLINE_MAX_SATELLITES`] satellites
+/// in all, on the in-memory store, are applied on the async worker rather than the blocking
+/// pool: the hand-over to a blocking thread and back costs more in wake-ups than such a batch's
+/// work (`benches/server_load.rs`, `post_parallel/8x10`: +32% epochs/s). An epoch costs mostly
+/// per epoch (both stages, the fix and its JSON: ~15–20 µs) and ~1 µs a satellite, so both
+/// bounds hold a worker for a fraction of a millisecond (10 epochs of 12 satellites ≈ 0.2 ms
+/// on this project's 2-core machine). Larger batches, and every batch of a durable store (its
+/// commit waits for the disk), go to the pool.
+pub const APPLY_INLINE_MAX_EPOCHS: usize = 10;
+
+/// See [`APPLY_INLINE_MAX_EPOCHS`].
+pub const APPLY_INLINE_MAX_SATELLITES: usize = 128;
 
 // One batch fits the stream ring; the ring's fixes are all in the history.
 const _: () = assert!(DEFAULT_MAX_EPOCHS_PER_BATCH <= DEFAULT_STREAM_CAPACITY);

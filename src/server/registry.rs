@@ -15,8 +15,8 @@
 //!   cancelled mid-way (client gone) cannot let the next batch overtake it.
 //! - The observer and the store's commit run on the blocking pool (`spawn_blocking`), so a
 //!   10 000-epoch batch or an fsync stalls neither the async workers nor other sessions (a
-//!   batch of at most [`APPLY_INLINE_MAX_SATELLITE_EPOCHS`] satellite-epochs with the in-memory
-//!   store runs on the async worker: ~0.1 ms of work, less than the hand-over costs);
+//!   small batch with the in-memory store runs on the async worker, [`runs_inline`]: a
+//!   fraction of a millisecond of work, less than the hand-over costs);
 //!   different sessions run in parallel, and their commits share one transaction when they
 //!   meet at the store (group commit). The session is held as an `Arc`: a batch takes a
 //!   reference under the lock, [`Session::apply`] makes the one copy it runs on, the store
@@ -43,7 +43,7 @@ use tokio_util::sync::CancellationToken;
 use super::auth::{self, Token};
 use super::error::AppError;
 use super::gnss::{self, GnssBody};
-use super::limits::{APPLY_INLINE_MAX_SATELLITE_EPOCHS, IDEMPOTENCY_KEYS_PER_SESSION, Limits};
+use super::limits::{APPLY_INLINE_MAX_EPOCHS, APPLY_INLINE_MAX_SATELLITES, IDEMPOTENCY_KEYS_PER_SESSION, Limits};
 use super::metrics::Metrics;
 use super::snapshot::ServiceSnapshot;
 use crate::session::{ObservationOutcome, ResetState, Session, SessionError};
@@ -155,6 +155,17 @@ pub enum Change {
     Epochs(Vec<wire::Epoch>),
     /// A GNSS session's raw observations or navigation data.
     Gnss(GnssBody),
+}
+
+/// Whether a change runs on the async worker itself instead of the blocking pool: a batch of
+/// at most [`APPLY_INLINE_MAX_EPOCHS`] epochs and [`APPLY_INLINE_MAX_SATELLITES`] satellites,
+/// with no disk to wait for (`ephemeral` store) — a fraction of a millisecond, less than the
+/// hand-over to a blocking thread and back costs.
+fn runs_inline(change: &Change, ephemeral: bool) -> bool {
+    ephemeral
+        && matches!(change, Change::Epochs(epochs)
+            if epochs.len() <= APPLY_INLINE_MAX_EPOCHS
+                && epochs.iter().map(|e| e.satellites.len()).sum::<usize>() <= APPLY_INLINE_MAX_SATELLITES)
 }
 
 /// A change as the log keeps it.
@@ -555,7 +566,8 @@ impl SessionEntry {
 
     /// The one path by which a request changes a session (epochs, raw observations, navigation
     /// data): queue behind this session's earlier requests, run the change on the blocking pool
-    /// against the current session, make it durable (log it), then commit (swap the new session
+    /// ([`runs_inline`]: a small batch on the in-memory store on this async worker) against the
+    /// current session, make it durable (log it), then commit (swap the new session
     /// in), store and broadcast its fixes. All or nothing, like [`Session::apply`]. A change whose
     /// idempotency key was used before for the same input returns its original reply
     /// ([`Applied::replayed`]).
@@ -574,18 +586,17 @@ impl SessionEntry {
         let entry = Arc::clone(self);
         let metrics = Arc::clone(metrics);
         let limits = limits.clone();
-        // A small batch with no disk to wait for runs here, on the async worker: cheaper than
-        // the hand-over to the blocking pool and back (two thread wake-ups). Still never
-        // cancelled mid-way: the job is synchronous, done within this one poll.
-        let inline = self.store.is_ephemeral()
-            && matches!(&request.change, Change::Epochs(epochs)
-                if epochs.iter().map(|e| e.satellites.len().max(1)).sum::<usize>() <= APPLY_INLINE_MAX_SATELLITE_EPOCHS);
+        let inline = runs_inline(&request.change, self.store.is_ephemeral());
         let job = move || {
             let (_turn, _in_flight) = (turn, in_flight);
             entry.apply_now(request, &limits, &metrics)
         };
         if inline {
-            return job();
+            // Still never cancelled mid-way (the job is synchronous, done within this poll),
+            // and a panic is an internal error, as the blocking pool's join makes it — not an
+            // unwinding WebSocket task.
+            return std::panic::catch_unwind(std::panic::AssertUnwindSafe(job))
+                .unwrap_or_else(|_| Err(AppError::internal("the batch's computation panicked")));
         }
         tokio::task::spawn_blocking(job).await.map_err(AppError::internal)?
     }
@@ -1231,5 +1242,42 @@ impl Registry {
             drain: Arc::clone(&self.drain),
         };
         Some((entry, Replayed { epochs: epochs_replayed, failed, diverged, from_snapshot: covered.is_some() }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `epochs` epochs of `satellites` satellites each.
+    fn batch(epochs: usize, satellites: usize) -> Change {
+        let satellite = serde_json::json!({"id": "G01", "position": [2.0e7, 0.0, 0.0], "range": 2.0e7});
+        let epochs = (0..epochs)
+            .map(|k| {
+                serde_json::from_value(
+                    serde_json::json!({"t": k as f64, "satellites": vec![satellite.clone(); satellites]}),
+                )
+                .expect("an epoch")
+            })
+            .collect();
+        Change::Epochs(epochs)
+    }
+
+    /// Which batches run on the async worker: small ones of the in-memory store, bounded by
+    /// epochs (an epoch costs mostly per epoch) and by satellites; never a durable store's,
+    /// never raw GNSS input.
+    #[test]
+    fn only_small_in_memory_epoch_batches_run_inline() {
+        assert!(runs_inline(&batch(1, 12), true));
+        assert!(runs_inline(&batch(APPLY_INLINE_MAX_EPOCHS, 12), true));
+        assert!(runs_inline(&batch(1, APPLY_INLINE_MAX_SATELLITES), true));
+        assert!(runs_inline(&batch(APPLY_INLINE_MAX_EPOCHS, 0), true));
+        assert!(!runs_inline(&batch(APPLY_INLINE_MAX_EPOCHS + 1, 1), true));
+        assert!(!runs_inline(&batch(127, 1), true));
+        assert!(!runs_inline(&batch(1, APPLY_INLINE_MAX_SATELLITES + 1), true));
+        assert!(!runs_inline(&batch(10, 13), true));
+        assert!(!runs_inline(&batch(1, 4), false));
+        let gnss = GnssBody::from_log("observations/rtcm", &[0xD3]).map(Change::Gnss).expect("a GNSS change");
+        assert!(!runs_inline(&gnss, true));
     }
 }
