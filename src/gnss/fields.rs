@@ -167,36 +167,37 @@ const POWERS_OF_TEN: [f64; 23] = [
 /// standard library takes too, after a general tokeniser that costs ~5× this). Anything else
 /// (more digits, other exponents, other text) is `None`, for [`parse_float`]'s general path.
 fn parse_short_decimal(bytes: &[u8]) -> Option<f64> {
-    let (negative, mut i) = match bytes.first()? {
-        b'-' => (true, 1),
-        b'+' => (false, 1),
-        _ => (false, 0),
+    let (negative, body) = match bytes {
+        [b'-', rest @ ..] => (true, rest),
+        [b'+', rest @ ..] => (false, rest),
+        _ => (false, bytes),
     };
-    let (mut mantissa, mut digits, mut fraction_digits) = (0u64, 0usize, 0i32);
-    let mut point = false;
-    while let Some(&b) = bytes.get(i) {
-        match b {
-            b'0'..=b'9' => {
-                // 19 digits cannot overflow a u64; more go to the general path.
-                if digits == 19 {
-                    return None;
-                }
-                mantissa = mantissa * 10 + u64::from(b - b'0');
-                digits += 1;
-                fraction_digits += i32::from(point);
-            }
-            b'.' if !point => point = true,
-            _ => break,
+    // The digits before and after the point, into one integer: wrapping, since more than 19
+    // digits (which could wrap) go to the general path below anyway.
+    let mut mantissa = 0u64;
+    let digits_from = |mut i: usize, mantissa: &mut u64| {
+        while let Some(d) = body.get(i).map(|b| b.wrapping_sub(b'0')).filter(|d| *d <= 9) {
+            *mantissa = mantissa.wrapping_mul(10).wrapping_add(u64::from(d));
+            i += 1;
         }
-        i += 1;
+        i
+    };
+    let mut i = digits_from(0, &mut mantissa);
+    let integer_digits = i;
+    let mut fraction_digits = 0;
+    if body.get(i) == Some(&b'.') {
+        let end = digits_from(i + 1, &mut mantissa);
+        fraction_digits = end - (i + 1);
+        i = end;
     }
-    if digits == 0 {
+    let digits = integer_digits + fraction_digits;
+    if digits == 0 || digits > 19 {
         return None;
     }
     let mut exponent = 0i32;
-    if let Some(b'E' | b'e' | b'D' | b'd') = bytes.get(i) {
+    if let Some(b'E' | b'e' | b'D' | b'd') = body.get(i) {
         i += 1;
-        let exponent_negative = match bytes.get(i) {
+        let exponent_negative = match body.get(i) {
             Some(b'-') => {
                 i += 1;
                 true
@@ -208,12 +209,12 @@ fn parse_short_decimal(bytes: &[u8]) -> Option<f64> {
             _ => false,
         };
         let start = i;
-        while let Some(&b @ b'0'..=b'9') = bytes.get(i) {
+        while let Some(d) = body.get(i).map(|b| b.wrapping_sub(b'0')).filter(|d| *d <= 9) {
             // Three digits are more than any exact case needs.
             if i - start == 3 {
                 return None;
             }
-            exponent = exponent * 10 + i32::from(b - b'0');
+            exponent = exponent * 10 + i32::from(d);
             i += 1;
         }
         if i == start {
@@ -223,10 +224,10 @@ fn parse_short_decimal(bytes: &[u8]) -> Option<f64> {
             exponent = -exponent;
         }
     }
-    if i != bytes.len() || mantissa > 1 << 53 {
+    if i != body.len() || mantissa > 1 << 53 {
         return None;
     }
-    let k = exponent - fraction_digits;
+    let k = exponent - fraction_digits as i32;
     let power = *POWERS_OF_TEN.get(k.unsigned_abs() as usize)?;
     // `m` is exact (≤ 2⁵³), so is the power: one rounding.
     let magnitude = if k < 0 { mantissa as f64 / power } else { mantissa as f64 * power };
