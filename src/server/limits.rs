@@ -126,7 +126,7 @@ pub const DECODE_INLINE_MAX_BYTES: usize = 64 * 1024;
 /// Batches of at most this many epochs, with at most [`APPLY_INLINE_MAX_SATELLITES`] satellites
 /// in all, on the in-memory store, are applied on the async worker rather than the blocking
 /// pool: the hand-over to a blocking thread and back costs more in wake-ups than such a batch's
-/// work (`benches/server_load.rs`, `post_parallel/8x10`: +32% epochs/s). An epoch costs mostly
+/// work (`benches/server_load.rs`, `post_parallel/8x10`: +27% epochs/s). An epoch costs mostly
 /// per epoch (both stages, the fix and its JSON: ~15–20 µs) and ~1 µs a satellite, so both
 /// bounds hold a worker for a fraction of a millisecond (10 epochs of 12 satellites ≈ 0.2 ms
 /// on this project's 2-core machine). Larger batches, and every batch of a durable store (its
