@@ -123,9 +123,8 @@ impl<'a> Line<'a> {
 }
 
 /// `text.trim()`, the common case by bytes: a field's ASCII blanks (`str::trim` decodes
-/// characters), and `str::trim` itself when what is left
-/// starts or ends with anything but a printable ASCII character (a vertical tab, a no-break
-/// space: white space too, for `str::trim`).
+/// characters), and `str::trim` itself when what is left starts or ends with anything but a
+/// printable ASCII character (a vertical tab, a no-break space: white space too for it).
 fn trim(text: &str) -> &str {
     let trimmed = text.trim_ascii();
     match (trimmed.as_bytes().first(), trimmed.as_bytes().last()) {
@@ -208,21 +207,14 @@ fn parse_short_decimal(bytes: &[u8]) -> Option<f64> {
             }
             _ => false,
         };
-        let start = i;
-        while let Some(d) = body.get(i).map(|b| b.wrapping_sub(b'0')).filter(|d| *d <= 9) {
-            // Three digits are more than any exact case needs.
-            if i - start == 3 {
-                return None;
-            }
-            exponent = exponent * 10 + i32::from(d);
-            i += 1;
-        }
-        if i == start {
+        let mut value = 0u64;
+        let end = digits_from(i, &mut value);
+        // One to three digits: more are more than any exact case needs.
+        if !(1..=3).contains(&(end - i)) {
             return None;
         }
-        if exponent_negative {
-            exponent = -exponent;
-        }
+        i = end;
+        exponent = if exponent_negative { -(value as i32) } else { value as i32 };
     }
     if i != body.len() || mantissa > 1 << 53 {
         return None;

@@ -351,7 +351,7 @@ impl<'a> Reducer<'a> {
     fn see(&self, c: &Candidate<'_>, receiver: &Receiver, tow_s: f64) -> Seen {
         let tau_s = (c.position_tx - receiver.position).norm() / SPEED_OF_LIGHT_M_PER_S;
         let position = rotate_for_flight_time(&c.position_tx, tau_s);
-        let Some(Local { site, enu: local, troposphere }) = &receiver.local else {
+        let Some(Local { site, enu: rotation, troposphere }) = &receiver.local else {
             return Seen {
                 position,
                 elevation_rad: std::f64::consts::FRAC_PI_2,
@@ -360,7 +360,7 @@ impl<'a> Reducer<'a> {
                 troposphere_m: 0.0,
             };
         };
-        let enu = local * (position - receiver.position);
+        let enu = rotation * (position - receiver.position);
         let elevation_rad = enu.z.atan2(enu.x.hypot(enu.y));
         let azimuth_rad = enu.x.atan2(enu.y).rem_euclid(std::f64::consts::TAU);
         let ionosphere_m = self
