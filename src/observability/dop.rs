@@ -4,13 +4,15 @@
 //!
 //! Owns [`dop`] and [`Dop`]. Pure math, allocation-free: the normal matrix is
 //! accumulated in a fixed `(3 + MAX_CLOCK_GROUPS)²` for every dimension `D ≤ 3`,
-//! each satellite's row on its `D + 1` non-zero entries.
+//! packed onto the unknowns present (position, the clock groups seen), each
+//! satellite's row on its `D + 1` non-zero entries.
 
-use nalgebra::{Cholesky, SMatrix, SVector};
+use nalgebra::{SMatrix, SVector};
 
 use crate::observer::epoch::MAX_CLOCK_GROUPS;
+use crate::observer::linalg::spd_inverse_leading;
 
-/// Unknowns of the padded normal matrix: three position components and every clock.
+/// Room in the normal matrix: three position components and every clock.
 const UNKNOWNS: usize = 3 + MAX_CLOCK_GROUPS;
 
 /// Largest accepted condition number of the normal matrix `GᵀG`.
@@ -25,11 +27,8 @@ pub const MAX_CONDITION: f64 = 1e12;
 /// ~1e-15; `1e-6` only rejects frames that are not rotations at all.
 pub const LOCAL_FRAME_TOLERANCE: f64 = 1e-6;
 
-/// Index of the first clock unknown in the padded normal matrix. Position
-/// unknowns occupy `0..D`; indices `D..CLOCK` (for `D < 3`), and the clocks no
-/// satellite is biased by, carry an identity pad, decoupled from the rest, so
-/// inverting the padded matrix inverts the real block.
-const CLOCK: usize = 3;
+/// Most position unknowns (`D ≤ 3`): a row has at most `MAX_DIMENSION + 1` non-zeros.
+const MAX_DIMENSION: usize = 3;
 
 /// Dilution-of-precision factors (dimensionless: σ of the estimate per unit σ
 /// of pseudorange noise, for unit-weight, uncorrelated ranges).
@@ -88,7 +87,7 @@ pub fn dop_with_clocks<const D: usize>(
     let mut seen = [false; MAX_CLOCK_GROUPS];
     (0..satellites.len()).for_each(|i| seen[clock_of(i)] = true);
     let clocks_seen = seen.iter().filter(|s| **s).count();
-    if D > CLOCK
+    if D > MAX_DIMENSION
         || reference >= MAX_CLOCK_GROUPS
         || !seen[reference]
         || satellites.len() < D + clocks_seen
@@ -96,13 +95,17 @@ pub fn dop_with_clocks<const D: usize>(
     {
         return None;
     }
+    // The normal matrix packed onto the unknowns present — position, then the clock groups
+    // seen in group order (`slot`) —, the rest left out: with room for every group, the rest
+    // would be identity rows and columns, which change no number of the block's inverse
+    // (`linalg::spd_inverse_leading`), only its cost.
+    let mut slot = [0usize; MAX_CLOCK_GROUPS];
+    let mut next = D;
+    for (g, _) in seen.iter().enumerate().filter(|(_, s)| **s) {
+        slot[g] = next;
+        next += 1;
+    }
     let mut normal = SMatrix::<f64, UNKNOWNS, UNKNOWNS>::zeros();
-    for k in D..CLOCK {
-        normal[(k, k)] = 1.0;
-    }
-    for (g, _) in seen.iter().enumerate().filter(|(_, s)| !**s) {
-        normal[(CLOCK + g, CLOCK + g)] = 1.0;
-    }
     for (i, z) in satellites.iter().enumerate() {
         let line_of_sight = z - position;
         // A non-finite satellite, or one whose offset overflows, is unusable.
@@ -119,22 +122,22 @@ pub fn dop_with_clocks<const D: usize>(
         let direction = direction / direction.norm();
         // `normal += row rowᵀ` for the row `[−eᵢᵀ, 1 at its clock]` on its D + 1 non-zero
         // entries alone (the products with its zeros would add exact zeros).
-        let mut row = [0.0_f64; CLOCK + 1];
-        let mut at = [0usize; CLOCK + 1];
+        let mut row = [0.0_f64; MAX_DIMENSION + 1];
+        let mut at = [0usize; MAX_DIMENSION + 1];
         for k in 0..D {
             (row[k], at[k]) = (-direction[k], k);
         }
-        (row[D], at[D]) = (1.0, CLOCK + clock_of(i));
+        (row[D], at[D]) = (1.0, slot[clock_of(i)]);
         for (b, rb) in at[..=D].iter().zip(&row[..=D]) {
             for (a, ra) in at[..=D].iter().zip(&row[..=D]) {
                 normal[(*a, *b)] += ra * rb;
             }
         }
     }
-    let covariance = Cholesky::new(normal)?.inverse();
+    let covariance = spd_inverse_leading(&normal, next)?;
 
     let position_variance: f64 = (0..D).map(|k| covariance[(k, k)]).sum();
-    let clock_variance = covariance[(CLOCK + reference, CLOCK + reference)];
+    let clock_variance = covariance[(slot[reference], slot[reference])];
     // trace(GᵀG) over the real block is Σ(|eᵢ|² + 1) = 2l.
     let trace_normal = 2.0 * satellites.len() as f64;
     let trace_inverse = position_variance + clock_variance;

@@ -141,25 +141,56 @@ pub fn psd_factor<const N: usize>(m: &Matrix<N>) -> Matrix<N> {
 /// that one's inverse to the last bit, with the identity in the inserted places — and for
 /// `N ≤ 8` the result is nalgebra's, bit for bit.
 pub fn spd_inverse<const N: usize>(s: &Matrix<N>) -> Option<Matrix<N>> {
-    Some(inverse_from_cholesky(&cholesky(s)?))
+    Some(inverse_from_cholesky(&cholesky_leading(s, N)?, N))
 }
 
-/// `S⁻¹` from the factor `R` of `S = R Rᵀ` ([`cholesky`]): [`spd_inverse`]'s substitutions.
-fn inverse_from_cholesky<const N: usize>(r: &Matrix<N>) -> Matrix<N> {
+/// [`spd_inverse`] of the leading `n × n` block of `s` (`n ≤ N`), the identity elsewhere: to the
+/// last bit what [`spd_inverse`] gives for `s` with identity rows and columns past `n` (they add
+/// exact zeros to every sum), at the cost of the block alone — a matrix of room for every clock
+/// group packed onto the groups seen (`observability/dop.rs`).
+pub fn spd_inverse_leading<const N: usize>(s: &Matrix<N>, n: usize) -> Option<Matrix<N>> {
+    let n = n.min(N);
+    // The usual block sizes (a 3-D position and one to three clocks; 2-D, one or two) at a
+    // size known to the compiler, whose loops it unrolls; the same operations either way.
+    match n {
+        3 => spd_inverse_block::<3, N>(s),
+        4 => spd_inverse_block::<4, N>(s),
+        5 => spd_inverse_block::<5, N>(s),
+        6 => spd_inverse_block::<6, N>(s),
+        _ => Some(inverse_from_cholesky(&cholesky_leading(s, n)?, n)),
+    }
+}
+
+/// [`spd_inverse_leading`] for `n = K`: the block copied out, inverted by [`spd_inverse`], put
+/// back into the identity.
+fn spd_inverse_block<const K: usize, const N: usize>(s: &Matrix<N>) -> Option<Matrix<N>> {
+    let block = spd_inverse(&Matrix::<K>::from_fn(|i, j| s[(i, j)]))?;
+    let mut out = Matrix::<N>::identity();
+    for j in 0..K {
+        for i in 0..K {
+            out[(i, j)] = block[(i, j)];
+        }
+    }
+    Some(out)
+}
+
+/// `S⁻¹` from the factor `R` of `S = R Rᵀ` ([`cholesky`]) on the leading `n × n` block:
+/// [`spd_inverse`]'s substitutions, the identity past `n`.
+fn inverse_from_cholesky<const N: usize>(r: &Matrix<N>, n: usize) -> Matrix<N> {
     let mut x = Matrix::<N>::identity();
-    for j in 0..N {
+    for j in 0..n {
         // Forward: R y = e_j.
-        for i in 0..N {
+        for i in 0..n {
             let coeff = x[(i, j)] / r[(i, i)];
             x[(i, j)] = coeff;
-            for k in i + 1..N {
+            for k in i + 1..n {
                 x[(k, j)] -= coeff * r[(k, i)];
             }
         }
         // Back: Rᵀ x = y.
-        for i in (0..N).rev() {
+        for i in (0..n).rev() {
             let mut dot = 0.0;
-            for k in i + 1..N {
+            for k in i + 1..n {
                 dot += r[(k, i)] * x[(k, j)];
             }
             x[(i, j)] = (x[(i, j)] - dot) / r[(i, i)];
@@ -179,10 +210,16 @@ pub fn spd_log_det<const N: usize>(s: &Matrix<N>) -> Option<f64> {
 /// nalgebra's `Cholesky::new`, column by column, every sum in index order; `None` when a pivot
 /// is not positive or not finite.
 pub fn cholesky<const N: usize>(s: &Matrix<N>) -> Option<Matrix<N>> {
-    let s = symmetrize(s);
-    let mut r = Matrix::<N>::zeros();
-    for j in 0..N {
-        let mut d = s[(j, j)];
+    cholesky_leading(s, N)
+}
+
+/// [`cholesky`] of the leading `n × n` block of `s`, the identity past `n`.
+fn cholesky_leading<const N: usize>(s: &Matrix<N>, n: usize) -> Option<Matrix<N>> {
+    // The symmetric part, `(sᵢⱼ + sⱼᵢ) · 0.5` ([`symmetrize`]'s numbers), read where needed.
+    let sym = |i: usize, j: usize| (s[(i, j)] + s[(j, i)]) * 0.5;
+    let mut r = Matrix::<N>::identity();
+    for j in 0..n {
+        let mut d = sym(j, j);
         for k in 0..j {
             d -= r[(j, k)] * r[(j, k)];
         }
@@ -191,8 +228,8 @@ pub fn cholesky<const N: usize>(s: &Matrix<N>) -> Option<Matrix<N>> {
         }
         let pivot = d.sqrt();
         r[(j, j)] = pivot;
-        for i in j + 1..N {
-            let mut v = s[(i, j)];
+        for i in j + 1..n {
+            let mut v = sym(i, j);
             for k in 0..j {
                 v -= r[(i, k)] * r[(j, k)];
             }
@@ -724,6 +761,36 @@ mod tests {
             }
         }
         assert_eq!(spd_log_det(&big).unwrap().to_bits(), spd_log_det(&small).unwrap().to_bits());
+    }
+
+    /// The leading block's inverse is the whole matrix's with identity past the block, to the
+    /// last bit, at every block size (the unrolled ones and the loops), and a block that is not
+    /// positive definite is refused.
+    #[test]
+    fn spd_inverse_leading_is_the_padded_inverse_to_the_bit() {
+        let full = symmetrize(&Matrix::<10>::from_fn(|i, j| {
+            let (a, b) = (i as f64 + 1.0, j as f64 + 1.0);
+            if i == j { 7.0 + a.sqrt() } else { 1.0 / (a + b) - 0.03 * (a * b).cos() }
+        }));
+        for n in 0..=10 {
+            let padded = Matrix::<10>::from_fn(|i, j| {
+                if i < n && j < n {
+                    full[(i, j)]
+                } else if i == j {
+                    1.0
+                } else {
+                    0.0
+                }
+            });
+            let (leading, reference) = (spd_inverse_leading(&full, n).unwrap(), spd_inverse(&padded).unwrap());
+            for (a, b) in leading.iter().zip(reference.iter()) {
+                assert_eq!(a.to_bits(), b.to_bits(), "n = {n}");
+            }
+        }
+        let mut indefinite = full;
+        indefinite[(2, 2)] = -1.0;
+        assert!(spd_inverse_leading(&indefinite, 4).is_none());
+        assert!(spd_inverse_leading(&indefinite, 2).is_some(), "the block above the bad pivot is fine");
     }
 
     #[test]
