@@ -80,16 +80,22 @@ fn jacobi_diagonal<const N: usize>(m: &Matrix<N>, states: &[usize]) -> [f64; N] 
                 let t = if theta == 0.0 { 1.0 } else { t };
                 let c = 1.0 / (t * t + 1.0).sqrt();
                 let s = t * c;
-                // Columns p and q, then rows p and q.
-                let (column_p, column_q) = (a[p], a[q]);
-                for k in 0..n {
-                    a[p][k] = c * column_p[k] - s * column_q[k];
-                    a[q][k] = s * column_p[k] + c * column_q[k];
-                }
-                for column in a.iter_mut().take(n) {
-                    let (apk, aqk) = (column[p], column[q]);
-                    column[p] = c * apk - s * aqk;
-                    column[q] = s * apk + c * aqk;
+                let tau = s / (1.0 + c);
+                // Rutishauser's form of the rotation: the pivot pair annihilated exactly, the
+                // diagonal moved by `t a_pq`, every other entry of rows (and, mirrored, columns)
+                // p and q rotated once as a correction `s (… + τ …)` of its old value.
+                let h = t * apq;
+                a[p][p] = app - h;
+                a[q][q] = aqq + h;
+                a[q][p] = 0.0;
+                a[p][q] = 0.0;
+                for r in (0..n).filter(|r| *r != p && *r != q) {
+                    let (g, k) = (a[r][p], a[r][q]);
+                    let (rp, rq) = (g - s * (k + g * tau), k + s * (g - k * tau));
+                    a[r][p] = rp;
+                    a[p][r] = rp;
+                    a[r][q] = rq;
+                    a[q][r] = rq;
                 }
             }
         }
@@ -190,6 +196,34 @@ mod tests {
         let e = symmetric_eigenvalues(&(r * d * r.transpose()));
         assert_relative_eq!(e[2], 1e10, max_relative = 1e-12);
         assert_relative_eq!(e[1], 1.0, max_relative = 1e-6);
+    }
+
+    /// Rutishauser's rotations against nalgebra's symmetric eigen-solver on random symmetric
+    /// matrices of the sizes the models use: the same spectrum to round-off of its largest.
+    #[test]
+    fn jacobi_matches_a_library_eigen_solver() {
+        fn check<const N: usize>(seed: u64) {
+            let mut state = seed;
+            let mut next = || {
+                state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+                (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            };
+            let b = Matrix::<N>::from_fn(|_, _| next());
+            let m = b * b.transpose() + Matrix::<N>::identity() * next().abs();
+            let ours = symmetric_eigenvalues(&m);
+            let dynamic = nalgebra::DMatrix::from_fn(N, N, |i, j| m[(i, j)]);
+            let mut theirs: Vec<f64> = dynamic.symmetric_eigenvalues().iter().copied().collect();
+            theirs.sort_by(f64::total_cmp);
+            let top = theirs[N - 1].abs();
+            for (a, b) in ours.iter().zip(&theirs) {
+                assert!((a - b).abs() <= 1e-13 * top, "N = {N}, seed {seed}: {ours:?} against {theirs:?}");
+            }
+        }
+        for seed in 0..200 {
+            check::<3>(seed);
+            check::<5>(seed);
+            check::<8>(seed);
+        }
     }
 
     #[test]
