@@ -13,7 +13,6 @@
 //! [`from_json`] takes the other way, from JSON text that `serde_json` wrote (the durable
 //! store's copy of a fix), to the bytes [`encode`] gives the value.
 
-use std::io;
 use std::sync::OnceLock;
 
 use serde::Serialize;
@@ -163,6 +162,8 @@ fn key_slot(words: &[u64; 3], len: usize) -> usize {
 /// linear probing).
 struct KeyTable {
     slots: [([u64; 3], u8, u8); KEY_SLOTS],
+    /// Each key's JSON text as a struct field writes it: `"key":`.
+    fields: Vec<Box<[u8]>>,
 }
 
 fn key_table() -> &'static KeyTable {
@@ -177,7 +178,8 @@ fn key_table() -> &'static KeyTable {
             }
             slots[slot] = (words, key.len() as u8, (index + 1) as u8);
         }
-        KeyTable { slots }
+        let fields = KEYS.iter().map(|key| format!("\"{key}\":").into_bytes().into_boxed_slice()).collect();
+        KeyTable { slots, fields }
     })
 }
 
@@ -211,113 +213,639 @@ pub fn encode<T: Serialize + ?Sized>(value: &T) -> Result<Box<[u8]>, serde_json:
 /// A value's compact JSON in `out` (cleared first): with one scratch buffer for many values,
 /// each value's bytes can then be allocated once at their size.
 pub fn encode_into<T: Serialize + ?Sized>(value: &T, out: &mut Vec<u8>) -> Result<(), serde_json::Error> {
-    to_json_and_compact(value, &mut io::sink(), out)
+    out.clear();
+    value.serialize(&mut Dual { json: Discard, compact: out })
 }
 
 /// A value's JSON, appended to `json` (exactly `serde_json::to_writer`'s), and its compact JSON
 /// in `compact` (cleared first), from one walk of the value: what the service does with each
 /// new fix — the JSON for the reply and the subscribers, the compact form for the history.
-pub fn to_json_and_compact<T: Serialize + ?Sized, W: io::Write>(
+pub fn to_json_and_compact<T: Serialize + ?Sized>(
     value: &T,
-    json: &mut W,
+    json: &mut Vec<u8>,
     compact: &mut Vec<u8>,
 ) -> Result<(), serde_json::Error> {
     compact.clear();
-    value.serialize(&mut serde_json::Serializer::with_formatter(json, Dual { compact, key_start: 0 }))
+    value.serialize(&mut Dual { json, compact })
 }
 
-/// `serde_json`'s compact formatter, writing the JSON to the serializer's writer and the compact
-/// JSON beside it: the same bytes but for floats, which become tokens there, and keys of
-/// [`KEYS`], which become their index once written. A non-finite float never reaches it
-/// (`serde_json` writes `null` for those itself).
-struct Dual<'a> {
+/// Where [`Dual`] writes the JSON text: a buffer, or nowhere (compact JSON alone).
+trait JsonText {
+    fn put(&mut self, bytes: &[u8]);
+    fn put_f64(&mut self, value: f64);
+    fn put_f32(&mut self, value: f32);
+}
+
+impl JsonText for &mut Vec<u8> {
+    #[inline]
+    fn put(&mut self, bytes: &[u8]) {
+        self.extend_from_slice(bytes);
+    }
+    #[inline]
+    fn put_f64(&mut self, value: f64) {
+        // `serde_json`'s own float text (writing to a Vec cannot fail).
+        let _ = CompactFormatter.write_f64(&mut **self, value);
+    }
+    fn put_f32(&mut self, value: f32) {
+        let _ = CompactFormatter.write_f32(&mut **self, value);
+    }
+}
+
+/// No JSON text: [`encode_into`] formats no float.
+struct Discard;
+
+impl JsonText for Discard {
+    fn put(&mut self, _: &[u8]) {}
+    fn put_f64(&mut self, _: f64) {}
+    fn put_f32(&mut self, _: f32) {}
+}
+
+/// A serializer writing a value's JSON — `serde_json`'s compact text, byte for byte — and its
+/// compact JSON beside it: the same bytes but for floats, which become tokens there, and object
+/// keys of [`KEYS`], which become their index. Its own serializer rather than a
+/// `serde_json::ser::Formatter`, so that a struct's field name, a `&'static str` known before it
+/// is written, is looked up in [`KEYS`] and written without a scan for escapes
+/// ([`static_key`]); strings are escaped as `serde_json` escapes them (its `CharEscape`s).
+struct Dual<'a, J> {
+    json: J,
     compact: &'a mut Vec<u8>,
-    /// Where the key being written starts in `compact`.
-    key_start: usize,
 }
 
-/// Formatter methods that write the same to both texts.
-macro_rules! mirrored {
-    ($($name:ident($($arg:ident: $ty:ty),*);)*) => {$(
-        fn $name<W: ?Sized + io::Write>(&mut self, writer: &mut W $(, $arg: $ty)*) -> io::Result<()> {
-            CompactFormatter.$name(writer $(, $arg)*)?;
-            CompactFormatter.$name(&mut *self.compact $(, $arg)*)
+type Error = serde_json::Error;
+
+fn error(message: &str) -> Error {
+    <Error as serde::ser::Error>::custom(message)
+}
+
+/// `serde_json`'s escape of each byte: 0 for none, else the escape (`b`, `t`, `n`, `f`, `r`,
+/// `"`, `\\`, or `u` for `\u00XX`).
+const fn escape_table() -> [u8; 256] {
+    let mut table = [0u8; 256];
+    let mut b = 0;
+    while b < 0x20 {
+        table[b] = b'u';
+        b += 1;
+    }
+    table[0x08] = b'b';
+    table[0x09] = b't';
+    table[0x0A] = b'n';
+    table[0x0C] = b'f';
+    table[0x0D] = b'r';
+    table[b'"' as usize] = b'"';
+    table[b'\\' as usize] = b'\\';
+    table
+}
+
+const ESCAPE: [u8; 256] = escape_table();
+
+/// What a struct field's name is written as: its index in [`KEYS`], if it is one, with its
+/// JSON text there (`"key":`), or else whether it needs no escape. A field name is a
+/// `&'static str`, so its address names it: a small table per thread remembers the answer for
+/// each address seen (a collision just looks the key up again).
+#[derive(Clone, Copy)]
+struct StaticKey {
+    address: usize,
+    len: usize,
+    /// The key's index in [`KEYS`] and its field text.
+    known: Option<(u8, &'static [u8])>,
+    /// Whether the name needs no escape (every field name of the fix types).
+    plain: bool,
+}
+
+const STATIC_KEY_SLOTS: usize = 256;
+
+thread_local! {
+    static STATIC_KEYS: [std::cell::Cell<Option<StaticKey>>; STATIC_KEY_SLOTS] =
+        const { [const { std::cell::Cell::new(None) }; STATIC_KEY_SLOTS] };
+}
+
+#[inline]
+fn static_key(key: &'static str) -> StaticKey {
+    let address = key.as_ptr() as usize;
+    let slot = (address.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 56) % STATIC_KEY_SLOTS;
+    let cached = STATIC_KEYS.with(|keys| keys[slot].get());
+    match cached {
+        Some(entry) if entry.address == address && entry.len == key.len() => entry,
+        _ => {
+            let entry = StaticKey {
+                address,
+                len: key.len(),
+                known: key_index(key.as_bytes()).map(|i| (i, &*key_table().fields[usize::from(i)])),
+                plain: key.bytes().all(|b| ESCAPE[usize::from(b)] == 0),
+            };
+            STATIC_KEYS.with(|keys| keys[slot].set(Some(entry)));
+            entry
+        }
+    }
+}
+
+impl<J: JsonText> Dual<'_, J> {
+    /// The same bytes to both texts.
+    #[inline]
+    fn both(&mut self, bytes: &[u8]) {
+        self.json.put(bytes);
+        self.compact.extend_from_slice(bytes);
+    }
+
+    /// A string's quoted, escaped text, to both texts.
+    fn string(&mut self, value: &str) {
+        self.both(b"\"");
+        self.string_contents(value);
+        self.both(b"\"");
+    }
+
+    fn string_contents(&mut self, value: &str) {
+        let bytes = value.as_bytes();
+        let mut run = 0;
+        for (i, &b) in bytes.iter().enumerate() {
+            let escape = ESCAPE[usize::from(b)];
+            if escape == 0 {
+                continue;
+            }
+            self.both(&bytes[run..i]);
+            run = i + 1;
+            let char_escape = match escape {
+                b'b' => serde_json::ser::CharEscape::Backspace,
+                b't' => serde_json::ser::CharEscape::Tab,
+                b'n' => serde_json::ser::CharEscape::LineFeed,
+                b'f' => serde_json::ser::CharEscape::FormFeed,
+                b'r' => serde_json::ser::CharEscape::CarriageReturn,
+                b'"' => serde_json::ser::CharEscape::Quote,
+                b'\\' => serde_json::ser::CharEscape::ReverseSolidus,
+                _ => serde_json::ser::CharEscape::AsciiControl(b),
+            };
+            let start = self.compact.len();
+            // Writing to a Vec cannot fail.
+            let _ = CompactFormatter.write_char_escape(&mut *self.compact, char_escape);
+            self.json.put(&self.compact[start..]);
+        }
+        self.both(&bytes[run..]);
+    }
+
+    /// An object key that is text (a map's key, an enum variant's name): quoted and escaped in
+    /// the JSON, its index in the compact JSON when it is one of [`KEYS`].
+    fn text_key(&mut self, key: &str) {
+        match key_index(key.as_bytes()) {
+            Some(index) => {
+                self.json.put(b"\"");
+                self.json.put(key.as_bytes());
+                self.json.put(b"\"");
+                self.compact.extend_from_slice(&[KEY_MARKER, index]);
+            }
+            None => self.string(key),
+        }
+    }
+
+    /// A struct field's name and the `:` after it.
+    #[inline]
+    fn field_key(&mut self, key: &'static str) {
+        let entry = static_key(key);
+        match entry.known {
+            Some((index, field)) => {
+                self.json.put(field);
+                self.compact.extend_from_slice(&[KEY_MARKER, index, b':']);
+            }
+            None if entry.plain => {
+                self.both(b"\"");
+                self.both(key.as_bytes());
+                self.both(b"\":");
+            }
+            None => {
+                self.text_key(key);
+                self.both(b":");
+            }
+        }
+    }
+
+    fn integer(&mut self, text: &str) {
+        self.both(text.as_bytes());
+    }
+
+    #[inline]
+    fn f64(&mut self, value: f64) {
+        if value.is_finite() {
+            self.json.put_f64(value);
+            self.compact.push(F64_MARKER);
+            self.compact.extend_from_slice(&value.to_le_bytes());
+        } else {
+            self.both(b"null");
+        }
+    }
+
+    fn f32(&mut self, value: f32) {
+        if value.is_finite() {
+            self.json.put_f32(value);
+            self.compact.push(F32_MARKER);
+            self.compact.extend_from_slice(&value.to_le_bytes());
+        } else {
+            self.both(b"null");
+        }
+    }
+}
+
+/// A sequence, map or struct being written: whether an element has been written yet, and how
+/// it closes (`]`, `}`, or `}}` for an enum variant's object).
+struct Compound<'s, 'a, J> {
+    dual: &'s mut Dual<'a, J>,
+    first: bool,
+    close: &'static [u8],
+}
+
+impl<J: JsonText> Compound<'_, '_, J> {
+    #[inline]
+    fn separate(&mut self) {
+        if !std::mem::take(&mut self.first) {
+            self.dual.both(b",");
+        }
+    }
+
+    fn end(self) -> Result<(), Error> {
+        self.dual.both(self.close);
+        Ok(())
+    }
+}
+
+macro_rules! integers {
+    ($($name:ident: $ty:ty,)*) => {$(
+        fn $name(self, value: $ty) -> Result<(), Error> {
+            self.integer(itoa::Buffer::new().format(value));
+            Ok(())
         }
     )*};
 }
 
-impl Formatter for Dual<'_> {
-    mirrored! {
-        write_null();
-        write_bool(value: bool);
-        write_i8(value: i8);
-        write_i16(value: i16);
-        write_i32(value: i32);
-        write_i64(value: i64);
-        write_i128(value: i128);
-        write_u8(value: u8);
-        write_u16(value: u16);
-        write_u32(value: u32);
-        write_u64(value: u64);
-        write_u128(value: u128);
-        write_number_str(value: &str);
-        begin_string();
-        end_string();
-        write_string_fragment(fragment: &str);
-        begin_array();
-        end_array();
-        begin_array_value(first: bool);
-        end_array_value();
-        begin_object();
-        end_object();
-        begin_object_value();
-        end_object_value();
-        write_raw_fragment(fragment: &str);
-    }
+impl<'s, 'a, J: JsonText> serde::Serializer for &'s mut Dual<'a, J> {
+    type Ok = ();
+    type Error = Error;
+    type SerializeSeq = Compound<'s, 'a, J>;
+    type SerializeTuple = Compound<'s, 'a, J>;
+    type SerializeTupleStruct = Compound<'s, 'a, J>;
+    type SerializeTupleVariant = Compound<'s, 'a, J>;
+    type SerializeMap = Compound<'s, 'a, J>;
+    type SerializeStruct = Compound<'s, 'a, J>;
+    type SerializeStructVariant = Compound<'s, 'a, J>;
 
-    fn write_char_escape<W: ?Sized + io::Write>(
-        &mut self,
-        writer: &mut W,
-        char_escape: serde_json::ser::CharEscape,
-    ) -> io::Result<()> {
-        let start = self.compact.len();
-        CompactFormatter.write_char_escape(&mut *self.compact, char_escape)?;
-        writer.write_all(&self.compact[start..])
-    }
-
-    fn write_f64<W: ?Sized + io::Write>(&mut self, writer: &mut W, value: f64) -> io::Result<()> {
-        CompactFormatter.write_f64(writer, value)?;
-        self.compact.push(F64_MARKER);
-        self.compact.extend_from_slice(&value.to_le_bytes());
+    fn serialize_bool(self, value: bool) -> Result<(), Error> {
+        self.both(if value { b"true" } else { b"false" });
         Ok(())
     }
 
-    fn write_f32<W: ?Sized + io::Write>(&mut self, writer: &mut W, value: f32) -> io::Result<()> {
-        CompactFormatter.write_f32(writer, value)?;
-        self.compact.push(F32_MARKER);
-        self.compact.extend_from_slice(&value.to_le_bytes());
+    integers! {
+        serialize_i8: i8, serialize_i16: i16, serialize_i32: i32, serialize_i64: i64, serialize_i128: i128,
+        serialize_u8: u8, serialize_u16: u16, serialize_u32: u32, serialize_u64: u64, serialize_u128: u128,
+    }
+
+    fn serialize_f32(self, value: f32) -> Result<(), Error> {
+        self.f32(value);
         Ok(())
     }
 
-    fn begin_object_key<W: ?Sized + io::Write>(&mut self, writer: &mut W, first: bool) -> io::Result<()> {
-        CompactFormatter.begin_object_key(writer, first)?;
-        CompactFormatter.begin_object_key(&mut *self.compact, first)?;
-        self.key_start = self.compact.len();
+    fn serialize_f64(self, value: f64) -> Result<(), Error> {
+        self.f64(value);
         Ok(())
     }
 
-    fn end_object_key<W: ?Sized + io::Write>(&mut self, writer: &mut W) -> io::Result<()> {
-        CompactFormatter.end_object_key(writer)?;
-        if let Some(quoted) = self.compact.get(self.key_start..)
-            && quoted.len() >= 2
-            && quoted[0] == b'"'
-            && let Some(index) = key_index(&quoted[1..quoted.len() - 1])
-        {
-            self.compact.truncate(self.key_start);
-            self.compact.extend_from_slice(&[KEY_MARKER, index]);
+    fn serialize_char(self, value: char) -> Result<(), Error> {
+        self.string(value.encode_utf8(&mut [0; 4]));
+        Ok(())
+    }
+
+    fn serialize_str(self, value: &str) -> Result<(), Error> {
+        self.string(value);
+        Ok(())
+    }
+
+    fn serialize_bytes(self, value: &[u8]) -> Result<(), Error> {
+        use serde::ser::SerializeSeq;
+        let mut seq = self.serialize_seq(Some(value.len()))?;
+        for b in value {
+            seq.serialize_element(b)?;
         }
+        seq.end()
+    }
+
+    fn serialize_none(self) -> Result<(), Error> {
+        self.both(b"null");
         Ok(())
     }
+
+    fn serialize_some<T: Serialize + ?Sized>(self, value: &T) -> Result<(), Error> {
+        value.serialize(self)
+    }
+
+    fn serialize_unit(self) -> Result<(), Error> {
+        self.serialize_none()
+    }
+
+    fn serialize_unit_struct(self, _name: &'static str) -> Result<(), Error> {
+        self.serialize_none()
+    }
+
+    fn serialize_unit_variant(self, _name: &'static str, _index: u32, variant: &'static str) -> Result<(), Error> {
+        self.string(variant);
+        Ok(())
+    }
+
+    fn serialize_newtype_struct<T: Serialize + ?Sized>(self, _name: &'static str, value: &T) -> Result<(), Error> {
+        value.serialize(self)
+    }
+
+    fn serialize_newtype_variant<T: Serialize + ?Sized>(
+        self,
+        _name: &'static str,
+        _index: u32,
+        variant: &'static str,
+        value: &T,
+    ) -> Result<(), Error> {
+        self.both(b"{");
+        self.field_key(variant);
+        value.serialize(&mut *self)?;
+        self.both(b"}");
+        Ok(())
+    }
+
+    fn serialize_seq(self, _len: Option<usize>) -> Result<Self::SerializeSeq, Error> {
+        self.both(b"[");
+        Ok(Compound { dual: self, first: true, close: b"]" })
+    }
+
+    fn serialize_tuple(self, len: usize) -> Result<Self::SerializeTuple, Error> {
+        self.serialize_seq(Some(len))
+    }
+
+    fn serialize_tuple_struct(self, _name: &'static str, len: usize) -> Result<Self::SerializeTupleStruct, Error> {
+        self.serialize_seq(Some(len))
+    }
+
+    fn serialize_tuple_variant(
+        self,
+        _name: &'static str,
+        _index: u32,
+        variant: &'static str,
+        _len: usize,
+    ) -> Result<Self::SerializeTupleVariant, Error> {
+        self.both(b"{");
+        self.field_key(variant);
+        self.both(b"[");
+        Ok(Compound { dual: self, first: true, close: b"]}" })
+    }
+
+    fn serialize_map(self, _len: Option<usize>) -> Result<Self::SerializeMap, Error> {
+        self.both(b"{");
+        Ok(Compound { dual: self, first: true, close: b"}" })
+    }
+
+    fn serialize_struct(self, _name: &'static str, _len: usize) -> Result<Self::SerializeStruct, Error> {
+        self.serialize_map(None)
+    }
+
+    fn serialize_struct_variant(
+        self,
+        _name: &'static str,
+        _index: u32,
+        variant: &'static str,
+        _len: usize,
+    ) -> Result<Self::SerializeStructVariant, Error> {
+        self.both(b"{");
+        self.field_key(variant);
+        self.both(b"{");
+        Ok(Compound { dual: self, first: true, close: b"}}" })
+    }
+}
+
+impl<J: JsonText> serde::ser::SerializeSeq for Compound<'_, '_, J> {
+    type Ok = ();
+    type Error = Error;
+
+    fn serialize_element<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), Error> {
+        self.separate();
+        value.serialize(&mut *self.dual)
+    }
+
+    fn end(self) -> Result<(), Error> {
+        Compound::end(self)
+    }
+}
+
+/// The sequence-like forms, as [`serde::ser::SerializeSeq`].
+macro_rules! as_seq {
+    ($($trait:ident::$method:ident,)*) => {$(
+        impl<J: JsonText> serde::ser::$trait for Compound<'_, '_, J> {
+            type Ok = ();
+            type Error = Error;
+
+            fn $method<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), Error> {
+                serde::ser::SerializeSeq::serialize_element(self, value)
+            }
+
+            fn end(self) -> Result<(), Error> {
+                Compound::end(self)
+            }
+        }
+    )*};
+}
+
+as_seq! {
+    SerializeTuple::serialize_element,
+    SerializeTupleStruct::serialize_field,
+    SerializeTupleVariant::serialize_field,
+}
+
+impl<J: JsonText> serde::ser::SerializeMap for Compound<'_, '_, J> {
+    type Ok = ();
+    type Error = Error;
+
+    fn serialize_key<T: Serialize + ?Sized>(&mut self, key: &T) -> Result<(), Error> {
+        self.separate();
+        key.serialize(MapKey { dual: &mut *self.dual })?;
+        self.dual.both(b":");
+        Ok(())
+    }
+
+    fn serialize_value<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), Error> {
+        value.serialize(&mut *self.dual)
+    }
+
+    fn end(self) -> Result<(), Error> {
+        Compound::end(self)
+    }
+}
+
+/// The struct forms: each field's name is a `&'static str` ([`Dual::field_key`]).
+macro_rules! as_struct {
+    ($($trait:ident,)*) => {$(
+        impl<J: JsonText> serde::ser::$trait for Compound<'_, '_, J> {
+            type Ok = ();
+            type Error = Error;
+
+            fn serialize_field<T: Serialize + ?Sized>(&mut self, key: &'static str, value: &T) -> Result<(), Error> {
+                self.separate();
+                self.dual.field_key(key);
+                value.serialize(&mut *self.dual)
+            }
+
+            fn end(self) -> Result<(), Error> {
+                Compound::end(self)
+            }
+        }
+    )*};
+}
+
+as_struct! {
+    SerializeStruct,
+    SerializeStructVariant,
+}
+
+/// A map's key, as `serde_json` writes one: a string as itself, a number or a bool quoted;
+/// anything else is an error.
+struct MapKey<'s, 'a, J> {
+    dual: &'s mut Dual<'a, J>,
+}
+
+impl<J: JsonText> MapKey<'_, '_, J> {
+    fn quoted(self, text: &str) -> Result<(), Error> {
+        self.dual.text_key(text);
+        Ok(())
+    }
+}
+
+macro_rules! integer_keys {
+    ($($name:ident: $ty:ty,)*) => {$(
+        fn $name(self, value: $ty) -> Result<(), Error> {
+            self.quoted(itoa::Buffer::new().format(value))
+        }
+    )*};
+}
+
+impl<J: JsonText> serde::Serializer for MapKey<'_, '_, J> {
+    type Ok = ();
+    type Error = Error;
+    type SerializeSeq = serde::ser::Impossible<(), Error>;
+    type SerializeTuple = serde::ser::Impossible<(), Error>;
+    type SerializeTupleStruct = serde::ser::Impossible<(), Error>;
+    type SerializeTupleVariant = serde::ser::Impossible<(), Error>;
+    type SerializeMap = serde::ser::Impossible<(), Error>;
+    type SerializeStruct = serde::ser::Impossible<(), Error>;
+    type SerializeStructVariant = serde::ser::Impossible<(), Error>;
+
+    fn serialize_str(self, value: &str) -> Result<(), Error> {
+        self.quoted(value)
+    }
+
+    fn serialize_char(self, value: char) -> Result<(), Error> {
+        self.quoted(value.encode_utf8(&mut [0; 4]))
+    }
+
+    fn serialize_bool(self, value: bool) -> Result<(), Error> {
+        self.quoted(if value { "true" } else { "false" })
+    }
+
+    integer_keys! {
+        serialize_i8: i8, serialize_i16: i16, serialize_i32: i32, serialize_i64: i64, serialize_i128: i128,
+        serialize_u8: u8, serialize_u16: u16, serialize_u32: u32, serialize_u64: u64, serialize_u128: u128,
+    }
+
+    fn serialize_f32(self, value: f32) -> Result<(), Error> {
+        if !value.is_finite() {
+            return Err(error("float key must be finite (got NaN or +/-inf)"));
+        }
+        self.dual.both(b"\"");
+        self.dual.f32(value);
+        self.dual.both(b"\"");
+        Ok(())
+    }
+
+    fn serialize_f64(self, value: f64) -> Result<(), Error> {
+        if !value.is_finite() {
+            return Err(error("float key must be finite (got NaN or +/-inf)"));
+        }
+        self.dual.both(b"\"");
+        self.dual.f64(value);
+        self.dual.both(b"\"");
+        Ok(())
+    }
+
+    fn serialize_unit_variant(self, _name: &'static str, _index: u32, variant: &'static str) -> Result<(), Error> {
+        self.quoted(variant)
+    }
+
+    fn serialize_newtype_struct<T: Serialize + ?Sized>(self, _name: &'static str, value: &T) -> Result<(), Error> {
+        value.serialize(self)
+    }
+
+    fn serialize_some<T: Serialize + ?Sized>(self, value: &T) -> Result<(), Error> {
+        value.serialize(self)
+    }
+
+    fn serialize_bytes(self, _: &[u8]) -> Result<(), Error> {
+        Err(key_must_be_a_string())
+    }
+
+    fn serialize_none(self) -> Result<(), Error> {
+        Err(key_must_be_a_string())
+    }
+
+    fn serialize_unit(self) -> Result<(), Error> {
+        Err(key_must_be_a_string())
+    }
+
+    fn serialize_unit_struct(self, _: &'static str) -> Result<(), Error> {
+        Err(key_must_be_a_string())
+    }
+
+    fn serialize_newtype_variant<T: Serialize + ?Sized>(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: &T,
+    ) -> Result<(), Error> {
+        Err(key_must_be_a_string())
+    }
+
+    fn serialize_seq(self, _: Option<usize>) -> Result<Self::SerializeSeq, Error> {
+        Err(key_must_be_a_string())
+    }
+
+    fn serialize_tuple(self, _: usize) -> Result<Self::SerializeTuple, Error> {
+        Err(key_must_be_a_string())
+    }
+
+    fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeTupleStruct, Error> {
+        Err(key_must_be_a_string())
+    }
+
+    fn serialize_tuple_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Self::SerializeTupleVariant, Error> {
+        Err(key_must_be_a_string())
+    }
+
+    fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, Error> {
+        Err(key_must_be_a_string())
+    }
+
+    fn serialize_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeStruct, Error> {
+        Err(key_must_be_a_string())
+    }
+
+    fn serialize_struct_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Self::SerializeStructVariant, Error> {
+        Err(key_must_be_a_string())
+    }
+}
+
+fn key_must_be_a_string() -> Error {
+    error("key must be a string")
 }
 
 /// The JSON text of compact JSON, appended to `out`. Only the appended text is checked, so a
@@ -506,6 +1034,98 @@ mod tests {
         assert_eq!(json, [b"prefix ".as_slice(), serde_json::to_string(&value).unwrap().as_bytes()].concat());
         assert_eq!(compact, encode(&value).unwrap().as_ref());
         assert_eq!(render(&compact).unwrap().as_bytes(), &json[7..]);
+    }
+
+    /// Every form of serde's data model through derived types — struct fields (the static-key
+    /// path, twice so its per-thread memory is used), every kind of enum variant, tagged enums,
+    /// skipped and absent options, chars, bytes, tuples, maps with string, integer and bool keys,
+    /// every ASCII control character and non-ASCII text — written as `serde_json` writes it, with
+    /// the compact bytes that its JSON reads back to (no finite `f32` here: its token is not the
+    /// one `from_json` gives); a key that is not a string is an error, as it is for `serde_json`.
+    #[test]
+    fn the_serializer_is_serde_jsons_for_every_form_of_the_data_model() {
+        #[derive(Serialize)]
+        enum Kind {
+            Unit,
+            Newtype(f64),
+            Tuple(u8, f32),
+            Struct { residual: f64, id: &'static str },
+        }
+        #[derive(Serialize)]
+        #[serde(tag = "type", rename_all = "snake_case")]
+        enum Tagged {
+            Fix { t: f64 },
+            Other,
+        }
+        #[derive(Serialize)]
+        struct Unit;
+        #[derive(Serialize)]
+        struct Wrapper(Vec<i64>);
+        #[derive(Serialize)]
+        struct All {
+            t: f64,
+            #[serde(skip_serializing_if = "Option::is_none")]
+            skipped: Option<f64>,
+            absent: Option<f64>,
+            #[serde(rename = "quoted \"key\"\n")]
+            odd: char,
+            kinds: Vec<Kind>,
+            tagged: [Tagged; 2],
+            unit: Unit,
+            wrapper: Wrapper,
+            tuple: (bool, i128, u128),
+            #[serde(with = "serde_bytes_as_seq")]
+            bytes: Vec<u8>,
+            by_text: BTreeMap<String, f64>,
+            by_number: BTreeMap<i32, Option<f64>>,
+            by_bool: BTreeMap<bool, ()>,
+            text: String,
+            empty: Vec<f64>,
+            nothing: BTreeMap<String, f64>,
+        }
+        mod serde_bytes_as_seq {
+            pub fn serialize<S: serde::Serializer>(bytes: &[u8], s: S) -> Result<S::Ok, S::Error> {
+                s.serialize_bytes(bytes)
+            }
+        }
+        let controls: String = (0u8..0x20).map(char::from).chain("\"\\/\u{7f}é\u{263A}\u{1F600}".chars()).collect();
+        let value = All {
+            t: 0.1,
+            skipped: None,
+            absent: None,
+            odd: '\u{1F600}',
+            kinds: vec![
+                Kind::Unit,
+                Kind::Newtype(-0.0),
+                Kind::Tuple(7, f32::NAN),
+                Kind::Struct { residual: 1e-300, id: "G05" },
+            ],
+            tagged: [Tagged::Fix { t: 1.5 }, Tagged::Other],
+            unit: Unit,
+            wrapper: Wrapper(vec![i64::MIN, 0, 3]),
+            tuple: (true, i128::MIN, u128::MAX),
+            bytes: vec![0, 127, 255],
+            by_text: BTreeMap::from([("residual".into(), 0.5), (controls.clone(), f64::INFINITY)]),
+            by_number: BTreeMap::from([(-3, Some(2.5)), (12, None)]),
+            by_bool: BTreeMap::from([(false, ()), (true, ())]),
+            text: controls,
+            empty: Vec::new(),
+            nothing: BTreeMap::new(),
+        };
+        for _ in 0..2 {
+            let (mut json, mut compact) = (Vec::new(), Vec::new());
+            to_json_and_compact(&value, &mut json, &mut compact).unwrap();
+            let expected = serde_json::to_string(&value).unwrap();
+            assert_eq!(String::from_utf8(json).unwrap(), expected);
+            assert_eq!(compact, from_json(&expected).as_ref());
+            assert_eq!(render(&compact).unwrap(), expected);
+            assert_eq!(encode(&value).unwrap().as_ref(), compact.as_slice());
+        }
+        let bad: BTreeMap<Vec<u8>, f64> = BTreeMap::from([(vec![1], 1.0)]);
+        assert!(serde_json::to_string(&bad).is_err());
+        assert!(encode(&bad).is_err());
+        let nested: BTreeMap<String, BTreeMap<i8, f64>> = BTreeMap::from([("x".into(), BTreeMap::from([(1, 2.0)]))]);
+        assert_eq!(render(&encode(&nested).unwrap()).unwrap(), serde_json::to_string(&nested).unwrap());
     }
 
     #[test]
