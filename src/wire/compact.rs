@@ -595,7 +595,13 @@ impl<'s, 'a, J: JsonText> serde::Serializer for &'s mut Dual<'a, J> {
         Ok(Compound { dual: self, first: true, close: b"}" })
     }
 
-    fn serialize_struct(self, _name: &'static str, _len: usize) -> Result<Self::SerializeStruct, Error> {
+    fn serialize_struct(self, name: &'static str, _len: usize) -> Result<Self::SerializeStruct, Error> {
+        // `serde_json`'s raw JSON text (`RawValue`) serialises as a struct of this name, which
+        // its own serializer writes verbatim: refused here rather than written as a struct (no
+        // fix type holds one).
+        if name == "$serde_json::private::RawValue" {
+            return Err(error("a raw JSON value (serde_json::value::RawValue) has no compact form"));
+        }
         self.serialize_map(None)
     }
 
@@ -749,20 +755,22 @@ impl<J: JsonText> serde::Serializer for MapKey<'_, '_, J> {
         if !value.is_finite() {
             return Err(error("float key must be finite (got NaN or +/-inf)"));
         }
-        self.dual.both(b"\"");
-        self.dual.f32(value);
-        self.dual.both(b"\"");
-        Ok(())
+        // A key is text in both forms (as `from_json` reads the JSON back): the float's text.
+        let start = self.dual.compact.len();
+        // Writing to a Vec cannot fail.
+        let _ = CompactFormatter.write_f32(&mut *self.dual.compact, value);
+        let text = self.dual.compact.split_off(start);
+        self.quoted(std::str::from_utf8(&text).unwrap_or_default())
     }
 
     fn serialize_f64(self, value: f64) -> Result<(), Error> {
         if !value.is_finite() {
             return Err(error("float key must be finite (got NaN or +/-inf)"));
         }
-        self.dual.both(b"\"");
-        self.dual.f64(value);
-        self.dual.both(b"\"");
-        Ok(())
+        let start = self.dual.compact.len();
+        let _ = CompactFormatter.write_f64(&mut *self.dual.compact, value);
+        let text = self.dual.compact.split_off(start);
+        self.quoted(std::str::from_utf8(&text).unwrap_or_default())
     }
 
     fn serialize_unit_variant(self, _name: &'static str, _index: u32, variant: &'static str) -> Result<(), Error> {
@@ -1121,6 +1129,27 @@ mod tests {
             assert_eq!(render(&compact).unwrap(), expected);
             assert_eq!(encode(&value).unwrap().as_ref(), compact.as_slice());
         }
+        // Float keys (a hand-written map: std's maps cannot key by float) are text in both
+        // forms; a raw JSON value is refused, not written as a struct.
+        struct FloatKeys;
+        impl Serialize for FloatKeys {
+            fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                use serde::ser::SerializeMap;
+                let mut map = s.serialize_map(Some(3))?;
+                map.serialize_entry(&0.5_f64, &1.0)?;
+                map.serialize_entry(&-1e300_f64, &2.5)?;
+                map.serialize_entry(&0.1_f32, &3)?;
+                map.end()
+            }
+        }
+        let (mut json, mut compact) = (Vec::new(), Vec::new());
+        to_json_and_compact(&FloatKeys, &mut json, &mut compact).unwrap();
+        let expected = serde_json::to_string(&FloatKeys).unwrap();
+        assert_eq!(String::from_utf8(json).unwrap(), expected);
+        assert_eq!(compact, from_json(&expected).as_ref());
+        assert_eq!(render(&compact).unwrap(), expected);
+        let raw = serde_json::value::RawValue::from_string("[1, 2.5]".into()).unwrap();
+        assert!(encode(&raw).is_err());
         let bad: BTreeMap<Vec<u8>, f64> = BTreeMap::from([(vec![1], 1.0)]);
         assert!(serde_json::to_string(&bad).is_err());
         assert!(encode(&bad).is_err());

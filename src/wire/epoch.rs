@@ -36,6 +36,10 @@ fn shared_id<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Arc<str>, D::
         fn visit_str<E: de::Error>(self, id: &str) -> Result<Arc<str>, E> {
             Ok(share(id))
         }
+        /// As serde's `String` takes them (not from JSON, which has no bytes).
+        fn visit_bytes<E: de::Error>(self, id: &[u8]) -> Result<Arc<str>, E> {
+            std::str::from_utf8(id).map(share).map_err(|_| E::invalid_value(de::Unexpected::Bytes(id), &self))
+        }
     }
     deserializer.deserialize_str(Id)
 }
@@ -177,6 +181,12 @@ mod tests {
             id: Arc<str>,
         }
         let plain = serde_json::from_str::<Plain>(r#"{"id": 5}"#).unwrap_err().to_string();
+        // Bytes, as serde's own `Arc<str>` takes them.
+        type Bytes<'a> = serde::de::value::BytesDeserializer<'a, serde::de::value::Error>;
+        for bytes in [b"G05".as_slice(), b"\xff"] {
+            let (theirs, ours) = (Arc::<str>::deserialize(Bytes::new(bytes)), shared_id(Bytes::new(bytes)));
+            assert_eq!(ours.map_err(|e| e.to_string()), theirs.map_err(|e| e.to_string()));
+        }
         let cut = |m: &str| m[..m.find(" at line").unwrap_or(m.len())].to_string();
         assert_eq!(cut(&ours), cut(&plain));
     }
