@@ -713,6 +713,16 @@ impl<J: JsonText> MapKey<'_, '_, J> {
         self.dual.text_key(text);
         Ok(())
     }
+
+    /// A float key, its text written by `write` (refused when not finite, as `serde_json` does).
+    fn float(self, finite: bool, write: impl FnOnce(&mut Vec<u8>)) -> Result<(), Error> {
+        if !finite {
+            return Err(error("float key must be finite (got NaN or +/-inf)"));
+        }
+        let mut text = Vec::new();
+        write(&mut text);
+        self.quoted(std::str::from_utf8(&text).unwrap_or_default())
+    }
 }
 
 macro_rules! integer_keys {
@@ -751,26 +761,14 @@ impl<J: JsonText> serde::Serializer for MapKey<'_, '_, J> {
         serialize_u8: u8, serialize_u16: u16, serialize_u32: u32, serialize_u64: u64, serialize_u128: u128,
     }
 
+    // A float key is text in both forms (as `from_json` reads the JSON back): its JSON text.
     fn serialize_f32(self, value: f32) -> Result<(), Error> {
-        if !value.is_finite() {
-            return Err(error("float key must be finite (got NaN or +/-inf)"));
-        }
-        // A key is text in both forms (as `from_json` reads the JSON back): the float's text.
-        let start = self.dual.compact.len();
         // Writing to a Vec cannot fail.
-        let _ = CompactFormatter.write_f32(&mut *self.dual.compact, value);
-        let text = self.dual.compact.split_off(start);
-        self.quoted(std::str::from_utf8(&text).unwrap_or_default())
+        self.float(value.is_finite(), |text| drop(CompactFormatter.write_f32(text, value)))
     }
 
     fn serialize_f64(self, value: f64) -> Result<(), Error> {
-        if !value.is_finite() {
-            return Err(error("float key must be finite (got NaN or +/-inf)"));
-        }
-        let start = self.dual.compact.len();
-        let _ = CompactFormatter.write_f64(&mut *self.dual.compact, value);
-        let text = self.dual.compact.split_off(start);
-        self.quoted(std::str::from_utf8(&text).unwrap_or_default())
+        self.float(value.is_finite(), |text| drop(CompactFormatter.write_f64(text, value)))
     }
 
     fn serialize_unit_variant(self, _name: &'static str, _index: u32, variant: &'static str) -> Result<(), Error> {
