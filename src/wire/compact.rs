@@ -443,6 +443,17 @@ impl<J: JsonText> Dual<'_, J> {
     }
 }
 
+impl<'a, J: JsonText> Dual<'a, J> {
+    /// An enum variant holding a sequence or a struct: `{"variant":` then `open`, closed by
+    /// `close`.
+    fn open_variant<'s>(&'s mut self, variant: &'static str, open: &[u8], close: &'static [u8]) -> Compound<'s, 'a, J> {
+        self.both(b"{");
+        self.field_key(variant);
+        self.both(open);
+        Compound { dual: self, first: true, close }
+    }
+}
+
 /// A sequence, map or struct being written: whether an element has been written yet, and how
 /// it closes (`]`, `}`, or `}}` for an enum variant's object).
 struct Compound<'s, 'a, J> {
@@ -584,10 +595,7 @@ impl<'s, 'a, J: JsonText> serde::Serializer for &'s mut Dual<'a, J> {
         variant: &'static str,
         _len: usize,
     ) -> Result<Self::SerializeTupleVariant, Error> {
-        self.both(b"{");
-        self.field_key(variant);
-        self.both(b"[");
-        Ok(Compound { dual: self, first: true, close: b"]}" })
+        Ok(self.open_variant(variant, b"[", b"]}"))
     }
 
     fn serialize_map(self, _len: Option<usize>) -> Result<Self::SerializeMap, Error> {
@@ -612,10 +620,7 @@ impl<'s, 'a, J: JsonText> serde::Serializer for &'s mut Dual<'a, J> {
         variant: &'static str,
         _len: usize,
     ) -> Result<Self::SerializeStructVariant, Error> {
-        self.both(b"{");
-        self.field_key(variant);
-        self.both(b"{");
-        Ok(Compound { dual: self, first: true, close: b"}}" })
+        Ok(self.open_variant(variant, b"{", b"}}"))
     }
 }
 
