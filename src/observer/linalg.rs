@@ -87,19 +87,29 @@ const DEPENDENT_FRACTION: f64 = 1e-9;
 /// collapsed to zero). `L` is not triangular (the pivoting permutes it); callers only need
 /// `M = L Lᵀ`.
 pub fn psd_factor<const N: usize>(m: &Matrix<N>) -> Matrix<N> {
-    let mut work = symmetrize(m);
+    let a = m.as_slice();
+    // The symmetrised matrix's lower triangle (`work[i][j]`, `j ≤ i`), by rows: the downdates
+    // below touch only the rows and columns not yet pivoted, and only one of each symmetric
+    // pair — the same operations on the same numbers as on the whole matrix (`l[i]·l[j]` and
+    // `l[j]·l[i]` are the same product), the rows already pivoted never being read again.
+    let mut work = [[0.0_f64; N]; N];
+    for (i, row) in work.iter_mut().enumerate() {
+        for (j, w) in row.iter_mut().enumerate().take(i + 1) {
+            *w = (a[j * N + i] + a[i * N + j]) * 0.5;
+        }
+    }
     let mut factor = Matrix::<N>::zeros();
-    let max_diag = (0..N).map(|i| work[(i, i)]).fold(0.0_f64, f64::max);
+    let max_diag = (0..N).map(|i| work[i][i]).fold(0.0_f64, f64::max);
     if max_diag.is_nan() || max_diag <= 0.0 || !max_diag.is_finite() {
         return factor;
     }
-    let scale: [f64; N] = std::array::from_fn(|i| work[(i, i)]);
+    let scale: [f64; N] = std::array::from_fn(|i| work[i][i]);
     let mut done = [false; N];
     for column in 0..N {
         let mut pivot = None;
         let mut best = 0.0;
         for i in 0..N {
-            let d = work[(i, i)];
+            let d = work[i][i];
             if !done[i] && scale[i] > 0.0 && d > DEPENDENT_FRACTION * scale[i] && d > best {
                 best = d;
                 pivot = Some(i);
@@ -107,25 +117,26 @@ pub fn psd_factor<const N: usize>(m: &Matrix<N>) -> Matrix<N> {
         }
         let Some(p) = pivot else { break };
         done[p] = true;
-        let scale = 1.0 / best.sqrt();
-        let mut l = Vector::<N>::zeros();
+        let inverse_root = 1.0 / best.sqrt();
+        let mut l = [0.0_f64; N];
         for i in 0..N {
-            if !done[i] || i == p {
-                l[i] = work[(i, p)] * scale;
+            if !done[i] {
+                l[i] = if i > p { work[i][p] } else { work[p][i] } * inverse_root;
             }
         }
         l[p] = best.sqrt();
-        // Rank-one downdate of the remaining block; the pivot row/column become exactly zero.
+        // Rank-one downdate of the block not yet pivoted (the pivot's row and column leave it).
         for i in 0..N {
-            for j in 0..N {
-                work[(i, j)] -= l[i] * l[j];
+            if done[i] {
+                continue;
+            }
+            for j in 0..=i {
+                if !done[j] {
+                    work[i][j] -= l[i] * l[j];
+                }
             }
         }
-        for i in 0..N {
-            work[(i, p)] = 0.0;
-            work[(p, i)] = 0.0;
-        }
-        factor.set_column(column, &l);
+        factor.set_column(column, &Vector::<N>::from(l));
     }
     factor
 }
@@ -417,18 +428,19 @@ pub fn posterior_and_log_det<const N: usize>(factor: &Matrix<N>, information: &M
         let pivot = c[a][a];
         w[a] = v.map(|vk| vk / pivot);
     }
-    // P⁺ = W Wᵀ: column j is Σₐ W[j][a] W[·][a], from −0, a column at a time.
+    // P⁺ = W Wᵀ: column j is Σₐ W[j][a] W[·][a], from −0, a column at a time, on and below
+    // the diagonal (`i ≥ j`); the products commute exactly, so the mirror is the same bits.
     let mut p = [[-0.0_f64; N]; N];
     for (j, column) in p.iter_mut().enumerate() {
         for wa in &w[..r] {
             let wja = wa[j];
-            for i in 0..N {
-                column[i] += wa[i] * wja;
+            for (pi, wai) in column[j..].iter_mut().zip(&wa[j..]) {
+                *pi += wai * wja;
             }
         }
     }
     let finite = p.iter().flatten().all(|v| v.is_finite()) && log_det.is_finite();
-    finite.then(|| (Matrix::<N>::from_fn(|i, j| p[j][i]), log_det))
+    finite.then(|| (Matrix::<N>::from_fn(|i, j| if i >= j { p[j][i] } else { p[i][j] }), log_det))
 }
 
 #[cfg(test)]
@@ -437,6 +449,81 @@ mod tests {
     use approx::assert_relative_eq;
 
     const TIGHT: f64 = 1e-12;
+
+    /// The whole-matrix form `psd_factor` had (every entry downdated at every step): the
+    /// reference it must equal bit for bit.
+    fn psd_factor_whole<const N: usize>(m: &Matrix<N>) -> Matrix<N> {
+        let mut work = symmetrize(m);
+        let mut factor = Matrix::<N>::zeros();
+        let max_diag = (0..N).map(|i| work[(i, i)]).fold(0.0_f64, f64::max);
+        if max_diag.is_nan() || max_diag <= 0.0 || !max_diag.is_finite() {
+            return factor;
+        }
+        let scale: [f64; N] = std::array::from_fn(|i| work[(i, i)]);
+        let mut done = [false; N];
+        for column in 0..N {
+            let mut pivot = None;
+            let mut best = 0.0;
+            for i in 0..N {
+                let d = work[(i, i)];
+                if !done[i] && scale[i] > 0.0 && d > DEPENDENT_FRACTION * scale[i] && d > best {
+                    best = d;
+                    pivot = Some(i);
+                }
+            }
+            let Some(p) = pivot else { break };
+            done[p] = true;
+            let scale = 1.0 / best.sqrt();
+            let mut l = Vector::<N>::zeros();
+            for i in 0..N {
+                if !done[i] || i == p {
+                    l[i] = work[(i, p)] * scale;
+                }
+            }
+            l[p] = best.sqrt();
+            for i in 0..N {
+                for j in 0..N {
+                    work[(i, j)] -= l[i] * l[j];
+                }
+            }
+            for i in 0..N {
+                work[(i, p)] = 0.0;
+                work[(p, i)] = 0.0;
+            }
+            factor.set_column(column, &l);
+        }
+        factor
+    }
+
+    #[test]
+    fn psd_factor_equals_the_whole_matrix_downdates_to_the_bit() {
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for case in 0..3000 {
+            // Graded, rank-deficient and asymmetric-by-round-off matrices, zero rows, NaN.
+            let rank = case % 9;
+            let b = Matrix::<8>::from_fn(|i, j| if j < rank { next() * 10f64.powi((i as i32 * 3) - 9) } else { 0.0 });
+            let mut m = b * b.transpose();
+            if case % 5 == 0 {
+                m[(1, 4)] += 1e-17 * next();
+            }
+            if case % 7 == 0 {
+                m.row_mut(case % 8).fill(0.0);
+                m.column_mut(case % 8).fill(0.0);
+            }
+            if case % 11 == 0 {
+                m[(2, 3)] = f64::NAN;
+            }
+            let (got, want) = (psd_factor(&m), psd_factor_whole(&m));
+            let bits = |x: &Matrix<8>| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got), bits(&want), "case {case}");
+        }
+    }
 
     /// The dot-product form `posterior_and_log_det` had before its sums ran side by side: the
     /// reference it must equal bit for bit.
