@@ -226,9 +226,41 @@ fn parse_short_decimal(bytes: &[u8]) -> Option<f64> {
     Some(if negative { -magnitude } else { magnitude })
 }
 
-/// Number the lines of a text (1-based), without terminators (`\n` or `\r\n`).
-pub fn lines(text: &str) -> impl Iterator<Item = Line<'_>> {
-    text.lines().enumerate().map(|(i, text)| Line { text, number: i + 1 })
+/// Number the lines of a text (1-based), without terminators (`\n` or `\r\n`): `str::lines`,
+/// numbered, with each line's end found by the `memchr` crate's vectorised search (the
+/// standard library's searches a word at a time: ~1.4 instructions a byte of a RINEX file
+/// against ~0.2).
+pub fn lines(text: &str) -> Lines<'_> {
+    Lines { rest: text, number: 0 }
+}
+
+/// The iterator of [`lines`].
+pub struct Lines<'a> {
+    rest: &'a str,
+    number: usize,
+}
+
+impl<'a> Iterator for Lines<'a> {
+    type Item = Line<'a>;
+
+    #[inline]
+    fn next(&mut self) -> Option<Line<'a>> {
+        if self.rest.is_empty() {
+            return None;
+        }
+        self.number += 1;
+        let text = match memchr::memchr(b'\n', self.rest.as_bytes()) {
+            Some(end) => {
+                // `\n` is one byte: both halves are on character boundaries.
+                let (line, rest) = (&self.rest[..end], &self.rest[end + 1..]);
+                self.rest = rest;
+                line.strip_suffix('\r').unwrap_or(line)
+            }
+            // The last line without a terminator keeps a bare `\r`, as `str::lines` does.
+            None => std::mem::take(&mut self.rest),
+        };
+        Some(Line { text, number: self.number })
+    }
 }
 
 /// The first line of a RINEX file, `RINEX VERSION / TYPE`, and its version (F9.2), checked to
@@ -419,5 +451,24 @@ mod tests {
         let line = Line { text: "ab\u{e9}cd", number: 3 };
         assert!(line.columns(0, 3, "f").is_err());
         assert_eq!(line.columns(0, 2, "f").unwrap(), "ab");
+    }
+
+    /// [`lines`] is `str::lines`, numbered: every mix of `\n`, `\r\n`, bare `\r`, empty
+    /// lines, a last line with and without its terminator, and multi-byte text.
+    #[test]
+    fn lines_are_the_standard_librarys() {
+        let pieces = ["", "a", "\n", "\r\n", "\r", "é", "G05 1.5", "\n\n"];
+        let mut seed = 7u64;
+        for _ in 0..3000 {
+            let mut text = String::new();
+            for _ in 0..(seed % 9) {
+                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                text.push_str(pieces[(seed >> 33) as usize % pieces.len()]);
+            }
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let ours: Vec<(usize, &str)> = lines(&text).map(|l| (l.number, l.text)).collect();
+            let standard: Vec<(usize, &str)> = text.lines().enumerate().map(|(i, l)| (i + 1, l)).collect();
+            assert_eq!(ours, standard, "{text:?}");
+        }
     }
 }

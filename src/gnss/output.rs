@@ -550,7 +550,7 @@ impl FixWriter {
         match self.format {
             Format::Json => {
                 let mut line = Vec::with_capacity(self.json_len + self.json_len / 8 + 64);
-                if serde_json::to_writer(&mut line, fix).is_err() {
+                if wire::compact::to_json(fix, &mut line).is_err() {
                     return String::new();
                 }
                 line.push(b'\n');

@@ -229,6 +229,14 @@ pub fn to_json_and_compact<T: Serialize + ?Sized>(
     value.serialize(&mut Dual { json, compact })
 }
 
+/// A value's JSON appended to `json`: `serde_json::to_writer`'s bytes, by the walk of
+/// [`to_json_and_compact`] without the compact form (no escape scan of field names, no call per
+/// small write) — for JSON that is not kept (`solve`'s lines). A raw JSON value
+/// (`serde_json::value::RawValue`) is refused here as there; no fix type holds one.
+pub fn to_json<T: Serialize + ?Sized>(value: &T, json: &mut Vec<u8>) -> Result<(), serde_json::Error> {
+    value.serialize(&mut Dual { json, compact: Discard })
+}
+
 /// Where [`Dual`] writes the JSON text: a buffer, or nowhere (compact JSON alone).
 trait JsonText {
     fn put(&mut self, bytes: &[u8]);
@@ -251,10 +259,39 @@ impl JsonText for &mut Vec<u8> {
     }
 }
 
-/// No JSON text: [`encode_into`] formats no float.
+/// Where [`Dual`] writes the compact JSON: a buffer, or nowhere (JSON text alone).
+trait CompactText {
+    fn put(&mut self, bytes: &[u8]);
+    fn put_f64(&mut self, value: f64);
+    fn put_f32(&mut self, value: f32);
+}
+
+impl CompactText for &mut Vec<u8> {
+    #[inline]
+    fn put(&mut self, bytes: &[u8]) {
+        self.extend_from_slice(bytes);
+    }
+    #[inline]
+    fn put_f64(&mut self, value: f64) {
+        self.push(F64_MARKER);
+        self.extend_from_slice(&value.to_le_bytes());
+    }
+    fn put_f32(&mut self, value: f32) {
+        self.push(F32_MARKER);
+        self.extend_from_slice(&value.to_le_bytes());
+    }
+}
+
+/// No text of one kind: [`encode_into`] formats no float, [`to_json`] writes no compact JSON.
 struct Discard;
 
 impl JsonText for Discard {
+    fn put(&mut self, _: &[u8]) {}
+    fn put_f64(&mut self, _: f64) {}
+    fn put_f32(&mut self, _: f32) {}
+}
+
+impl CompactText for Discard {
     fn put(&mut self, _: &[u8]) {}
     fn put_f64(&mut self, _: f64) {}
     fn put_f32(&mut self, _: f32) {}
@@ -266,9 +303,9 @@ impl JsonText for Discard {
 /// `serde_json::ser::Formatter`, so that a struct's field name, a `&'static str` known before it
 /// is written, is looked up in [`KEYS`] and written without a scan for escapes
 /// ([`static_key`]); strings are escaped as `serde_json` escapes them (its `CharEscape`s).
-struct Dual<'a, J> {
+struct Dual<J, C> {
     json: J,
-    compact: &'a mut Vec<u8>,
+    compact: C,
 }
 
 type Error = serde_json::Error;
@@ -339,12 +376,12 @@ fn static_key(key: &'static str) -> StaticKey {
     }
 }
 
-impl<J: JsonText> Dual<'_, J> {
+impl<J: JsonText, C: CompactText> Dual<J, C> {
     /// The same bytes to both texts.
     #[inline]
     fn both(&mut self, bytes: &[u8]) {
         self.json.put(bytes);
-        self.compact.extend_from_slice(bytes);
+        self.compact.put(bytes);
     }
 
     /// A string's quoted, escaped text, to both texts.
@@ -374,10 +411,12 @@ impl<J: JsonText> Dual<'_, J> {
                 b'\\' => serde_json::ser::CharEscape::ReverseSolidus,
                 _ => serde_json::ser::CharEscape::AsciiControl(b),
             };
-            let start = self.compact.len();
-            // Writing to a Vec cannot fail.
-            let _ = CompactFormatter.write_char_escape(&mut *self.compact, char_escape);
-            self.json.put(&self.compact[start..]);
+            // At most `\u00XX`; writing to a slice of that size cannot fail.
+            let mut escaped = [0u8; 6];
+            let mut rest = &mut escaped[..];
+            let _ = CompactFormatter.write_char_escape(&mut rest, char_escape);
+            let written = 6 - rest.len();
+            self.both(&escaped[..written]);
         }
         self.both(&bytes[run..]);
     }
@@ -390,7 +429,7 @@ impl<J: JsonText> Dual<'_, J> {
                 self.json.put(b"\"");
                 self.json.put(key.as_bytes());
                 self.json.put(b"\"");
-                self.compact.extend_from_slice(&[KEY_MARKER, index]);
+                self.compact.put(&[KEY_MARKER, index]);
             }
             None => self.string(key),
         }
@@ -403,7 +442,7 @@ impl<J: JsonText> Dual<'_, J> {
         match entry.known {
             Some((index, field)) => {
                 self.json.put(field);
-                self.compact.extend_from_slice(&[KEY_MARKER, index, b':']);
+                self.compact.put(&[KEY_MARKER, index, b':']);
             }
             None if entry.plain => {
                 self.both(b"\"");
@@ -425,8 +464,7 @@ impl<J: JsonText> Dual<'_, J> {
     fn f64(&mut self, value: f64) {
         if value.is_finite() {
             self.json.put_f64(value);
-            self.compact.push(F64_MARKER);
-            self.compact.extend_from_slice(&value.to_le_bytes());
+            self.compact.put_f64(value);
         } else {
             self.both(b"null");
         }
@@ -435,18 +473,17 @@ impl<J: JsonText> Dual<'_, J> {
     fn f32(&mut self, value: f32) {
         if value.is_finite() {
             self.json.put_f32(value);
-            self.compact.push(F32_MARKER);
-            self.compact.extend_from_slice(&value.to_le_bytes());
+            self.compact.put_f32(value);
         } else {
             self.both(b"null");
         }
     }
 }
 
-impl<'a, J: JsonText> Dual<'a, J> {
+impl<J: JsonText, C: CompactText> Dual<J, C> {
     /// An enum variant holding a sequence or a struct: `{"variant":` then `open`, closed by
     /// `close`.
-    fn open_variant<'s>(&'s mut self, variant: &'static str, open: &[u8], close: &'static [u8]) -> Compound<'s, 'a, J> {
+    fn open_variant<'s>(&'s mut self, variant: &'static str, open: &[u8], close: &'static [u8]) -> Compound<'s, J, C> {
         self.both(b"{");
         self.field_key(variant);
         self.both(open);
@@ -456,13 +493,13 @@ impl<'a, J: JsonText> Dual<'a, J> {
 
 /// A sequence, map or struct being written: whether an element has been written yet, and how
 /// it closes (`]`, `}`, or `}}` for an enum variant's object).
-struct Compound<'s, 'a, J> {
-    dual: &'s mut Dual<'a, J>,
+struct Compound<'s, J, C> {
+    dual: &'s mut Dual<J, C>,
     first: bool,
     close: &'static [u8],
 }
 
-impl<J: JsonText> Compound<'_, '_, J> {
+impl<J: JsonText, C: CompactText> Compound<'_, J, C> {
     #[inline]
     fn separate(&mut self) {
         if !std::mem::take(&mut self.first) {
@@ -485,16 +522,16 @@ macro_rules! integers {
     )*};
 }
 
-impl<'s, 'a, J: JsonText> serde::Serializer for &'s mut Dual<'a, J> {
+impl<'s, J: JsonText, C: CompactText> serde::Serializer for &'s mut Dual<J, C> {
     type Ok = ();
     type Error = Error;
-    type SerializeSeq = Compound<'s, 'a, J>;
-    type SerializeTuple = Compound<'s, 'a, J>;
-    type SerializeTupleStruct = Compound<'s, 'a, J>;
-    type SerializeTupleVariant = Compound<'s, 'a, J>;
-    type SerializeMap = Compound<'s, 'a, J>;
-    type SerializeStruct = Compound<'s, 'a, J>;
-    type SerializeStructVariant = Compound<'s, 'a, J>;
+    type SerializeSeq = Compound<'s, J, C>;
+    type SerializeTuple = Compound<'s, J, C>;
+    type SerializeTupleStruct = Compound<'s, J, C>;
+    type SerializeTupleVariant = Compound<'s, J, C>;
+    type SerializeMap = Compound<'s, J, C>;
+    type SerializeStruct = Compound<'s, J, C>;
+    type SerializeStructVariant = Compound<'s, J, C>;
 
     fn serialize_bool(self, value: bool) -> Result<(), Error> {
         self.both(if value { b"true" } else { b"false" });
@@ -624,7 +661,7 @@ impl<'s, 'a, J: JsonText> serde::Serializer for &'s mut Dual<'a, J> {
     }
 }
 
-impl<J: JsonText> serde::ser::SerializeSeq for Compound<'_, '_, J> {
+impl<J: JsonText, C: CompactText> serde::ser::SerializeSeq for Compound<'_, J, C> {
     type Ok = ();
     type Error = Error;
 
@@ -641,7 +678,7 @@ impl<J: JsonText> serde::ser::SerializeSeq for Compound<'_, '_, J> {
 /// The sequence-like forms, as [`serde::ser::SerializeSeq`].
 macro_rules! as_seq {
     ($($trait:ident::$method:ident,)*) => {$(
-        impl<J: JsonText> serde::ser::$trait for Compound<'_, '_, J> {
+        impl<J: JsonText, C: CompactText> serde::ser::$trait for Compound<'_, J, C> {
             type Ok = ();
             type Error = Error;
 
@@ -662,7 +699,7 @@ as_seq! {
     SerializeTupleVariant::serialize_field,
 }
 
-impl<J: JsonText> serde::ser::SerializeMap for Compound<'_, '_, J> {
+impl<J: JsonText, C: CompactText> serde::ser::SerializeMap for Compound<'_, J, C> {
     type Ok = ();
     type Error = Error;
 
@@ -685,7 +722,7 @@ impl<J: JsonText> serde::ser::SerializeMap for Compound<'_, '_, J> {
 /// The struct forms: each field's name is a `&'static str` ([`Dual::field_key`]).
 macro_rules! as_struct {
     ($($trait:ident,)*) => {$(
-        impl<J: JsonText> serde::ser::$trait for Compound<'_, '_, J> {
+        impl<J: JsonText, C: CompactText> serde::ser::$trait for Compound<'_, J, C> {
             type Ok = ();
             type Error = Error;
 
@@ -709,11 +746,11 @@ as_struct! {
 
 /// A map's key, as `serde_json` writes one: a string as itself, a number or a bool quoted;
 /// anything else is an error.
-struct MapKey<'s, 'a, J> {
-    dual: &'s mut Dual<'a, J>,
+struct MapKey<'s, J, C> {
+    dual: &'s mut Dual<J, C>,
 }
 
-impl<J: JsonText> MapKey<'_, '_, J> {
+impl<J: JsonText, C: CompactText> MapKey<'_, J, C> {
     fn quoted(self, text: &str) -> Result<(), Error> {
         self.dual.text_key(text);
         Ok(())
@@ -738,7 +775,7 @@ macro_rules! integer_keys {
     )*};
 }
 
-impl<J: JsonText> serde::Serializer for MapKey<'_, '_, J> {
+impl<J: JsonText, C: CompactText> serde::Serializer for MapKey<'_, J, C> {
     type Ok = ();
     type Error = Error;
     type SerializeSeq = serde::ser::Impossible<(), Error>;
@@ -1045,6 +1082,9 @@ mod tests {
         assert_eq!(json, [b"prefix ".as_slice(), serde_json::to_string(&value).unwrap().as_bytes()].concat());
         assert_eq!(compact, encode(&value).unwrap().as_ref());
         assert_eq!(render(&compact).unwrap().as_bytes(), &json[7..]);
+        let mut alone = b"prefix ".to_vec();
+        to_json(&value, &mut alone).unwrap();
+        assert_eq!(alone, json);
     }
 
     /// Every form of serde's data model through derived types — struct fields (the static-key
@@ -1131,6 +1171,9 @@ mod tests {
             assert_eq!(compact, from_json(&expected).as_ref());
             assert_eq!(render(&compact).unwrap(), expected);
             assert_eq!(encode(&value).unwrap().as_ref(), compact.as_slice());
+            let mut alone = Vec::new();
+            to_json(&value, &mut alone).unwrap();
+            assert_eq!(String::from_utf8(alone).unwrap(), expected);
         }
         // Float keys (a hand-written map: std's maps cannot key by float) are text in both
         // forms; a raw JSON value is refused, not written as a struct.
@@ -1151,11 +1194,16 @@ mod tests {
         assert_eq!(String::from_utf8(json).unwrap(), expected);
         assert_eq!(compact, from_json(&expected).as_ref());
         assert_eq!(render(&compact).unwrap(), expected);
+        let mut alone = Vec::new();
+        to_json(&FloatKeys, &mut alone).unwrap();
+        assert_eq!(String::from_utf8(alone).unwrap(), expected);
         let raw = serde_json::value::RawValue::from_string("[1, 2.5]".into()).unwrap();
         assert!(encode(&raw).is_err());
+        assert!(to_json(&raw, &mut Vec::new()).is_err());
         let bad: BTreeMap<Vec<u8>, f64> = BTreeMap::from([(vec![1], 1.0)]);
         assert!(serde_json::to_string(&bad).is_err());
         assert!(encode(&bad).is_err());
+        assert!(to_json(&bad, &mut Vec::new()).is_err());
         let nested: BTreeMap<String, BTreeMap<i8, f64>> = BTreeMap::from([("x".into(), BTreeMap::from([(1, 2.0)]))]);
         assert_eq!(render(&encode(&nested).unwrap()).unwrap(), serde_json::to_string(&nested).unwrap());
     }
