@@ -163,8 +163,20 @@ fn key_slot(words: &[u64; 3], len: usize) -> usize {
 struct KeyTable {
     slots: [([u64; 3], u8, u8); KEY_SLOTS],
     /// Each key's JSON text as a struct field writes it: `"key":`.
-    fields: Vec<Box<[u8]>>,
+    fields: Vec<FieldText>,
 }
+
+/// A field's text (`"key":`, at most [`MAX_KEY_LEN`] + 3 bytes) padded to a fixed size: written
+/// as one fixed-size copy and a shorter length ([`JsonText::put_padded`]) rather than a `memcpy`
+/// call of its own length (≈ 130 field names a fix).
+struct FieldText {
+    padded: [u8; FIELD_TEXT_PAD],
+    len: usize,
+}
+
+/// The padded size of a [`FieldText`].
+const FIELD_TEXT_PAD: usize = 32;
+const _: () = assert!(MAX_KEY_LEN + 3 <= FIELD_TEXT_PAD);
 
 fn key_table() -> &'static KeyTable {
     static TABLE: OnceLock<KeyTable> = OnceLock::new();
@@ -178,7 +190,15 @@ fn key_table() -> &'static KeyTable {
             }
             slots[slot] = (words, key.len() as u8, (index + 1) as u8);
         }
-        let fields = KEYS.iter().map(|key| format!("\"{key}\":").into_bytes().into_boxed_slice()).collect();
+        let fields = KEYS
+            .iter()
+            .map(|key| {
+                let text = format!("\"{key}\":");
+                let mut padded = [0u8; FIELD_TEXT_PAD];
+                padded[..text.len()].copy_from_slice(text.as_bytes());
+                FieldText { padded, len: text.len() }
+            })
+            .collect();
         KeyTable { slots, fields }
     })
 }
@@ -240,6 +260,8 @@ pub fn to_json<T: Serialize + ?Sized>(value: &T, json: &mut Vec<u8>) -> Result<(
 /// Where [`Dual`] writes the JSON text: a buffer, or nowhere (compact JSON alone).
 trait JsonText {
     fn put(&mut self, bytes: &[u8]);
+    /// The first `len` bytes of `padded`.
+    fn put_padded(&mut self, padded: &[u8; FIELD_TEXT_PAD], len: usize);
     fn put_f64(&mut self, value: f64);
     fn put_f32(&mut self, value: f32);
 }
@@ -248,6 +270,12 @@ impl JsonText for &mut Vec<u8> {
     #[inline]
     fn put(&mut self, bytes: &[u8]) {
         self.extend_from_slice(bytes);
+    }
+    #[inline]
+    fn put_padded(&mut self, padded: &[u8; FIELD_TEXT_PAD], len: usize) {
+        let end = self.len() + len;
+        self.extend_from_slice(padded);
+        self.truncate(end);
     }
     #[inline]
     fn put_f64(&mut self, value: f64) {
@@ -287,6 +315,7 @@ struct Discard;
 
 impl JsonText for Discard {
     fn put(&mut self, _: &[u8]) {}
+    fn put_padded(&mut self, _: &[u8; FIELD_TEXT_PAD], _: usize) {}
     fn put_f64(&mut self, _: f64) {}
     fn put_f32(&mut self, _: f32) {}
 }
@@ -344,7 +373,7 @@ struct StaticKey {
     address: usize,
     len: usize,
     /// The key's index in [`KEYS`] and its field text.
-    known: Option<(u8, &'static [u8])>,
+    known: Option<(u8, &'static FieldText)>,
     /// Whether the name needs no escape (every field name of the fix types).
     plain: bool,
 }
@@ -367,7 +396,7 @@ fn static_key(key: &'static str) -> StaticKey {
             let entry = StaticKey {
                 address,
                 len: key.len(),
-                known: key_index(key.as_bytes()).map(|i| (i, &*key_table().fields[usize::from(i)])),
+                known: key_index(key.as_bytes()).map(|i| (i, &key_table().fields[usize::from(i)])),
                 plain: key.bytes().all(|b| ESCAPE[usize::from(b)] == 0),
             };
             STATIC_KEYS.with(|keys| keys[slot].set(Some(entry)));
@@ -441,7 +470,7 @@ impl<J: JsonText, C: CompactText> Dual<J, C> {
         let entry = static_key(key);
         match entry.known {
             Some((index, field)) => {
-                self.json.put(field);
+                self.json.put_padded(&field.padded, field.len);
                 self.compact.put(&[KEY_MARKER, index, b':']);
             }
             None if entry.plain => {
