@@ -458,14 +458,12 @@ mod tests {
     #[test]
     fn lines_are_the_standard_librarys() {
         let pieces = ["", "a", "\n", "\r\n", "\r", "é", "G05 1.5", "\n\n"];
-        let mut seed = 7u64;
+        let mut rng = crate::sim::rng::Rng::seed_from(7);
         for _ in 0..3000 {
             let mut text = String::new();
-            for _ in 0..(seed % 9) {
-                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                text.push_str(pieces[(seed >> 33) as usize % pieces.len()]);
+            for _ in 0..rng.next_u64() % 9 {
+                text.push_str(pieces[(rng.next_u64() % pieces.len() as u64) as usize]);
             }
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             let ours: Vec<(usize, &str)> = lines(&text).map(|l| (l.number, l.text)).collect();
             let standard: Vec<(usize, &str)> = text.lines().enumerate().map(|(i, l)| (i + 1, l)).collect();
             assert_eq!(ours, standard, "{text:?}");
