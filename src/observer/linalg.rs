@@ -497,8 +497,13 @@ mod tests {
 
     #[test]
     fn psd_factor_equals_the_whole_matrix_downdates_to_the_bit() {
-        let mut rng = crate::sim::rng::Rng::seed_from(0x2545_f491_4f6c_dd1d);
-        let mut next = move || rng.uniform_in(-1.0, 1.0);
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
         for case in 0..3000 {
             // Graded, rank-deficient and asymmetric-by-round-off matrices, zero rows, NaN.
             let rank = case % 9;
