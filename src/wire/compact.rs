@@ -167,7 +167,7 @@ struct KeyTable {
 }
 
 /// A field's text (`"key":`, at most [`MAX_KEY_LEN`] + 3 bytes) padded to a fixed size: written
-/// as one fixed-size copy and a shorter length ([`JsonText::put_padded`]) rather than a `memcpy`
+/// as one fixed-size copy and a shorter length ([`Json`]'s `put_padded`) rather than a `memcpy`
 /// call of its own length (≈ 130 field names a fix).
 struct FieldText {
     padded: [u8; FIELD_TEXT_PAD],
@@ -234,7 +234,7 @@ pub fn encode<T: Serialize + ?Sized>(value: &T) -> Result<Box<[u8]>, serde_json:
 /// each value's bytes can then be allocated once at their size.
 pub fn encode_into<T: Serialize + ?Sized>(value: &T, out: &mut Vec<u8>) -> Result<(), serde_json::Error> {
     out.clear();
-    value.serialize(&mut Dual { json: Discard, compact: out })
+    value.serialize(&mut Dual { json: Discard, compact: Compact(out) })
 }
 
 /// A value's JSON, appended to `json` (exactly `serde_json::to_writer`'s), and its compact JSON
@@ -246,7 +246,7 @@ pub fn to_json_and_compact<T: Serialize + ?Sized>(
     compact: &mut Vec<u8>,
 ) -> Result<(), serde_json::Error> {
     compact.clear();
-    value.serialize(&mut Dual { json, compact })
+    value.serialize(&mut Dual { json: Json(json), compact: Compact(compact) })
 }
 
 /// A value's JSON appended to `json`: `serde_json::to_writer`'s bytes, by the walk of
@@ -254,74 +254,73 @@ pub fn to_json_and_compact<T: Serialize + ?Sized>(
 /// small write) — for JSON that is not kept (`solve`'s lines). A raw JSON value
 /// (`serde_json::value::RawValue`) is refused here as there; no fix type holds one.
 pub fn to_json<T: Serialize + ?Sized>(value: &T, json: &mut Vec<u8>) -> Result<(), serde_json::Error> {
-    value.serialize(&mut Dual { json, compact: Discard })
+    value.serialize(&mut Dual { json: Json(json), compact: Discard })
 }
 
-/// Where [`Dual`] writes the JSON text: a buffer, or nowhere (compact JSON alone).
-trait JsonText {
+/// Where [`Dual`] writes one of its two texts: the JSON ([`Json`]), the compact JSON
+/// ([`Compact`]), or nowhere ([`Discard`]). The two buffers differ only in how a float is
+/// written.
+trait Text {
     fn put(&mut self, bytes: &[u8]);
     /// The first `len` bytes of `padded`.
-    fn put_padded(&mut self, padded: &[u8; FIELD_TEXT_PAD], len: usize);
+    #[inline]
+    fn put_padded(&mut self, padded: &[u8; FIELD_TEXT_PAD], len: usize) {
+        self.put(&padded[..len]);
+    }
     fn put_f64(&mut self, value: f64);
     fn put_f32(&mut self, value: f32);
 }
 
-impl JsonText for &mut Vec<u8> {
+/// The JSON text: floats as `serde_json` writes them.
+struct Json<'a>(&'a mut Vec<u8>);
+
+impl Text for Json<'_> {
     #[inline]
     fn put(&mut self, bytes: &[u8]) {
-        self.extend_from_slice(bytes);
+        self.0.extend_from_slice(bytes);
     }
+    /// One fixed-size copy and a shorter length, not a `memcpy` call of `len` bytes.
     #[inline]
     fn put_padded(&mut self, padded: &[u8; FIELD_TEXT_PAD], len: usize) {
-        let end = self.len() + len;
-        self.extend_from_slice(padded);
-        self.truncate(end);
+        let end = self.0.len() + len;
+        self.0.extend_from_slice(padded);
+        self.0.truncate(end);
     }
     #[inline]
     fn put_f64(&mut self, value: f64) {
         // `serde_json`'s own float text (writing to a Vec cannot fail).
-        let _ = CompactFormatter.write_f64(&mut **self, value);
+        let _ = CompactFormatter.write_f64(&mut *self.0, value);
     }
     fn put_f32(&mut self, value: f32) {
-        let _ = CompactFormatter.write_f32(&mut **self, value);
+        let _ = CompactFormatter.write_f32(&mut *self.0, value);
     }
 }
 
-/// Where [`Dual`] writes the compact JSON: a buffer, or nowhere (JSON text alone).
-trait CompactText {
-    fn put(&mut self, bytes: &[u8]);
-    fn put_f64(&mut self, value: f64);
-    fn put_f32(&mut self, value: f32);
-}
+/// The compact JSON: floats as a marker and their little-endian bytes.
+struct Compact<'a>(&'a mut Vec<u8>);
 
-impl CompactText for &mut Vec<u8> {
+impl Text for Compact<'_> {
     #[inline]
     fn put(&mut self, bytes: &[u8]) {
-        self.extend_from_slice(bytes);
+        self.0.extend_from_slice(bytes);
     }
     #[inline]
     fn put_f64(&mut self, value: f64) {
-        self.push(F64_MARKER);
-        self.extend_from_slice(&value.to_le_bytes());
+        self.0.push(F64_MARKER);
+        self.0.extend_from_slice(&value.to_le_bytes());
     }
     fn put_f32(&mut self, value: f32) {
-        self.push(F32_MARKER);
-        self.extend_from_slice(&value.to_le_bytes());
+        self.0.push(F32_MARKER);
+        self.0.extend_from_slice(&value.to_le_bytes());
     }
 }
 
 /// No text of one kind: [`encode_into`] formats no float, [`to_json`] writes no compact JSON.
 struct Discard;
 
-impl JsonText for Discard {
+impl Text for Discard {
     fn put(&mut self, _: &[u8]) {}
     fn put_padded(&mut self, _: &[u8; FIELD_TEXT_PAD], _: usize) {}
-    fn put_f64(&mut self, _: f64) {}
-    fn put_f32(&mut self, _: f32) {}
-}
-
-impl CompactText for Discard {
-    fn put(&mut self, _: &[u8]) {}
     fn put_f64(&mut self, _: f64) {}
     fn put_f32(&mut self, _: f32) {}
 }
@@ -405,7 +404,7 @@ fn static_key(key: &'static str) -> StaticKey {
     }
 }
 
-impl<J: JsonText, C: CompactText> Dual<J, C> {
+impl<J: Text, C: Text> Dual<J, C> {
     /// The same bytes to both texts.
     #[inline]
     fn both(&mut self, bytes: &[u8]) {
@@ -509,7 +508,7 @@ impl<J: JsonText, C: CompactText> Dual<J, C> {
     }
 }
 
-impl<J: JsonText, C: CompactText> Dual<J, C> {
+impl<J: Text, C: Text> Dual<J, C> {
     /// An enum variant holding a sequence or a struct: `{"variant":` then `open`, closed by
     /// `close`.
     fn open_variant<'s>(&'s mut self, variant: &'static str, open: &[u8], close: &'static [u8]) -> Compound<'s, J, C> {
@@ -528,7 +527,7 @@ struct Compound<'s, J, C> {
     close: &'static [u8],
 }
 
-impl<J: JsonText, C: CompactText> Compound<'_, J, C> {
+impl<J: Text, C: Text> Compound<'_, J, C> {
     #[inline]
     fn separate(&mut self) {
         if !std::mem::take(&mut self.first) {
@@ -551,7 +550,7 @@ macro_rules! integers {
     )*};
 }
 
-impl<'s, J: JsonText, C: CompactText> serde::Serializer for &'s mut Dual<J, C> {
+impl<'s, J: Text, C: Text> serde::Serializer for &'s mut Dual<J, C> {
     type Ok = ();
     type Error = Error;
     type SerializeSeq = Compound<'s, J, C>;
@@ -690,7 +689,7 @@ impl<'s, J: JsonText, C: CompactText> serde::Serializer for &'s mut Dual<J, C> {
     }
 }
 
-impl<J: JsonText, C: CompactText> serde::ser::SerializeSeq for Compound<'_, J, C> {
+impl<J: Text, C: Text> serde::ser::SerializeSeq for Compound<'_, J, C> {
     type Ok = ();
     type Error = Error;
 
@@ -707,7 +706,7 @@ impl<J: JsonText, C: CompactText> serde::ser::SerializeSeq for Compound<'_, J, C
 /// The sequence-like forms, as [`serde::ser::SerializeSeq`].
 macro_rules! as_seq {
     ($($trait:ident::$method:ident,)*) => {$(
-        impl<J: JsonText, C: CompactText> serde::ser::$trait for Compound<'_, J, C> {
+        impl<J: Text, C: Text> serde::ser::$trait for Compound<'_, J, C> {
             type Ok = ();
             type Error = Error;
 
@@ -728,7 +727,7 @@ as_seq! {
     SerializeTupleVariant::serialize_field,
 }
 
-impl<J: JsonText, C: CompactText> serde::ser::SerializeMap for Compound<'_, J, C> {
+impl<J: Text, C: Text> serde::ser::SerializeMap for Compound<'_, J, C> {
     type Ok = ();
     type Error = Error;
 
@@ -751,7 +750,7 @@ impl<J: JsonText, C: CompactText> serde::ser::SerializeMap for Compound<'_, J, C
 /// The struct forms: each field's name is a `&'static str` ([`Dual::field_key`]).
 macro_rules! as_struct {
     ($($trait:ident,)*) => {$(
-        impl<J: JsonText, C: CompactText> serde::ser::$trait for Compound<'_, J, C> {
+        impl<J: Text, C: Text> serde::ser::$trait for Compound<'_, J, C> {
             type Ok = ();
             type Error = Error;
 
@@ -779,7 +778,7 @@ struct MapKey<'s, J, C> {
     dual: &'s mut Dual<J, C>,
 }
 
-impl<J: JsonText, C: CompactText> MapKey<'_, J, C> {
+impl<J: Text, C: Text> MapKey<'_, J, C> {
     fn quoted(self, text: &str) -> Result<(), Error> {
         self.dual.text_key(text);
         Ok(())
@@ -804,7 +803,7 @@ macro_rules! integer_keys {
     )*};
 }
 
-impl<J: JsonText, C: CompactText> serde::Serializer for MapKey<'_, J, C> {
+impl<J: Text, C: Text> serde::Serializer for MapKey<'_, J, C> {
     type Ok = ();
     type Error = Error;
     type SerializeSeq = serde::ser::Impossible<(), Error>;
